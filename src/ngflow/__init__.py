@@ -1,0 +1,30 @@
+"""ngflow: the nonlocal granular fluidity model of dense granular flow (Kamrin & Koval, PRL 2012).
+
+>>> import ngflow
+>>> res = ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=2.5))
+>>> round(res.scalars["mu_wall"], 4)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from .errors import ConvergenceError, InputError, NgflowError
+from .geometries import (GEOMETRIES, AnnularShear, FlowCase, FluidityBC, PlanarShear, StressField,
+                         VerticalChute,
+                         register_geometry)
+from .results import SteadyResult
+from .rheology import (MATERIALS, Material, cooperativity_length, get_material, inertial_number,
+                       inverse_squared_cooperativity_length, local_fluidity, local_friction,
+                       local_inertial_number)
+from .solvers import METHODS, solve, solve_steady
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Material", "MATERIALS", "get_material",
+    "inertial_number", "local_friction", "local_inertial_number", "local_fluidity",
+    "cooperativity_length", "inverse_squared_cooperativity_length",
+    "FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField", "GEOMETRIES", "register_geometry",
+    "solve", "solve_steady", "METHODS", "SteadyResult",
+    "NgflowError", "InputError", "ConvergenceError",
+    "__version__",
+]

@@ -1,0 +1,68 @@
+"""Typed exceptions and the table of solver messages, in one place."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["NgflowError", "InputError", "ConvergenceError", "MESSAGES", "check_real", "check_choice"]
+
+
+class NgflowError(Exception):
+    """Base class of every error ngflow raises on purpose."""
+
+
+class InputError(NgflowError, ValueError):
+    """A parameter is outside its allowed range; the message names it and the range."""
+
+
+class ConvergenceError(NgflowError, RuntimeError):
+    """Raised only where a caller asked for it (``result.raise_for_status()``)."""
+
+
+#: Every message a solver can put in ``result.message``, keyed by status code.
+MESSAGES = {
+    0: "converged: drive matched to the requested tolerance",
+    1: "solved: the stress field is prescribed, a single linear solve",
+    2: "no convergence: the wall-stress iteration hit its iteration limit",
+    3: "no convergence: the linear solve produced non-finite values",
+    4: "no convergence: the drive residual stalled above the tolerance",
+    5: "no flow: the friction is below mu_s everywhere, so the fluidity vanishes",
+}
+
+
+def check_real(name: str, value: Any, *, low: float | None = None, high: float | None = None,
+               low_open: bool = True, high_open: bool = True) -> float:
+    """Return ``value`` as a float, or raise :class:`InputError` naming ``name`` and the range."""
+    rng = _range_text(low, high, low_open, high_open)
+    if isinstance(value, bool):
+        raise InputError(f"{name} must be a real number {rng}, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a real number {rng}, got {value!r}") from None
+    if not math.isfinite(x):
+        raise InputError(f"{name} must be a finite number {rng}, got {value!r}")
+    if low is not None and (x <= low if low_open else x < low):
+        raise InputError(f"{name} must be {rng}, got {x:g}")
+    if high is not None and (x >= high if high_open else x > high):
+        raise InputError(f"{name} must be {rng}, got {x:g}")
+    return x
+
+
+def check_choice(name: str, value: Any, allowed) -> Any:
+    """Raise :class:`InputError` unless ``value`` is one of ``allowed``."""
+    if value not in allowed:
+        names = ", ".join(repr(a) for a in allowed)
+        raise InputError(f"{name} must be one of {names}, got {value!r}")
+    return value
+
+
+def _range_text(low, high, low_open, high_open) -> str:
+    if low is None and high is None:
+        return "(any finite value)"
+    if high is None:
+        return f"{'>' if low_open else '>='} {low:g}"
+    if low is None:
+        return f"{'<' if high_open else '<='} {high:g}"
+    return f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"

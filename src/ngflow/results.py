@@ -1,0 +1,161 @@
+"""Result objects: fields on the mesh, scalars, convergence information and exports."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import ConvergenceError
+
+__all__ = ["SteadyResult", "PROFILE_FIELDS", "write_atomic"]
+
+#: Profile columns, in export order, with their units in the paper's dimensionless system.
+PROFILE_FIELDS = {
+    "x": "d",
+    "velocity": "d/t_i (t_i = sqrt(m/P_wall) in 2D, d sqrt(rho_s/P_wall) in 3D)",
+    "mu": "-",
+    "pressure": "P_wall",
+    "fluidity": "1/t_i",
+    "local_fluidity": "1/t_i",
+    "shear_rate": "1/t_i",
+    "inertial_number": "-",
+}
+
+
+def write_atomic(path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (temporary file in the same folder, then rename)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(errno.ENOENT, "no such folder for the output file", path)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class SteadyResult:
+    """The solution of a steady flow case.
+
+    Attributes
+    ----------
+    case : FlowCase
+        The case solved.
+    x : ndarray, shape (n,)
+        Coordinate in grain diameters (``r/d`` annular, depth ``y/d`` planar, ``x/d`` chute).
+    velocity, mu, pressure, fluidity, local_fluidity, shear_rate, inertial_number : ndarray, shape (n,)
+        Fields at the nodes (see :data:`PROFILE_FIELDS` for units).
+    scalars : dict
+        ``mu_wall``, ``wall_shear_stress`` (``S/P_wall``) and ``center_velocity`` (chute only, else None).
+    success, status, message, niter, residual
+        Convergence: ``residual`` is the relative mismatch of the driven wall speed (0 when not driven).
+    """
+
+    case: Any
+    x: np.ndarray
+    velocity: np.ndarray
+    mu: np.ndarray
+    pressure: np.ndarray
+    fluidity: np.ndarray
+    local_fluidity: np.ndarray
+    shear_rate: np.ndarray
+    inertial_number: np.ndarray
+    scalars: dict
+    success: bool
+    status: int
+    message: str
+    niter: int
+    residual: float
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def failed(cls, case, x, status, message, niter) -> "SteadyResult":
+        """A result with no fields (all NaN is never returned silently: ``success`` is False)."""
+        nan = np.full(x.shape, np.nan)
+        return cls(case=case, x=x, velocity=nan, mu=nan, pressure=nan, fluidity=nan, local_fluidity=nan,
+                   shear_rate=nan, inertial_number=nan,
+                   scalars={"mu_wall": None, "wall_shear_stress": None, "center_velocity": None},
+                   success=False, status=status, message=message, niter=niter, residual=float("nan"))
+
+    def raise_for_status(self) -> "SteadyResult":
+        """Raise :class:`~ngflow.errors.ConvergenceError` unless the solve succeeded; return self."""
+        if not self.success:
+            raise ConvergenceError(self.message)
+        return self
+
+    def profile(self) -> dict[str, np.ndarray]:
+        """The profile columns as a dict of arrays, in :data:`PROFILE_FIELDS` order."""
+        return {name: getattr(self, name) for name in PROFILE_FIELDS}
+
+    def to_dict(self) -> dict:
+        """Plain-data form (the CLI's ``--json`` object)."""
+        case = self.case
+        return {
+            "geometry": case.name,
+            "parameters": case.parameters(),
+            "material": case.material.to_dict(),
+            "success": bool(self.success),
+            "message": self.message,
+            "niter": int(self.niter),
+            "residual": _json_float(self.residual),
+            "scalars": {k: _json_float(v) for k, v in self.scalars.items()},
+            "profile": {k: [_json_float(x) for x in v] for k, v in self.profile().items()},
+        }
+
+    def to_json(self, **kwargs) -> str:
+        return json.dumps(self.to_dict(), **kwargs)
+
+    def to_csv(self, path) -> None:
+        """Write the profile as CSV (header lines start with ``#``: case, scalars, units); atomic."""
+        case = self.case
+        lines = [f"# ngflow steady solution: {case.name} {json.dumps(case.parameters())}",
+                 f"# material: {json.dumps(case.material.to_dict())}",
+                 f"# success: {self.success}; {self.message}",
+                 f"# scalars: {json.dumps({k: _json_float(v) for k, v in self.scalars.items()})}",
+                 "# units: " + "; ".join(f"{k} [{u}]" for k, u in PROFILE_FIELDS.items())]
+        cols = self.profile()
+        lines.append(",".join(cols))
+        table = np.column_stack(list(cols.values()))
+        body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in table)
+        write_atomic(path, "\n".join(lines) + "\n" + body + "\n")
+
+    def to_dataframe(self):
+        """The profile as a :class:`pandas.DataFrame` (needs pandas)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.profile())
+
+    def to_xarray(self):
+        """The profile as an :class:`xarray.Dataset` on coordinate ``x``, scalars as attributes (needs xarray)."""
+        import xarray as xr
+
+        cols = self.profile()
+        x = cols.pop("x")
+        attrs = {k: (np.nan if v is None else v) for k, v in self.scalars.items()}
+        attrs.update(geometry=self.case.name, success=int(self.success), message=self.message)
+        return xr.Dataset({k: ("x", v) for k, v in cols.items()}, coords={"x": x}, attrs=attrs)
+
+    def plot(self, ax=None, **kwargs):
+        """Velocity profile on log axes (needs matplotlib); returns the axes."""
+        from .plotting import plot_velocity
+
+        return plot_velocity(self, ax=ax, **kwargs)
+
+
+def _json_float(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if np.isfinite(v) else None

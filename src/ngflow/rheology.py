@@ -1,0 +1,219 @@
+"""The constitutive law of nonlocal granular fluidity: a material and pure, vectorised functions.
+
+Kamrin & Koval, Phys. Rev. Lett. 108, 178301 (2012), equations (1)-(5):
+
+* local law, eq. (1): ``I = H(mu - mu_s) (mu - mu_s) / b`` with ``I = gamma_dot * t_i(P)``;
+* granular fluidity, eq. (3): ``g = gamma_dot / mu`` and ``g_loc = I(mu) / (mu t_i(P))``;
+* cooperativity length, eq. (4): ``xi = A d (c(mu) / |mu - mu_s|)**alpha``;
+* steady nonlocal law, eq. (5): ``xi**2 laplacian(g) = g - g_loc``.
+
+The inertial time ``t_i(P)`` is ``sqrt(m / P)`` for 2D disks (P a force per length) and
+``d sqrt(rho_s / P)`` for 3D spheres. Nothing here knows about geometries or solvers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .errors import InputError, check_choice, check_real
+
+__all__ = [
+    "Material",
+    "MATERIALS",
+    "get_material",
+    "inertial_time",
+    "inertial_number",
+    "local_friction",
+    "local_inertial_number",
+    "local_fluidity",
+    "local_fluidity_derivatives",
+    "cooperativity_length",
+    "inverse_squared_cooperativity_length",
+    "inverse_squared_cooperativity_length_derivative",
+]
+
+XiForm = Literal["kk2012", "hk2013"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Parameters of a granular material for the nonlocal fluidity model (immutable).
+
+    Parameters
+    ----------
+    mu_s : float
+        Static yield friction coefficient, > 0 [-].
+    b : float
+        Slope of the local law ``mu = mu_s + b I``, > 0 [-].
+    A : float
+        Nonlocal amplitude of the cooperativity length, > 0 [-].
+    alpha : float
+        Exponent of the cooperativity length, > 0 [-].
+    d : float
+        Grain diameter [length]; 1 in the dimensionless units of the flow cases.
+    dimension : {2, 3}
+        2 for disks (uses ``mass``), 3 for spheres (uses ``density``).
+    mass : float, optional
+        Grain mass [mass], 2D only; defaults to 1.
+    density : float, optional
+        Solid density [mass / length**3], 3D only; defaults to 1.
+    xi_form : {"kk2012", "hk2013"}
+        ``"kk2012"``: ``xi = A d ((1 + H(mu_s - mu)) / |mu - mu_s|)**alpha`` (eq. 4 of the paper, a
+        factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013).
+    name : str
+        A label; the preset's key for presets.
+    """
+
+    mu_s: float
+    b: float
+    A: float
+    alpha: float
+    d: float = 1.0
+    dimension: int = 2
+    mass: float | None = None
+    density: float | None = None
+    xi_form: XiForm = "kk2012"
+    name: str = ""
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "mu_s", check_real("mu_s", self.mu_s, low=0.0))
+        set_(self, "b", check_real("b", self.b, low=0.0))
+        set_(self, "A", check_real("A", self.A, low=0.0))
+        set_(self, "alpha", check_real("alpha", self.alpha, low=0.0))
+        set_(self, "d", check_real("d", self.d, low=0.0))
+        check_choice("dimension", self.dimension, (2, 3))
+        check_choice("xi_form", self.xi_form, ("kk2012", "hk2013"))
+        if self.dimension == 2:
+            if self.density is not None:
+                raise InputError("density applies to 3D materials only (dimension=3); give mass for 2D disks")
+            set_(self, "mass", 1.0 if self.mass is None else check_real("mass", self.mass, low=0.0))
+        else:
+            if self.mass is not None:
+                raise InputError("mass applies to 2D materials only (dimension=2); give density for 3D spheres")
+            set_(self, "density", 1.0 if self.density is None else check_real("density", self.density, low=0.0))
+
+    @property
+    def subyield_factor(self) -> float:
+        """The factor ``c`` multiplying ``1/|mu - mu_s|`` in xi below yield (2 for kk2012, 1 for hk2013)."""
+        return 2.0 if self.xi_form == "kk2012" else 1.0
+
+    def dimensionless(self) -> "Material":
+        """The same material in units of grain size, wall pressure and inertial time (d = m = rho_s = 1)."""
+        if self.dimension == 2:
+            return dataclasses.replace(self, d=1.0, mass=1.0)
+        return dataclasses.replace(self, d=1.0, density=1.0)
+
+    def to_dict(self) -> dict:
+        """Plain-data view, for JSON."""
+        return dataclasses.asdict(self)
+
+
+#: Published parameter sets, by name.
+MATERIALS: dict[str, Material] = {
+    "kk2012-disks": Material(mu_s=0.26, b=1.05, A=0.31, alpha=0.6, dimension=2, xi_form="kk2012",
+                             name="kk2012-disks"),
+    "hk2013-glass-beads": Material(mu_s=0.3819, b=0.9377, A=0.48, alpha=0.5, dimension=3, xi_form="hk2013",
+                                   name="hk2013-glass-beads"),
+}
+
+
+def get_material(material: "str | Material") -> Material:
+    """Return a :class:`Material` from a preset name or a material object."""
+    if isinstance(material, Material):
+        return material
+    if isinstance(material, str) and material in MATERIALS:
+        return MATERIALS[material]
+    names = ", ".join(sorted(MATERIALS))
+    raise InputError(f"material must be a Material or one of the presets {names}; got {material!r}")
+
+
+def _arr(x):
+    return np.asarray(x, dtype=float)
+
+
+def inertial_time(pressure, material: Material):
+    """Inertial time ``t_i``: ``sqrt(m/P)`` in 2D, ``d sqrt(rho_s/P)`` in 3D; shape of ``pressure``."""
+    p = _arr(pressure)
+    if material.dimension == 2:
+        return np.sqrt(material.mass / p)
+    return material.d * np.sqrt(material.density / p)
+
+
+def inertial_number(shear_rate, pressure, material: Material):
+    """Inertial number ``I = gamma_dot t_i(P)`` (eq. 1 of the paper and its 3D form); broadcasts."""
+    return _arr(shear_rate) * inertial_time(pressure, material)
+
+
+def local_friction(inertial, material: Material):
+    """Local law ``mu(I) = mu_s + b I`` for ``I >= 0`` (the inverse of eq. 1 above yield)."""
+    i = _arr(inertial)
+    return material.mu_s + material.b * i
+
+
+def local_inertial_number(mu, material: Material):
+    """Eq. (1): ``I(mu) = H(mu - mu_s) (mu - mu_s) / b``, zero at and below yield."""
+    return np.maximum(_arr(mu) - material.mu_s, 0.0) / material.b
+
+
+def local_fluidity(mu, pressure, material: Material):
+    """Eq. (3): ``g_loc = H(mu - mu_s) (mu - mu_s) / (b mu t_i(P))``; zero at and below yield."""
+    return local_fluidity_derivatives(mu, pressure, material)[0]
+
+
+def local_fluidity_derivatives(mu, pressure, material: Material, excess=None):
+    """``g_loc`` and its partial derivatives ``(g_loc, dg_loc/dmu, dg_loc/dP)``, each of the broadcast shape.
+
+    Above yield ``dg_loc/dmu = mu_s / (b mu**2 t_i)`` and ``dg_loc/dP = g_loc / (2P)``; all three vanish
+    at and below yield (the one-sided derivative from below is returned at ``mu = mu_s``).
+    ``excess``, optional, is ``mu - mu_s`` computed by the caller without cancellation (for ``mu`` within
+    rounding of ``mu_s``, as in the rate-independent limit); by default it is formed from ``mu``.
+    """
+    m = _arr(mu)
+    p = _arr(pressure)
+    rate = 1.0 / inertial_time(p, material)
+    excess = np.maximum((m - material.mu_s) if excess is None else _arr(excess), 0.0)
+    above = excess > 0.0
+    bm = material.b * m
+    shape = np.broadcast(m, p).shape
+    g = np.divide(excess * rate, bm, out=np.zeros(shape), where=above)
+    dg_dmu = np.divide(material.mu_s * rate, bm * m, out=np.zeros(shape), where=above)
+    dg_dp = g / (2.0 * p)
+    return g, dg_dmu, dg_dp
+
+
+def cooperativity_length(mu, material: Material):
+    """Eq. (4): ``xi = A d (c / |mu - mu_s|)**alpha`` with ``c = 1 + H(mu_s - mu)`` (kk2012) or 1 (hk2013).
+
+    Infinite at ``mu = mu_s``; solvers use :func:`inverse_squared_cooperativity_length`, which is finite.
+    """
+    inv = inverse_squared_cooperativity_length(mu, material)
+    with np.errstate(divide="ignore"):
+        return 1.0 / np.sqrt(inv)
+
+
+def inverse_squared_cooperativity_length(mu, material: Material):
+    """``1/xi**2 = (|mu - mu_s| / c)**(2 alpha) / (A d)**2``: finite everywhere, zero at ``mu = mu_s``."""
+    return inverse_squared_cooperativity_length_derivative(mu, material)[0]
+
+
+def inverse_squared_cooperativity_length_derivative(mu, material: Material, excess=None):
+    """``1/xi**2`` and its derivative with respect to ``mu``, each of the shape of ``mu``.
+
+    ``1/xi**2 = f |mu - mu_s|**(2 alpha) / (A d)**2`` with ``f = c**(-2 alpha)`` below yield and 1 above, so
+    the derivative is ``2 alpha (1/xi**2) / (mu - mu_s)``; it is set to zero at ``mu = mu_s`` itself (its value
+    for ``alpha > 1/2``; the mean of the one-sided limits at 1/2; infinite for ``alpha < 1/2``).
+    ``excess`` is as in :func:`local_fluidity_derivatives`.
+    """
+    excess = (_arr(mu) - material.mu_s) if excess is None else _arr(excess)
+    two_alpha = 2.0 * material.alpha
+    inv = np.abs(excess) ** two_alpha
+    inv *= 1.0 / (material.A * material.d) ** 2
+    if material.subyield_factor != 1.0:
+        inv *= 1.0 + (material.subyield_factor ** (-two_alpha) - 1.0) * (excess < 0.0)
+    dinv = np.divide(two_alpha * inv, excess, out=np.zeros(inv.shape), where=excess != 0.0)
+    return inv, dinv

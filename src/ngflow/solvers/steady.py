@@ -1,0 +1,450 @@
+"""Steady 1D nonlocal fluidity solver: a fourth-order compact scheme and a Newton drive iteration.
+
+Equation (Kamrin & Koval 2012, eq. 5) on ``a <= x <= b`` with metric ``J = 1`` (Cartesian) or ``J = x``
+(polar)::
+
+    (1/J) d/dx (J dg/dx) = k(x) (g - g_loc(x)),     k = 1/xi**2  (finite, zero at mu = mu_s)
+
+The Liouville substitution ``g = u / sqrt(J)`` removes the first-derivative term::
+
+    u'' = Q u - G,    Q = k - c,   G = k g_loc sqrt(J),   c = -(beta**2 + beta'),  beta = J'/(2J)
+
+(``c = 1/(4x**2)`` in polar), which the three-point compact (Numerov-type) scheme for non-uniform meshes
+solves to fourth order with one tridiagonal system. Where a cell is too coarse for the local ``xi`` the
+weights are blended toward the second-order scheme, keeping the matrix an M-matrix (so ``g >= 0``).
+
+A wall-speed drive is met by Newton's method on ``t = log(S/S_y - 1)`` for ``log V(S) = log V_wall``, with
+``dV/dS`` from the sensitivity equation (same matrix, a second right-hand side) and a bracket safeguard.
+The velocity follows from fourth-order quadrature of the geometry's kinematics.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from .. import rheology as rh
+from ..errors import MESSAGES, InputError, check_real
+from ..geometries import FlowCase
+from ..results import SteadyResult
+from .mesh import clustered_mesh
+from .quadrature import cumulative_integral, derivative_diagonals, integral_weights
+
+__all__ = ["solve_steady", "SteadyOperator", "DEFAULT_POINTS"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_POINTS = 2000
+#: Blend toward second order where a_+ Q h_+ (the size of an off-diagonal correction) exceeds this.
+_M_MATRIX_LIMIT = 0.5
+
+
+def _neumann_weights(h1: float, h2: float):
+    """Weights (A, B, C) with u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact to degree 4."""
+    t = h1 + h2
+    c = -h1 ** 4 / (12.0 * t * h2)
+    b = h1 * h1 / 6.0 + h1 ** 3 / (12.0 * h2)
+    a = 0.5 * h1 * h1 - b - c
+    return a, b, c
+
+
+@dataclass
+class SteadyOperator:
+    """Everything about the discrete operator that depends only on the mesh, metric and boundary kinds."""
+
+    x: np.ndarray
+    polar: bool
+    dirichlet: tuple[bool, bool]
+
+    def __post_init__(self):
+        x = self.x
+        h = np.diff(x)
+        hm, hp = h[:-1], h[1:]
+        self.hm, self.hp = hm, hp
+        # compact weights (exact for polynomials of degree 4 on any mesh)
+        self.wu = (hp * hp + hp * hm - hm * hm) / (12.0 * hp)
+        self.wl = (hm * hm + hp * hm - hp * hp) / (12.0 * hm)
+        self.wd = 0.5 * (hp + hm) - self.wu - self.wl
+        self.dl0 = 1.0 / hm
+        self.du0 = 1.0 / hp
+        self.d0 = -(self.dl0 + self.du0)
+        self.guard = max(float(np.max(self.wu * hp)), float(np.max(self.wl * hm)))
+        if self.polar:
+            self.sqrtJ = np.sqrt(x)
+            self.liouville = 0.25 / (x * x)
+            self.beta = 0.5 / x
+        else:
+            self.sqrtJ = np.ones_like(x)
+            self.liouville = np.zeros_like(x)
+            self.beta = np.zeros_like(x)
+        self.phi = 1.0 / self.sqrtJ
+        self.neu_left = _neumann_weights(h[0], h[1])
+        self.neu_right = _neumann_weights(h[-1], h[-2])
+        self.deriv = derivative_diagonals(x)
+        self.quad = integral_weights(x, self.deriv)
+        for value in vars(self).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+
+    # -- assembly ---------------------------------------------------------------------------------
+    def weights(self, q: np.ndarray):
+        """Interior weights, blended toward second order only where the mesh under-resolves xi."""
+        wl, wd, wu = self.wl, self.wd, self.wu
+        if float(np.max(q)) * self.guard <= _M_MATRIX_LIMIT:
+            return wl, wd, wu, 0
+        load = np.maximum(wl * q[:-2] * self.hm, wu * q[2:] * self.hp)
+        theta = np.minimum(1.0, _M_MATRIX_LIMIT / np.maximum(load, 1e-300))
+        second = 0.5 * (self.hp + self.hm)
+        return theta * wl, theta * wd + (1.0 - theta) * second, theta * wu, int(np.count_nonzero(theta < 1.0))
+
+    def assemble(self, q, gsrc, u_bc, w):
+        """Tridiagonal matrix (dl, d, du) and right side for ``u'' = q u - gsrc`` with boundary rows."""
+        wl, wd, wu = w
+        n = self.x.size
+        dl = np.empty(n - 1)
+        d = np.empty(n)
+        du = np.empty(n - 1)
+        rhs = np.empty(n)
+        dl[:-1] = self.dl0 - wl * q[:-2]
+        d[1:-1] = self.d0 - wd * q[1:-1]
+        du[1:] = self.du0 - wu * q[2:]
+        rhs[1:-1] = -(wl * gsrc[:-2] + wd * gsrc[1:-1] + wu * gsrc[2:])
+        lams = self._boundary_rows(dl, d, du, rhs, q, gsrc, u_bc)
+        return dl, d, du, rhs, lams
+
+    def _boundary_rows(self, dl, d, du, rhs, q, gsrc, u_bc):
+        """Fill the two boundary rows; a zero-flux row's third entry is eliminated with its neighbour row."""
+        h = self.x[1] - self.x[0], self.x[-1] - self.x[-2]
+        lams = [0.0, 0.0]
+        if self.dirichlet[0]:
+            d[0], du[0], rhs[0] = 1.0, 0.0, u_bc[0]
+        else:
+            wa, wb, wc = self.neu_left
+            c0 = -1.0 + h[0] * self.beta[0] - wa * q[0]
+            c1 = 1.0 - wb * q[1]
+            c2 = -wc * q[2]
+            r0 = -(wa * gsrc[0] + wb * gsrc[1] + wc * gsrc[2])
+            lam = c2 / du[1]
+            d[0], du[0], rhs[0] = c0 - lam * dl[0], c1 - lam * d[1], r0 - lam * rhs[1]
+            lams[0] = lam
+        if self.dirichlet[1]:
+            d[-1], dl[-1], rhs[-1] = 1.0, 0.0, u_bc[1]
+        else:
+            wa, wb, wc = self.neu_right
+            c0 = -1.0 - h[1] * self.beta[-1] - wa * q[-1]
+            c1 = 1.0 - wb * q[-2]
+            c2 = -wc * q[-3]
+            r0 = -(wa * gsrc[-1] + wb * gsrc[-2] + wc * gsrc[-3])
+            lam = c2 / dl[-2]
+            d[-1], dl[-1], rhs[-1] = c0 - lam * du[-1], c1 - lam * d[-2], r0 - lam * rhs[-2]
+            lams[1] = lam
+        return lams
+
+    def sensitivity_rhs(self, fs, w, du_bc, lams):
+        """Right side of the sensitivity system: the same weights applied to ``F_S = Q_S u - G_S``."""
+        wl, wd, wu = w
+        r = np.empty_like(fs)
+        r[1:-1] = wl * fs[:-2] + wd * fs[1:-1] + wu * fs[2:]
+        if self.dirichlet[0]:
+            r[0] = du_bc[0]
+        else:
+            wa, wb, wc = self.neu_left
+            r[0] = wa * fs[0] + wb * fs[1] + wc * fs[2] - lams[0] * r[1]
+        if self.dirichlet[1]:
+            r[-1] = du_bc[1]
+        else:
+            wa, wb, wc = self.neu_right
+            r[-1] = wa * fs[-1] + wb * fs[-2] + wc * fs[-3] - lams[1] * r[-2]
+        return r
+
+
+_COARSE_MIN = 200
+#: The coarse level only needs to be as good as its own discretisation (about 1e-6 at N/4 >= 500).
+_COARSE_RTOL = 1e-8
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_operator(a, b, n, spacing, polar, dirichlet) -> SteadyOperator:
+    """Mesh and operator for a case's interval; cached because sweeps and fits reuse them."""
+    if polar and a <= 0.0:
+        raise InputError("a polar interval must lie at r > 0 (the axis is not supported by the 1D solver)")
+    return SteadyOperator(clustered_mesh(a, b, n, spacing[0], spacing[1]), polar, dirichlet)
+
+
+def _factor_solve(dl, d, du, rhs):
+    dl2, d2, du2, du3, ipiv, info = lapack.dgttrf(dl, d, du)
+    if info != 0:
+        return None, None
+    x, info = lapack.dgttrs(dl2, d2, du2, du3, ipiv, rhs)
+    if info != 0:
+        return None, None
+    return x, (dl2, d2, du2, du3, ipiv)
+
+
+class _Evaluator:
+    """Solves the linear fluidity problem at a given drive stress S, with dV/dS on request."""
+
+    def __init__(self, case: FlowCase, op: SteadyOperator):
+        self.case = case
+        self.material = case.material.dimensionless()
+        self.bcs = case.boundary_conditions()
+        self.op = op
+        x = op.x
+        self.shape = np.asarray(case.friction_shape(x), dtype=float)
+        self.pressure = np.asarray(case.pressure(x), dtype=float)
+        if not (np.all(np.isfinite(self.shape)) and np.all(np.isfinite(self.pressure))):
+            raise InputError("the case's stress field is not finite on its interval")
+        if np.any(self.pressure <= 0.0):
+            raise InputError("the case's pressure must be positive on its whole interval")
+        kin = case.kinematics
+        if kin.fixed_end == case.drive_end:
+            raise InputError("the driving end and the fixed end of the kinematics must differ")
+        i_drive = 0 if case.drive_end == "a" else -1
+        # V = factor(x_drive) * int weight * gamma_dot over the whole interval
+        self.speed_weights = abs(float(kin.factor(x[[i_drive]])[0])) * self.op.quad * kin.weight(x)
+        self.cu = self.speed_weights * self.op.phi * self.shape   # V = S * cu @ u
+        # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
+        m_max = case.material.mu_s / case.yield_stress()
+        self.shape_rel = self.shape / m_max
+        self.shape_dev = (self.shape - m_max) / m_max
+        self.blended = 0
+
+    def stress(self, s: float, eps: float | None = None):
+        """Friction and its excess over yield at drive stress ``s``; with ``eps = s/S_y - 1`` given, the
+        excess is formed without cancellation, so that wall speeds down to 1e-8 and below stay exact."""
+        mu = s * self.shape
+        if eps is None:
+            return mu, mu - self.material.mu_s
+        return mu, self.material.mu_s * (self.shape_dev + eps * self.shape_rel)
+
+    def fields(self, s: float, eps: float | None = None):
+        mu, excess = self.stress(s, eps)
+        k, dk = rh.inverse_squared_cooperativity_length_derivative(mu, self.material, excess)
+        gl, dgl, _ = rh.local_fluidity_derivatives(mu, self.pressure, self.material, excess)
+        return mu, k, dk, gl, dgl
+
+    def _bc_values(self, gl, dgl):
+        u, du = [0.0, 0.0], [0.0, 0.0]
+        for j, (bc, i) in enumerate(zip(self.bcs, (0, -1))):
+            if bc.kind == "local":
+                u[j] = self.op.sqrtJ[i] * gl[i]
+                du[j] = self.op.sqrtJ[i] * dgl[i] * self.shape[i]
+            elif bc.kind == "value":
+                u[j] = self.op.sqrtJ[i] * bc.value
+        return u, du
+
+    def solve(self, s: float, derivative: bool, eps: float | None = None):
+        op = self.op
+        mu, k, dk, gl, dgl = self.fields(s, eps)
+        q = k - op.liouville
+        gsrc = k * gl * op.sqrtJ
+        w4 = op.weights(q)
+        w, self.blended = w4[:3], w4[3]
+        u_bc, du_bc = self._bc_values(gl, dgl)
+        dl, d, du, rhs, lams = op.assemble(q, gsrc, u_bc, w)
+        u, lu = _factor_solve(dl, d, du, rhs)
+        if u is None or not np.all(np.isfinite(u)):
+            return None
+        speed = s * float(self.cu @ u)
+        if not derivative:
+            return u, speed, None
+        qs = dk * self.shape
+        gs = (dk * gl + k * dgl) * self.shape * op.sqrtJ
+        rs = op.sensitivity_rhs(qs * u - gs, w, du_bc, lams)
+        us, info = lapack.dgttrs(*lu, rs)
+        dspeed = float(self.cu @ u) + s * float(self.cu @ us)
+        return u, speed, dspeed
+
+
+def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 1e-10, maxiter: int = 60,
+                 wall_spacing: float = 0.05, initial_stress: float | None = None, mesh: np.ndarray | None = None
+                 ) -> SteadyResult:
+    """Solve a steady 1D flow case of the nonlocal fluidity model.
+
+    Parameters
+    ----------
+    case : FlowCase
+        Geometry, material, boundary conditions and drive (e.g. :class:`~ngflow.AnnularShear`).
+    points : int
+        Number of mesh nodes on the solved interval (>= 5); ignored if ``mesh`` is given.
+    rtol : float
+        Relative tolerance on the drive speed, in (0, 1e-2].
+    maxiter : int
+        Iteration limit of the drive stress iteration (>= 1).
+    wall_spacing : float
+        Clustering length of the mesh at the walls, in grain diameters (> 0).
+    initial_stress : float, optional
+        Starting guess for the drive stress ``S`` (e.g. from a neighbouring case in a sweep).
+    mesh : ndarray, optional
+        Nodes to use instead of the clustered mesh (increasing, spanning the case's interval).
+
+    Returns
+    -------
+    SteadyResult
+        Coordinate, fields, scalars and convergence information. ``success`` is False, with a message
+        from :data:`ngflow.errors.MESSAGES`, when the drive iteration does not converge.
+    """
+    if not isinstance(case, FlowCase):
+        raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear), got {type(case).__name__}")
+    rtol = check_real("rtol", rtol, low=0.0, high=1e-2, high_open=False)
+    if not isinstance(maxiter, int) or maxiter < 1:
+        raise InputError(f"maxiter must be an integer >= 1, got {maxiter!r}")
+    a, b = case.interval()
+    bcs = case.boundary_conditions()
+    polar = case.metric == "polar"
+    dirichlet = tuple(bc.is_dirichlet for bc in bcs)
+    coarse = None
+    if mesh is None:
+        wall_spacing = check_real("wall_spacing", wall_spacing, low=0.0)
+        spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in bcs)
+        op = _cached_operator(a, b, points, spacing, polar, dirichlet)
+        if case.drive().kind == "speed" and points >= 4 * _COARSE_MIN:
+            coarse = _Evaluator(case, _cached_operator(a, b, points // 4, spacing, polar, dirichlet))
+    else:
+        x = np.asarray(mesh, dtype=float)
+        if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0):
+            raise InputError("mesh must be a strictly increasing 1D array of at least 5 nodes")
+        if abs(x[0] - a) > 1e-12 * max(1.0, abs(a)) or abs(x[-1] - b) > 1e-12 * max(1.0, abs(b)):
+            raise InputError(f"mesh must span the case's interval [{a:g}, {b:g}]")
+        x = x.copy()
+        x[0], x[-1] = a, b
+        op = SteadyOperator(x, polar, dirichlet)
+    x = op.x
+    ev = _Evaluator(case, op)
+    drive = case.drive()
+    if drive.kind == "speed":
+        s, out, niter, status, residual, eps = _match_speed(ev, case, drive.value, rtol, maxiter,
+                                                            initial_stress, coarse)
+    else:
+        s, eps = drive.value, None
+        out = ev.solve(s, derivative=False)
+        niter, residual = 1, 0.0
+        status = 1 if out is not None else 3
+        if out is not None and out[1] <= 0.0:
+            status = 5
+    if out is None:
+        return SteadyResult.failed(case, x, status, MESSAGES[status], niter)
+    u = out[0]
+    return _build_result(case, ev, x, s, eps, u, status, niter, residual)
+
+
+def _match_speed(ev: _Evaluator, case: FlowCase, target: float, rtol: float, maxiter: int,
+                 initial_stress: float | None, coarse: "_Evaluator | None"):
+    """Find S with V(S) = target; returns ``(S, solution, iterations, status, residual)``.
+
+    With a coarse evaluator, Newton runs there first; the fine mesh then needs only chord steps with the
+    coarse slope (the two differ by the coarse mesh's O(h**4) error), falling back to Newton if they stall.
+    """
+    s_y = case.yield_stress()
+    if initial_stress is not None:
+        s0 = check_real("initial_stress", initial_stress, low=s_y)
+        t0 = math.log(s0 / s_y - 1.0)
+    else:
+        t0 = math.log(0.3)
+    log_target = math.log(target)
+    used = 0
+    if coarse is not None:
+        t_c, out_c, it_c, status_c, _, slope_c = _newton(coarse, s_y, log_target, t0, _COARSE_RTOL, maxiter)
+        used += it_c
+        if status_c == 0:
+            t = t_c
+            for _ in range(4):
+                s = s_y * (1.0 + math.exp(t))
+                out = ev.solve(s, derivative=False, eps=math.exp(t))
+                used += 1
+                if out is None or not out[1] > 0.0:
+                    break
+                residual = abs(out[1] / target - 1.0)
+                if residual <= rtol:
+                    return s, out, used, 0, residual, math.exp(t)
+                t = t - (math.log(out[1]) - log_target) / slope_c
+            t0 = t
+    t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
+    return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t)
+
+
+def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float, maxiter: int):
+    """Newton on t = log(S/S_y - 1) for log V = log target, kept inside a bracket once one is known.
+
+    Returns ``(t, solution, iterations, status, residual, dlogV/dt)``.
+    """
+    lo, hi = -math.inf, math.inf
+    best = None
+    for it in range(1, maxiter + 1):
+        eps = math.exp(t)
+        s = s_y * (1.0 + eps)
+        out = ev.solve(s, derivative=True, eps=eps)
+        if out is None:
+            return t, None, it, 3, math.inf, math.nan
+        u, speed, dspeed = out
+        if not (speed > 0.0 and math.isfinite(speed)):
+            # numerically below yield: move up
+            lo = max(lo, t)
+            t = t + 2.0 if hi == math.inf else 0.5 * (t + hi)
+            continue
+        f = math.log(speed) - log_target
+        slope = dspeed * s_y * eps / speed
+        residual = abs(speed / math.exp(log_target) - 1.0)
+        best = (t, out, residual, slope)
+        if residual <= rtol:
+            return t, out, it, 0, residual, slope
+        if f < 0.0:
+            lo = max(lo, t)
+        else:
+            hi = min(hi, t)
+        step = -f / slope if slope > 0.0 and math.isfinite(slope) else (2.0 if f < 0 else -2.0)
+        t_new = t + max(-8.0, min(8.0, step))
+        if not (lo < t_new < hi):
+            t_new = 0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else t + (8.0 if f < 0 else -8.0)
+        if abs(t_new - t) < 1e-15 * max(1.0, abs(t)):
+            return best[0], best[1], it, 4, best[2], best[3]
+        t = t_new
+    if best is None:
+        return t, None, maxiter, 2, math.inf, math.nan
+    return best[0], best[1], maxiter, 2, best[2], best[3]
+
+
+def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -> SteadyResult:
+    op = ev.op
+    mu, excess = ev.stress(s, eps)
+    p = ev.pressure
+    mat = ev.material
+    g = op.phi * u
+    gl = rh.local_fluidity_derivatives(mu, p, mat, excess)[0]
+    gdot = mu * g
+    inertial = rh.inertial_number(gdot, p, mat)
+    kin = case.kinematics
+    integrand = kin.weight(x) * gdot
+    cum = cumulative_integral(x, integrand, op.deriv)
+    if kin.fixed_end == "b":
+        v = kin.factor(x) * (cum[-1] - cum)
+    else:
+        v = kin.factor(x) * cum
+    i_wall = 0 if case.wall_end == "a" else -1
+    i_drive = 0 if case.drive_end == "a" else -1
+    mu_wall = float(mu[i_wall])
+    wall_stress = float(mu[i_wall] * p[i_wall])
+    center = float(v[i_drive]) if case.mirrored else None
+    coord = np.asarray(case.output_coordinate(x), dtype=float)
+    fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
+                  inertial_number=inertial, velocity=v)
+    if case.mirrored:
+        centre = coord[0]
+        coord = np.concatenate([2 * centre - coord[:0:-1], coord])
+        fields = {k: np.concatenate([f[:0:-1], f]) for k, f in fields.items()}
+    msg = MESSAGES[status]
+    if ev.blended:
+        msg += f" ({ev.blended} rows blended to second order where the mesh under-resolves xi)"
+    if status in (0, 1):
+        log.debug("%s solved: S=%.12g, niter=%d", case.name, s, niter)
+    return SteadyResult(
+        case=case, x=coord, success=status in (0, 1), status=status, message=msg, niter=niter,
+        residual=residual,
+        scalars={"mu_wall": mu_wall, "wall_shear_stress": wall_stress, "center_velocity": center},
+        **fields,
+    )
