@@ -15,7 +15,7 @@ from .results import SteadyResult
 from .rheology import (MATERIALS, Material, cooperativity_length, get_material, inertial_number,
                        inverse_squared_cooperativity_length, local_fluidity, local_friction,
                        local_inertial_number)
-from .solvers import METHODS, solve, solve_steady
+from .solvers import METHODS, solve, solve_fluidity, solve_steady
 
 __version__ = "0.1.0"
 
@@ -24,7 +24,7 @@ __all__ = [
     "inertial_number", "local_friction", "local_inertial_number", "local_fluidity",
     "cooperativity_length", "inverse_squared_cooperativity_length",
     "FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField", "GEOMETRIES", "register_geometry",
-    "solve", "solve_steady", "METHODS", "SteadyResult",
+    "solve", "solve_steady", "solve_fluidity", "METHODS", "SteadyResult",
     "NgflowError", "InputError", "ConvergenceError",
     "__version__",
 ]

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from .steady import DEFAULT_POINTS, solve_steady
+from .steady import DEFAULT_POINTS, solve_fluidity, solve_steady
 
-__all__ = ["METHODS", "solve", "solve_steady", "DEFAULT_POINTS"]
+__all__ = ["METHODS", "solve", "solve_steady", "solve_fluidity", "DEFAULT_POINTS"]
 
 #: Solution methods by name; any callable ``f(case, **options) -> result`` may be registered.
 METHODS = {"steady-1d": solve_steady}

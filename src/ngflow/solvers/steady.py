@@ -29,13 +29,13 @@ import numpy as np
 from scipy.linalg import lapack
 
 from .. import rheology as rh
-from ..errors import MESSAGES, InputError, check_real
+from ..errors import MESSAGES, ConvergenceError, InputError, check_real
 from ..geometries import FlowCase
 from ..results import SteadyResult
 from .mesh import clustered_mesh
 from .quadrature import cumulative_integral, derivative_diagonals, integral_weights
 
-__all__ = ["solve_steady", "SteadyOperator", "DEFAULT_POINTS"]
+__all__ = ["solve_steady", "solve_fluidity", "SteadyOperator", "DEFAULT_POINTS"]
 
 log = logging.getLogger(__name__)
 
@@ -125,7 +125,7 @@ class SteadyOperator:
             d[0], du[0], rhs[0] = 1.0, 0.0, u_bc[0]
         else:
             wa, wb, wc = self.neu_left
-            c0 = -1.0 + h[0] * self.beta[0] - wa * q[0]
+            c0 = -1.0 - h[0] * self.beta[0] - wa * q[0]   # zero flux: u' = beta u
             c1 = 1.0 - wb * q[1]
             c2 = -wc * q[2]
             r0 = -(wa * gsrc[0] + wb * gsrc[1] + wc * gsrc[2])
@@ -136,7 +136,7 @@ class SteadyOperator:
             d[-1], dl[-1], rhs[-1] = 1.0, 0.0, u_bc[1]
         else:
             wa, wb, wc = self.neu_right
-            c0 = -1.0 - h[1] * self.beta[-1] - wa * q[-1]
+            c0 = -1.0 + h[1] * self.beta[-1] - wa * q[-1]
             c1 = 1.0 - wb * q[-2]
             c2 = -wc * q[-3]
             r0 = -(wa * gsrc[-1] + wb * gsrc[-2] + wc * gsrc[-3])
@@ -164,8 +164,10 @@ class SteadyOperator:
 
 
 _COARSE_MIN = 200
-#: The coarse level only needs to be as good as its own discretisation (about 1e-6 at N/4 >= 500).
-_COARSE_RTOL = 1e-8
+_COARSE_RATIO = 8
+#: The coarse level need only be as good as its own discretisation error (a few 1e-6 at N/8 >= 250):
+#: one fine Newton step then squares that residual.
+_COARSE_RTOL = 1e-6
 
 
 @functools.lru_cache(maxsize=64)
@@ -174,6 +176,11 @@ def _cached_operator(a, b, n, spacing, polar, dirichlet) -> SteadyOperator:
     if polar and a <= 0.0:
         raise InputError("a polar interval must lie at r > 0 (the axis is not supported by the 1D solver)")
     return SteadyOperator(clustered_mesh(a, b, n, spacing[0], spacing[1]), polar, dirichlet)
+
+
+def _plain_solve(dl, d, du, rhs):
+    *_, x, info = lapack.dgtsv(dl, d, du, rhs, overwrite_dl=1, overwrite_d=1, overwrite_du=1, overwrite_b=1)
+    return x if info == 0 else None
 
 
 def _factor_solve(dl, d, du, rhs):
@@ -247,18 +254,75 @@ class _Evaluator:
         w, self.blended = w4[:3], w4[3]
         u_bc, du_bc = self._bc_values(gl, dgl)
         dl, d, du, rhs, lams = op.assemble(q, gsrc, u_bc, w)
+        if not derivative:
+            u = _plain_solve(dl, d, du, rhs)
+            speed = math.nan if u is None else s * float(self.cu @ u)
+            if not math.isfinite(speed) or not math.isfinite(float(u.sum())):
+                return None
+            return u, speed, None
         u, lu = _factor_solve(dl, d, du, rhs)
-        if u is None or not np.all(np.isfinite(u)):
+        if u is None or not math.isfinite(float(u.sum())):
             return None
         speed = s * float(self.cu @ u)
-        if not derivative:
-            return u, speed, None
         qs = dk * self.shape
         gs = (dk * gl + k * dgl) * self.shape * op.sqrtJ
         rs = op.sensitivity_rhs(qs * u - gs, w, du_bc, lams)
         us, info = lapack.dgttrs(*lu, rs)
         dspeed = float(self.cu @ u) + s * float(self.cu @ us)
         return u, speed, dspeed
+
+
+def solve_fluidity(x, inverse_xi_squared, target, metric: str = "cartesian", boundary=("local", "local")):
+    """Solve the linear nonlocal law on given nodes for given coefficient arrays.
+
+    ``(1/J) d/dx (J dg/dx) = k(x) (g - s(x))`` with ``J = 1`` (``"cartesian"``) or ``J = x`` (``"polar"``),
+    ``k = 1/xi**2 >= 0`` and the target fluidity ``s`` (``g_loc`` in the steady law; any array here, which is
+    what manufactured solutions and implicit time steps need).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Strictly increasing nodes (a smooth mesh for fourth order), n >= 5; ``x > 0`` for polar.
+    inverse_xi_squared, target : ndarray, shape (n,)
+        ``k`` and ``s`` at the nodes.
+    metric : {"cartesian", "polar"}
+    boundary : pair of FluidityBC, str or float
+        At ``x[0]`` and ``x[-1]``: ``"local"`` (``g = s``), a number (``g`` given), ``"zero_flux"`` or
+        ``"symmetry"`` (``dg/dx = 0``).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The fluidity ``g`` at the nodes.
+    """
+    from ..geometries import FluidityBC
+
+    x = np.asarray(x, dtype=float)
+    k = np.asarray(inverse_xi_squared, dtype=float)
+    src = np.asarray(target, dtype=float)
+    if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0):
+        raise InputError("x must be a strictly increasing 1D array of at least 5 nodes")
+    if k.shape != x.shape or src.shape != x.shape:
+        raise InputError("inverse_xi_squared and target must have the shape of x")
+    if not (np.all(np.isfinite(k)) and np.all(np.isfinite(src))) or np.any(k < 0):
+        raise InputError("inverse_xi_squared must be finite and >= 0, target finite")
+    if metric not in ("cartesian", "polar"):
+        raise InputError(f"metric must be 'cartesian' or 'polar', got {metric!r}")
+    if metric == "polar" and x[0] <= 0:
+        raise InputError("polar nodes must lie at x > 0")
+    bcs = [FluidityBC.parse(b) for b in boundary]
+    op = SteadyOperator(x, metric == "polar", tuple(b.is_dirichlet for b in bcs))
+    u_bc = [0.0, 0.0]
+    for j, (bc, i) in enumerate(zip(bcs, (0, -1))):
+        if bc.is_dirichlet:
+            u_bc[j] = op.sqrtJ[i] * (src[i] if bc.kind == "local" else bc.value)
+    q = k - op.liouville
+    w = op.weights(q)[:3]
+    dl, d, du, rhs, _ = op.assemble(q, k * src * op.sqrtJ, u_bc, w)
+    u = _plain_solve(dl, d, du, rhs)
+    if u is None or not np.all(np.isfinite(u)):
+        raise ConvergenceError("the tridiagonal solve failed (singular or non-finite system)")
+    return op.phi * u
 
 
 def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 1e-10, maxiter: int = 60,
@@ -303,8 +367,8 @@ def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 
         wall_spacing = check_real("wall_spacing", wall_spacing, low=0.0)
         spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in bcs)
         op = _cached_operator(a, b, points, spacing, polar, dirichlet)
-        if case.drive().kind == "speed" and points >= 4 * _COARSE_MIN:
-            coarse = _Evaluator(case, _cached_operator(a, b, points // 4, spacing, polar, dirichlet))
+        if case.drive().kind == "speed" and points >= _COARSE_RATIO * _COARSE_MIN:
+            coarse = _Evaluator(case, _cached_operator(a, b, points // _COARSE_RATIO, spacing, polar, dirichlet))
     else:
         x = np.asarray(mesh, dtype=float)
         if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0):
@@ -349,21 +413,10 @@ def _match_speed(ev: _Evaluator, case: FlowCase, target: float, rtol: float, max
     log_target = math.log(target)
     used = 0
     if coarse is not None:
-        t_c, out_c, it_c, status_c, _, slope_c = _newton(coarse, s_y, log_target, t0, _COARSE_RTOL, maxiter)
+        t_c, _, it_c, status_c, _, _ = _newton(coarse, s_y, log_target, t0, _COARSE_RTOL, maxiter)
         used += it_c
         if status_c == 0:
-            t = t_c
-            for _ in range(4):
-                s = s_y * (1.0 + math.exp(t))
-                out = ev.solve(s, derivative=False, eps=math.exp(t))
-                used += 1
-                if out is None or not out[1] > 0.0:
-                    break
-                residual = abs(out[1] / target - 1.0)
-                if residual <= rtol:
-                    return s, out, used, 0, residual, math.exp(t)
-                t = t - (math.log(out[1]) - log_target) / slope_c
-            t0 = t
+            t0 = t_c
     t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
     return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t)
 
@@ -375,10 +428,12 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
     """
     lo, hi = -math.inf, math.inf
     best = None
+    slope = math.nan
+    want_slope = True
     for it in range(1, maxiter + 1):
         eps = math.exp(t)
         s = s_y * (1.0 + eps)
-        out = ev.solve(s, derivative=True, eps=eps)
+        out = ev.solve(s, derivative=want_slope, eps=eps)
         if out is None:
             return t, None, it, 3, math.inf, math.nan
         u, speed, dspeed = out
@@ -386,9 +441,11 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
             # numerically below yield: move up
             lo = max(lo, t)
             t = t + 2.0 if hi == math.inf else 0.5 * (t + hi)
+            want_slope = True
             continue
         f = math.log(speed) - log_target
-        slope = dspeed * s_y * eps / speed
+        if dspeed is not None:
+            slope = dspeed * s_y * eps / speed
         residual = abs(speed / math.exp(log_target) - 1.0)
         best = (t, out, residual, slope)
         if residual <= rtol:
@@ -398,9 +455,12 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
         else:
             hi = min(hi, t)
         step = -f / slope if slope > 0.0 and math.isfinite(slope) else (2.0 if f < 0 else -2.0)
+        # close to the root a quadratic step lands within rtol: the next solve needs no slope
+        want_slope = not (dspeed is not None and abs(f) < 1e-2 * math.sqrt(rtol))
         t_new = t + max(-8.0, min(8.0, step))
         if not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else t + (8.0 if f < 0 else -8.0)
+            want_slope = True
         if abs(t_new - t) < 1e-15 * max(1.0, abs(t)):
             return best[0], best[1], it, 4, best[2], best[3]
         t = t_new
