@@ -131,3 +131,15 @@ def test_laws_broadcast_and_keep_shape():
     p = np.linspace(1, 2, 4)
     assert rh.local_fluidity(mu, p, DISKS).shape == (3, 4)
     assert rh.inverse_squared_cooperativity_length(mu, DISKS).shape == (3, 4)
+
+
+@pytest.mark.parametrize("material", [DISKS, BEADS, dataclasses.replace(BEADS, d=0.003, density=2500.0)],
+                         ids=["kk2012", "hk2013", "hk2013-dimensional"])
+def test_fused_coefficients_equal_the_separate_laws(material):
+    mu = np.concatenate([[0.0, material.mu_s], np.linspace(0.01, 2.0, 41)])
+    p = np.linspace(0.3, 5.0, mu.size)
+    k, dk, g, dg = rh.nonlocal_coefficients(mu, p, material)
+    k2, dk2 = rh.inverse_squared_cooperativity_length_derivative(mu, material)
+    g2, dg2, _ = rh.local_fluidity_derivatives(mu, p, material)
+    for a, b in ((k, k2), (dk, dk2), (g, g2), (dg, dg2)):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=0)

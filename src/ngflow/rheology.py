@@ -34,6 +34,7 @@ __all__ = [
     "cooperativity_length",
     "inverse_squared_cooperativity_length",
     "inverse_squared_cooperativity_length_derivative",
+    "nonlocal_coefficients",
 ]
 
 XiForm = Literal["kk2012", "hk2013"]
@@ -104,6 +105,8 @@ class Material:
 
     def dimensionless(self) -> "Material":
         """The same material in units of grain size, wall pressure and inertial time (d = m = rho_s = 1)."""
+        if self.d == 1.0 and (self.mass if self.dimension == 2 else self.density) == 1.0:
+            return self
         if self.dimension == 2:
             return dataclasses.replace(self, d=1.0, mass=1.0)
         return dataclasses.replace(self, d=1.0, density=1.0)
@@ -217,3 +220,29 @@ def inverse_squared_cooperativity_length_derivative(mu, material: Material, exce
         inv *= 1.0 + (material.subyield_factor ** (-two_alpha) - 1.0) * (excess < 0.0)
     dinv = np.divide(two_alpha * inv, excess, out=np.zeros(inv.shape), where=excess != 0.0)
     return inv, dinv
+
+
+def nonlocal_coefficients(mu, pressure, material: Material, excess=None):
+    """Everything the steady law needs at once: ``(1/xi**2, d(1/xi**2)/dmu, g_loc, dg_loc/dmu)``.
+
+    The same values as :func:`inverse_squared_cooperativity_length_derivative` and
+    :func:`local_fluidity_derivatives`, sharing their intermediate arrays (solvers call this in their
+    inner loop). ``excess`` is ``mu - mu_s`` formed without cancellation, as there.
+    """
+    m = _arr(mu)
+    e = (m - material.mu_s) if excess is None else _arr(excess)
+    two_alpha = 2.0 * material.alpha
+    k = np.abs(e) ** two_alpha
+    k *= 1.0 / (material.A * material.d) ** 2
+    if material.subyield_factor != 1.0:
+        k *= np.where(e < 0.0, material.subyield_factor ** (-two_alpha), 1.0)
+    zeros = np.zeros(k.shape)
+    dk = np.divide(two_alpha * k, e, out=zeros.copy(), where=e != 0.0)
+    above = e > 0.0
+    rate_over_b = np.sqrt(_arr(pressure) / material.mass if material.dimension == 2
+                          else _arr(pressure) / material.density) / (material.b * (1.0 if material.dimension == 2
+                                                                                     else material.d))
+    inv_bmu = np.divide(rate_over_b, m, out=zeros.copy(), where=above)   # rate / (b mu) above yield
+    gloc = e * inv_bmu
+    dgloc = np.divide(material.mu_s * inv_bmu, m, out=zeros, where=above)
+    return k, dk, gloc, dgloc

@@ -32,8 +32,16 @@ Where the profile is informative
 yield) or barely curved (at the yield point, where ``xi`` diverges), and at the walls, where the rough-wall
 condition ``g = g_loc`` makes both vanish. Rather than fixed cut-offs, every point carries a standard error
 of ``xi**2`` from the spline's Bayesian posterior covariance ``sigma**2 (B'B + lam Omega)**-1`` (Wahba 1983)
-propagated to first order, and ``informative`` marks the points where ``xi**2 > 0`` and its relative
-standard error is at most ``max_relative_error`` (default 0.05, i.e. about 2.5 % on ``xi``).
+propagated to first order, and ``informative`` marks the points where ``xi**2 > 0``, its relative
+standard error is at most ``max_relative_error`` (default 0.05, i.e. about 2.5 % on ``xi``) and
+``mu >= 0.01 max(mu)`` (``g = gamma_dot/mu`` is a 0/0 where the shear stress vanishes, as on a chute's
+centre line). Speeds below ``velocity_floor * max(v)`` and points within ``wall_trim`` grain diameters of
+the ends of the data are not fitted (``log v`` is singular at a fixed wall).
+
+What that leaves, measured on the model's own profiles with 2 % multiplicative noise (tests/test_locus.py):
+the creeping zones below yield of annular and planar shear, where ``xi`` is recovered within 10 %; above
+yield ``g - g_loc`` is a fraction of a percent of ``g`` and the chute's central plug varies by only ~3 % in
+speed, so at that noise level those points are (correctly) flagged as not informative.
 
 Reference: K. Kamrin & G. Koval, Phys. Rev. Lett. 108, 178301 (2012), eqs. (1)-(5) and Fig. 3(d).
 """
@@ -78,6 +86,7 @@ LOCUS_FIELDS = {
 _MAX_INTERVALS = 240
 _POINTS_PER_INTERVAL = 4
 _MIN_POINTS = 16
+_MIN_RELATIVE_STRESS = 0.01
 
 
 @dataclass(frozen=True)
@@ -196,7 +205,6 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     eig, u = linalg.eigh(omega, gram_r)        # omega u = e gram u, u' gram u = I
     eig = np.maximum(eig, 0.0)
     z = u.T @ (b.T @ y)                         # coefficients of the fit in the eigenbasis
-    resid0 = float(y @ y - z @ (u.T @ gram @ u) @ z) if False else None  # noqa: F841 (kept simple below)
     scale = float(np.trace(gram) / max(np.trace(omega), 1e-300))
 
     def fit_of(lam):
@@ -214,7 +222,7 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
             _, rss, edf = fit_of(scale * 10.0 ** t)
             return n * rss / max(n - edf, 1e-9) ** 2
 
-        grid = np.linspace(-14.0, 8.0, 45)
+        grid = np.linspace(-16.0, 20.0, 73)
         vals = np.array([gcv(t) for t in grid])
         k = int(np.argmin(vals))
         lo_t, hi_t = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
@@ -230,7 +238,7 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
             _, rss, edf = fit_of(scale * 10.0 ** t)
             return rss - (n - edf) * sigma ** 2
 
-        grid = np.linspace(-14.0, 8.0, 45)
+        grid = np.linspace(-16.0, 20.0, 73)
         vals = np.array([discrepancy(t) for t in grid])
         sign = np.nonzero(np.diff(np.sign(vals)) > 0)[0]
         if sign.size == 0:
@@ -357,6 +365,7 @@ def _xi_squared_terms(s1, s2, s3, x, mu, dmu, d2mu, ratio_local, polar):
 
 def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = None, wall_stress=None,
                 metric: str | None = None, material="kk2012-disks", smoothing="gcv", intervals: int | None = None,
+                velocity_floor: float = 1e-9, wall_trim: float = 3.0,
                 max_relative_error: float = 0.05) -> LocusResult:
     """Infer ``I(x)``, ``mu(x)``, ``g(x)``, ``g_loc(x)`` and ``xi**2 = (g - g_loc)/laplacian(g)`` from a profile.
 
@@ -382,6 +391,13 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         For ``g_loc`` and ``t_i`` (default the case's, else ``"kk2012-disks"``), used in dimensionless form.
     smoothing, intervals
         Passed to :func:`fit_log_profile`.
+    velocity_floor : float
+        Points with ``v <= velocity_floor * max(v)`` are dropped, in [0, 1) (default 1e-9: below it a
+        solver's velocities, formed by quadrature from the moving wall, carry rounding error).
+    wall_trim : float
+        Distance (grain diameters, >= 0, default 3) dropped inside each end of the retained points: at a
+        fixed wall ``v -> 0`` and ``log v`` is singular, which no spline of ``log v`` follows; at a rough
+        driving wall ``g = g_loc`` makes ``xi**2`` a 0/0 anyway.
     max_relative_error : float
         Bound on the relative standard error of ``xi**2`` for ``informative``, in (0, 1].
 
@@ -409,7 +425,14 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
     check_choice("metric", metric, ("cartesian", "polar"))
     polar = metric == "polar"
     mat = rh.get_material(material).dimensionless()
+    velocity_floor = check_real("velocity_floor", velocity_floor, low=0.0, high=1.0, low_open=False)
+    wall_trim = check_real("wall_trim", wall_trim, low=0.0, low_open=False)
     keep = np.isfinite(x) & np.isfinite(v) & (v > 0.0)
+    if np.any(keep):
+        keep &= v > velocity_floor * np.max(v[keep])
+    if np.any(keep):
+        lo, hi = np.min(x[keep]) + wall_trim, np.max(x[keep]) - wall_trim
+        keep &= (x >= lo) & (x <= hi)
     if polar and np.any(x[keep] <= 0.0):
         raise InputError("the polar metric needs positions x = r/d > 0")
     if case is not None:
@@ -438,10 +461,13 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         xi2, lap_over_g = _xi_squared_terms(s[1], s[2], s[3], xs, mus, dmu, d2mu, ratio_local, polar)
         stderr = _xi_squared_stderr(fit, xs, s, mus, dmu, d2mu, g_loc, polar)
         rel = stderr / np.abs(xi2)
-    informative = np.isfinite(xi2) & (xi2 > 0.0) & np.isfinite(rel) & (rel <= max_relative_error)
+    # where the shear stress nearly vanishes (a chute's centre line) g = gamma_dot/mu is a 0/0
+    stressed = mus >= _MIN_RELATIVE_STRESS * np.max(mus)
+    informative = stressed & np.isfinite(xi2) & (xi2 > 0.0) & np.isfinite(rel) & (rel <= max_relative_error)
     info = {"method": "penalised quintic B-spline of log v, penalty on s''''", "rule": fit.rule,
             "lam": fit.lam, "sigma_log_v": fit.sigma, "edf": fit.edf, "intervals": int(fit.knots.size - 2 * fit.degree - 1),
-            "points": int(xs.size), "max_relative_error": max_relative_error}
+            "points": int(xs.size), "velocity_floor": velocity_floor, "wall_trim": wall_trim,
+            "max_relative_error": max_relative_error}
     return LocusResult(x=xs, velocity=vel, mu=mus, pressure=ps, shear_rate=gdot,
                        inertial_number=rh.inertial_number(gdot, ps, mat), fluidity=g, local_fluidity=g_loc,
                        laplacian_fluidity=lap_over_g * g, xi_squared=xi2, xi_squared_stderr=stderr,

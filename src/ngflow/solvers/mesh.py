@@ -63,12 +63,12 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
         return out
 
     target = np.linspace(0.0, total, n)
-    table = np.linspace(0.0, 1.0, 4097)
+    table = np.linspace(0.0, 1.0, 1025)
     z = np.interp(target, phi(table), table)
-    for _ in range(30):
+    for _ in range(12):   # Newton from a close start: quadratic, 3-4 steps reach rounding
         step = (phi(z) - target) / dphi(z)
         z = np.clip(z - step, 0.0, 1.0)
-        if np.max(np.abs(step)) < 1e-15:
+        if np.max(np.abs(step)) < 1e-14:
             break
     z[0], z[-1] = 0.0, 1.0
     return a + length * z

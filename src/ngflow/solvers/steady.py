@@ -231,8 +231,7 @@ class _Evaluator:
 
     def fields(self, s: float, eps: float | None = None):
         mu, excess = self.stress(s, eps)
-        k, dk = rh.inverse_squared_cooperativity_length_derivative(mu, self.material, excess)
-        gl, dgl, _ = rh.local_fluidity_derivatives(mu, self.pressure, self.material, excess)
+        k, dk, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
         return mu, k, dk, gl, dgl
 
     def _bc_values(self, gl, dgl):
@@ -248,8 +247,11 @@ class _Evaluator:
     def solve(self, s: float, derivative: bool, eps: float | None = None):
         op = self.op
         mu, k, dk, gl, dgl = self.fields(s, eps)
-        q = k - op.liouville
-        gsrc = k * gl * op.sqrtJ
+        if op.polar:
+            q = k - op.liouville
+            gsrc = k * gl * op.sqrtJ
+        else:
+            q, gsrc = k, k * gl
         w4 = op.weights(q)
         w, self.blended = w4[:3], w4[3]
         u_bc, du_bc = self._bc_values(gl, dgl)
@@ -265,7 +267,7 @@ class _Evaluator:
             return None
         speed = s * float(self.cu @ u)
         qs = dk * self.shape
-        gs = (dk * gl + k * dgl) * self.shape * op.sqrtJ
+        gs = (dk * gl + k * dgl) * (self.shape * op.sqrtJ if op.polar else self.shape)
         rs = op.sensitivity_rhs(qs * u - gs, w, du_bc, lams)
         us, info = lapack.dgttrs(*lu, rs)
         dspeed = float(self.cu @ u) + s * float(self.cu @ us)

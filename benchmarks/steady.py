@@ -1,0 +1,152 @@
+"""Benchmark: the steady 1D solver against scipy.integrate.solve_bvp at matched accuracy.
+
+For each case: ngflow's time per solve at N = 2000 nodes (median of repeats; "cold" clears the mesh cache
+before every solve, "warm" reuses it as sweeps and fits do), its relative error in the drive stress S (or
+the centre velocity of the chute) against an N = 32000 reference, and the time of solve_bvp (the general
+collocation BVP solver a user would otherwise reach for) on the same equations, with its tolerance tightened
+until its error is no worse than max(1e-6, ngflow's error). Ratios are measured in the same run.
+
+    python benchmarks/steady.py            # all cases (about a minute)
+    python benchmarks/steady.py --quick    # fewer repeats
+
+Goals (issue 2): driven annular solve at N = 2000 under 0.5 ms; >= 30x faster than solve_bvp over figure 2's
+annular cases.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import numpy as np
+from scipy.integrate import solve_bvp
+
+import ngflow
+from ngflow import rheology as rh
+from ngflow.solvers import steady
+
+MAT = ngflow.MATERIALS["kk2012-disks"]
+FIG2 = [("annular R=25 V=2.5", ngflow.AnnularShear(radius=25, wall_speed=2.5)),
+        ("annular R=50 V=2.5", ngflow.AnnularShear(radius=50, wall_speed=2.5)),
+        ("annular R=100 V=2.5", ngflow.AnnularShear(radius=100, wall_speed=2.5)),
+        ("annular R=200 V=2.5", ngflow.AnnularShear(radius=200, wall_speed=2.5)),
+        ("annular R=50 V=0.25", ngflow.AnnularShear(radius=50, wall_speed=0.25)),
+        ("annular R=50 V=0.025", ngflow.AnnularShear(radius=50, wall_speed=0.025)),
+        ("annular R=50 V=0.0025", ngflow.AnnularShear(radius=50, wall_speed=0.0025)),
+        ("annular R=50 V=0.00025", ngflow.AnnularShear(radius=50, wall_speed=0.00025))]
+OTHERS = [("planar H=40 wg=0.04 V=2.5", ngflow.PlanarShear(height=40, weight=0.04, wall_speed=2.5)),
+          ("chute W=40 wg=0.02", ngflow.VerticalChute(width=40, weight=0.02))]
+
+
+def scalar(res):
+    return res.scalars["center_velocity"] if res.case.name == "chute" else res.scalars["wall_shear_stress"]
+
+
+def time_ngflow(case, repeats, cold):
+    times = []
+    for _ in range(repeats):
+        if cold:
+            steady._cached_operator.cache_clear()
+        t0 = time.perf_counter()
+        res = ngflow.solve(case, points=2000)
+        times.append(time.perf_counter() - t0)
+    assert res.success, res.message
+    return statistics.median(times), res
+
+
+def bvp_problem(case):
+    """The same model as a first-order system for solve_bvp: y = (g, J g', w), unknown S for driven flows."""
+    a, b = case.interval()
+    polar = case.metric == "polar"
+    driven = case.drive().kind == "speed"
+
+    def coeffs(x, s):
+        mu = s * case.friction_shape(x)
+        p = case.pressure(x)
+        return mu, rh.inverse_squared_cooperativity_length(mu, MAT), rh.local_fluidity(mu, p, MAT)
+
+    def fun(x, y, p=()):
+        s = p[0] if driven else 1.0
+        mu, k, gl = coeffs(x, s)
+        jac = x if polar else 1.0
+        # w is omega (annular, v = r omega) or v: w' = -gamma_dot / r or -gamma_dot
+        return np.vstack([y[1] / jac, jac * k * (y[0] - gl), -mu * y[0] / jac])
+
+    def bc(ya, yb, p=()):
+        s = p[0] if driven else 1.0
+        gla = coeffs(np.array([a]), s)[2][0]
+        glb = coeffs(np.array([b]), s)[2][0]
+        rows = [yb[0] - glb, yb[2]]
+        if case.name == "chute":
+            rows.insert(0, ya[1])
+        else:
+            rows.insert(0, ya[0] - gla)
+        if driven:
+            target = case.wall_speed / (a if polar else 1.0)
+            rows.append(ya[2] - target)
+        return np.array(rows)
+
+    # a crude start, as a user would give: g decaying from the wall value, linear velocity
+    x = np.linspace(a, b, 200)
+    s0 = 1.5 * MAT.mu_s / float(np.max(case.friction_shape(x))) if driven else 1.0
+    g0 = np.maximum(coeffs(x, s0)[2], 1e-3 * np.exp(-(x - a) / 2.0))
+    speed = case.wall_speed / (a if polar else 1.0) if driven else 0.5
+    y0 = np.vstack([g0, np.zeros_like(x), speed * (b - x) / (b - a)])
+    return fun, bc, x, y0, ([s0] if driven else None)
+
+
+def solve_with_bvp(case, tol):
+    fun, bc, x, y0, p0 = bvp_problem(case)
+    t0 = time.perf_counter()
+    kw = dict(tol=tol, max_nodes=200000)
+    sol = solve_bvp(fun, bc, x, y0, p=p0, **kw) if p0 is not None else solve_bvp(fun, bc, x, y0, **kw)
+    elapsed = time.perf_counter() - t0
+    if case.drive().kind == "speed":
+        value = sol.p[0]
+    else:
+        value = sol.sol(0.0)[2]
+    return elapsed, value, sol
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    args = ap.parse_args(argv)
+    repeats = 20 if args.quick else 200
+    print(f"{'case':28s} {'cold ms':>8s} {'warm ms':>8s} {'err':>9s} | {'bvp tol':>8s} {'bvp ms':>9s} "
+          f"{'bvp err':>9s} {'nodes':>6s} | {'ratio':>7s}")
+    ratios = {}
+    for label, case in FIG2 + OTHERS:
+        cold, res = time_ngflow(case, repeats, cold=True)
+        warm, _ = time_ngflow(case, repeats, cold=False)
+        ref = scalar(ngflow.solve(case, points=32000))
+        err = abs(scalar(res) / ref - 1)
+        need = max(1e-6, err)
+        found = None
+        for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+            t_bvp, value, sol = solve_with_bvp(case, tol)
+            bvp_err = abs(value / ref - 1) if sol.success else math.inf
+            if sol.success and bvp_err <= need:
+                found = (tol, t_bvp, bvp_err, sol.x.size)
+                break
+        if found is None:
+            print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | solve_bvp did not reach {need:.0e}")
+            continue
+        tol, t_bvp, bvp_err, nodes = found
+        # time solve_bvp again at the chosen tolerance (median of a few)
+        t_bvp = statistics.median(solve_with_bvp(case, tol)[0] for _ in range(3 if args.quick else 5))
+        ratios[label] = t_bvp / cold
+        print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | {tol:8.0e} {t_bvp * 1e3:9.2f} "
+              f"{bvp_err:9.1e} {nodes:6d} | {t_bvp / cold:7.1f}x")
+    fig2 = [ratios[label] for label, _ in FIG2 if label in ratios]
+    if fig2:
+        print(f"\nfigure 2 annular cases: solve_bvp / ngflow (cold) time ratio: min {min(fig2):.1f}x, "
+              f"geometric mean {math.exp(statistics.fmean(map(math.log, fig2))):.1f}x (goal >= 30x)")
+    cold, _ = time_ngflow(FIG2[1][1], repeats, cold=True)
+    print(f"driven annular R=50 V=2.5 at N=2000: {cold * 1e3:.3f} ms cold (goal < 0.5 ms: ratio {cold / 5e-4:.2f})")
+
+
+if __name__ == "__main__":
+    main()
