@@ -197,8 +197,8 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     lo, hi = x[0], x[-1]
     inner = np.linspace(lo, hi, intervals + 1)
     knots = np.concatenate([np.full(degree, lo), inner, np.full(degree, hi)])
-    b = BSpline.design_matrix(x, knots, degree).toarray()
-    gram = b.T @ b
+    b = BSpline.design_matrix(x, knots, degree)   # sparse, degree + 1 entries a row
+    gram = (b.T @ b).toarray()
     omega = _penalty(knots, degree, penalty_order)
     # a vanishing ridge keeps the Gram matrix definite where a knot interval holds too few points
     gram_r = gram + 1e-12 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
@@ -208,6 +208,7 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     scale = float(np.trace(gram) / max(np.trace(omega), 1e-300))
 
     def fit_of(lam):
+        # the residual is formed explicitly (not from the eigen-sums): noise-free data need RSS ~ 1e-20
         shrink = 1.0 / (1.0 + lam * eig)
         coef = u @ (shrink * z)
         res = y - b @ coef
@@ -491,7 +492,7 @@ def _xi_squared_stderr(fit: LogSplineFit, xs, s, mus, dmu, d2mu, g_loc, polar):
         shifted[k] = s[k] + step
         partial = (xi2_of(*shifted) - base) / step
         jac += partial[:, None] * fit.basis(xs, k)
-    var = np.einsum("ij,jk,ik->i", jac, fit.covariance, jac)
+    var = np.sum((jac @ fit.covariance) * jac, axis=1)
     return np.sqrt(np.maximum(var, 0.0))
 
 
