@@ -4,7 +4,8 @@ For each case: ngflow's time per solve at N = 2000 nodes (median of repeats; "co
 before every solve, "warm" reuses it as sweeps and fits do), its relative error in the drive stress S (or
 the centre velocity of the chute) against an N = 32000 reference, and the time of solve_bvp (the general
 collocation BVP solver a user would otherwise reach for) on the same equations, with its tolerance tightened
-until its error is no worse than max(1e-6, ngflow's error). Ratios are measured in the same run.
+until its error is no worse than ngflow's (floored at 1e-9). The compared error is that of the excess
+stress S - S_y, which keeps its meaning in the slow regime where S itself tends to S_y. Ratios are measured in the same run.
 
     python benchmarks/steady.py            # all cases (about a minute)
     python benchmarks/steady.py --quick    # fewer repeats
@@ -41,7 +42,11 @@ OTHERS = [("planar H=40 wg=0.04 V=2.5", ngflow.PlanarShear(height=40, weight=0.0
 
 
 def scalar(res):
-    return res.scalars["center_velocity"] if res.case.name == "chute" else res.scalars["wall_shear_stress"]
+    """The compared quantity: the chute's centre velocity, else the excess drive stress S - S_y
+    (relative errors in S itself would look tiny in the slow regime, where S -> S_y)."""
+    if res.case.name == "chute":
+        return res.scalars["center_velocity"]
+    return res.scalars["wall_shear_stress"] - res.case.yield_stress()
 
 
 def time_ngflow(case, repeats, cold):
@@ -104,7 +109,7 @@ def solve_with_bvp(case, tol):
     sol = solve_bvp(fun, bc, x, y0, p=p0, **kw) if p0 is not None else solve_bvp(fun, bc, x, y0, **kw)
     elapsed = time.perf_counter() - t0
     if case.drive().kind == "speed":
-        value = sol.p[0]
+        value = sol.p[0] - case.yield_stress()
     else:
         value = sol.sol(0.0)[2]
     return elapsed, value, sol
@@ -123,7 +128,7 @@ def main(argv=None):
         warm, _ = time_ngflow(case, repeats, cold=False)
         ref = scalar(ngflow.solve(case, points=32000))
         err = abs(scalar(res) / ref - 1)
-        need = max(1e-6, err)
+        need = max(1e-9, err)
         found = None
         for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
             t_bvp, value, sol = solve_with_bvp(case, tol)
