@@ -46,7 +46,7 @@ from ..rheology import Material, get_material
 from ..solvers import solve
 
 __all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "FitOptions", "ParameterEstimate", "DatasetFit",
-           "CalibrationResult", "fit", "predict_profile"]
+           "CalibrationResult", "fit", "predict_profile", "load_fit_config"]
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +54,8 @@ log = logging.getLogger(__name__)
 PARAMETERS = ("mu_s", "b", "A", "alpha")
 #: Default bounds of the material parameters.
 DEFAULT_BOUNDS = {"mu_s": (0.01, 2.0), "b": (0.01, 20.0), "A": (1e-3, 10.0), "alpha": (0.05, 3.0)}
-#: Default bounds of a fitted boundary velocity, as multiples of the wall's own speed.
-BOUNDARY_VELOCITY_BOUNDS = (0.05, 2.0)
+#: Default bounds of a fitted boundary velocity, as multiples of the wall's own speed (slip: at most 1).
+BOUNDARY_VELOCITY_BOUNDS = (0.05, 1.0)
 #: Residual of a row whose solve failed (a factor e**30 off): steep, finite, and logged.
 _FAILED_RESIDUAL = 30.0
 
@@ -82,6 +82,10 @@ class FitOptions:
         The A standing for 0 in the local law (> 0, small; 1e-6 makes ``xi`` far below any mesh spacing).
     max_nfev : int
         Limit on residual evaluations of each optimisation (>= 1).
+    starts : int
+        Number of starting points (>= 1): the given values, then points of a Halton sequence in the box of
+        ``ln`` bounds; the lowest cost wins. Profiles with a floor (the local law) or few features can have
+        several minima.
     undetermined_rtol : float
         Relative standard error above which a parameter is reported as not determined (> 0).
     progress : bool
@@ -98,6 +102,7 @@ class FitOptions:
     local_parameters: tuple | None = None
     local_A: float = 1e-6
     max_nfev: int = 400
+    starts: int = 1
     undetermined_rtol: float = 0.5
     progress: bool = True
     ftol: float = 1e-10
@@ -111,6 +116,8 @@ class FitOptions:
         check_real("local_A", self.local_A, low=0.0, high=1e-2)
         if not isinstance(self.max_nfev, (int, np.integer)) or isinstance(self.max_nfev, bool) or self.max_nfev < 1:
             raise InputError(f"max_nfev must be an integer >= 1, got {self.max_nfev!r}")
+        if not isinstance(self.starts, (int, np.integer)) or isinstance(self.starts, bool) or self.starts < 1:
+            raise InputError(f"starts must be an integer >= 1, got {self.starts!r}")
         check_real("undetermined_rtol", self.undetermined_rtol, low=0.0)
         check_real("ftol", self.ftol, low=0.0, high=1.0)
         check_real("xtol", self.xtol, low=0.0, high=1.0)
@@ -431,6 +438,18 @@ class _Problem:
         return np.full(n, _FAILED_RESIDUAL)
 
 
+def _starting_points(theta0, lo, hi, n):
+    """The given start, then ``n - 1`` points of a Halton sequence filling the box of ln-bounds."""
+    points = [theta0]
+    if n > 1:
+        from scipy.stats import qmc
+
+        u = qmc.Halton(d=theta0.size, scramble=False).random(n)[1:]
+        inner = lo + (hi - lo) * (0.02 + 0.96 * u)
+        points += list(inner)
+    return points
+
+
 def _jacobian(problem: _Problem, theta, lo, hi, step=1e-4):
     """Central differences in ln p (one-sided at a bound)."""
     r0, _ = problem.evaluate(theta)
@@ -602,14 +621,23 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
     theta0 = np.clip(theta0, lo + 1e-12 * np.abs(lo), hi - 1e-12 * np.abs(hi)) if theta0.size else theta0
     start = time.perf_counter()
     show = options.progress and _is_tty()
-    problem.bar = tqdm(total=options.max_nfev, desc=f"{model} fit", unit="eval", disable=not show, leave=False,
+    problem.bar = tqdm(total=None, desc=f"{model} fit", unit="eval", disable=not show, leave=False,
                        file=sys.stderr)
     try:
         if theta0.size:
-            opt = least_squares(lambda t: problem.evaluate(t)[0], theta0, bounds=(lo, hi), method="trf",
-                                x_scale=1.0, diff_step=1e-6, ftol=options.ftol, xtol=options.xtol,
-                                gtol=1e-12, max_nfev=options.max_nfev)
-            theta, success, message = opt.x, bool(opt.status > 0), str(opt.message)
+            best, costs = None, []
+            for t0 in _starting_points(theta0, lo, hi, options.starts):
+                problem.warm.clear()
+                opt = least_squares(lambda t: problem.evaluate(t)[0], t0, bounds=(lo, hi), method="trf",
+                                    x_scale=1.0, diff_step=1e-6, ftol=options.ftol, xtol=options.xtol,
+                                    gtol=1e-12, max_nfev=options.max_nfev)
+                costs.append(float(opt.cost))
+                if best is None or opt.cost < best.cost:
+                    best = opt
+            theta, success, message = best.x, bool(best.status > 0), str(best.message)
+            if options.starts > 1:
+                spread = sum(1 for c in costs if c > best.cost * (1 + 1e-6) + 1e-12)
+                message += f" (best of {options.starts} starts; {spread} ended at a higher cost)"
             r0, jac = _jacobian(problem, theta, lo, hi)
         else:
             theta, success, message = theta0, True, "no free parameters: the model evaluated as given"
@@ -690,7 +718,8 @@ def _dataset_fits(datasets, problem, kept, mat, r0):
         bv_out = bv if bv is not None else (ds.model_wall_speed() / (ds.parameters["wall_speed"]
                                                                       if ds.velocity_unit == "wall" else 1.0)
                                             if ds.driven else None)
-        summary["excluded_rows"] = int(ds.included.size - used)
+        summary.update(geometry=ds.geometry, velocity_unit=ds.velocity_unit,
+                       excluded_rows=int(ds.included.size - used))
         out.append(DatasetFit(ds.name, ds.kind, used, rms, float(r @ r), ds.fit_weight, bv_out, table, curve,
                               summary))
     return out
@@ -711,6 +740,81 @@ def merge_local(result: CalibrationResult) -> None:
             else:
                 d.curve["x_local" if xk == "x" else "inertial_number_local"] = dl.curve[xk]
                 d.curve[key.replace("model", "local")] = dl.curve[key]
+
+
+_CONFIG_KEYS = ("material", "parameters", "initial", "bounds", "options", "dataset")
+_MATERIAL_KEYS = ("preset", "mu_s", "b", "A", "alpha", "dimension", "xi_form", "density", "mass", "name")
+
+
+def load_fit_config(path) -> dict:
+    """Read a fit configuration (TOML) into the keyword arguments of :func:`fit`.
+
+    Keys: ``material`` (a preset name, or a table with ``preset`` and any of mu_s, b, A, alpha, dimension,
+    xi_form), ``parameters`` (list), ``[initial]``, ``[bounds]`` (``name = [low, high]``), ``[options]``
+    (fields of :class:`FitOptions`) and one ``[[dataset]]`` table per dataset: ``path`` to a sidecar and/or
+    the sidecar's own keys inline (see :mod:`ngflow.datasets`). Relative paths are taken from the config's
+    folder. Every unknown key or bad value raises :class:`InputError` naming it.
+
+    Returns
+    -------
+    dict
+        ``datasets``, ``parameters``, ``material``, ``initial``, ``bounds``, ``options``.
+    """
+    import os
+
+    from ..datasets import _check_keys, dataset_from_spec, tomllib
+
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"fit configuration not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    _check_keys(cfg, _CONFIG_KEYS, "fit configuration")
+    mat_spec = cfg.get("material", "kk2012-disks")
+    if isinstance(mat_spec, str):
+        material = get_material(mat_spec)
+    elif isinstance(mat_spec, dict):
+        _check_keys(mat_spec, _MATERIAL_KEYS, "material")
+        fields = {k: v for k, v in mat_spec.items() if k != "preset"}
+        if "preset" in mat_spec:
+            material = dataclasses.replace(get_material(mat_spec["preset"]), **fields)
+        else:
+            missing = [k for k in PARAMETERS if k not in fields]
+            if missing:
+                raise InputError(f"material: give a preset or all of mu_s, b, A, alpha (missing {missing})")
+            material = Material(**fields)
+    else:
+        raise InputError(f"material must be a preset name or a table, got {mat_spec!r}")
+    params = cfg.get("parameters", ["A", "alpha"])
+    if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
+        raise InputError(f"parameters must be a list of names among {', '.join(PARAMETERS)}, got {params!r}")
+    for p in params:
+        check_choice("parameters entry", p, PARAMETERS)
+    opt_spec = cfg.get("options", {})
+    _check_keys(opt_spec, [f.name for f in dataclasses.fields(FitOptions)], "options")
+    if "local_parameters" in opt_spec and not isinstance(opt_spec["local_parameters"], list):
+        raise InputError("options.local_parameters must be a list (subset of mu_s, b)")
+    options = FitOptions(**opt_spec)
+    initial = cfg.get("initial", {})
+    _check_keys(initial, PARAMETERS, "initial")
+    bounds = cfg.get("bounds", {})
+    _check_keys(bounds, PARAMETERS + ("boundary_velocity",), "bounds")
+    _check_bounds(bounds)
+    entries = cfg.get("dataset")
+    if not isinstance(entries, list) or not entries:
+        raise InputError("the fit configuration needs at least one [[dataset]] table")
+    base = os.path.dirname(os.path.abspath(path))
+    datasets = []
+    for k, entry in enumerate(entries, start=1):
+        try:
+            datasets.append(dataset_from_spec(dict(entry), base_dir=base, dimension=material.dimension))
+        except InputError as exc:
+            raise InputError(f"dataset {k}: {exc}") from None
+    return {"datasets": datasets, "parameters": params, "material": material, "initial": initial,
+            "bounds": bounds, "options": options}
 
 
 def _is_tty() -> bool:
