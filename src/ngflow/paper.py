@@ -7,7 +7,8 @@ The panels (lengths in ``d``, speeds in ``d sqrt(P_wall/m)``, stresses in ``P_wa
     fig2b  mu vs I, annular shear, R/d = 50, V = 0.00025 ... 2.5 (rate independence)
     fig3a  v/V_wall vs (r - R)/d, annular shear, the four radii of fig2a
     fig3b  v/V_wall vs depth y/d, planar shear with gravity, H = 40 d, V = 2.5, w_g = 0.04, 0.08, 0.16
-    fig3c  v/v_cen vs x/d, vertical chute, W = 40 d, w_g = 0.0175, 0.02, 0.0225
+    fig3c  vertical chute, W = 40 d, w_g = 0.0175, 0.02, 0.0225: v/v_cen and (v_cen - v)/v_cen vs x/d (the
+           latter on a log axis in the figure: it spans the "several orders of magnitude" of the paper's text)
     fig3d  xi^2/d^2 vs mu: eq. (4), and xi^2 = (g - g_loc)/laplacian(g) inferred back from the model's own
            profiles (annular R = 50, V = 2.5; planar w_g = 0.04; chute w_g = 0.0225) by
            :func:`ngflow.analysis.locus.locus_from_result`
@@ -332,7 +333,7 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
             local[id(res)] = solve_local(res.case, points=points).raise_for_status()
 
     unit_v = "V_wall"
-    i_law = np.logspace(-7.0, 0.5, 200)
+    i_law = np.logspace(-9.0, 0.0, 200)
     law = Curve("local_law", "local law mu = mu_s + b I", {"I": i_law, "mu": rh.local_friction(i_law, mat)},
                 {"I": "-", "mu": "-"}, "local", {"mu_s": mat.mu_s, "b": mat.b})
 
@@ -350,10 +351,13 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
                 if r is None:
                     continue
                 prefix = "" if style == "model" else "local_"
+                cols = {coord: coord_of(r, coord), "v": r.velocity / ref(r)}
+                units = {coord: coord_unit, "v": unit_v if ref is _wall_speed else "v_cen"}
+                if ref is _center_speed:
+                    cols["deficit"] = _center_deficit(r)
+                    units["deficit"] = "v_cen"
                 out.append(Curve(prefix + key_of(res.case), ("" if style == "model" else "local: ")
-                                 + label_of(res.case), {coord: coord_of(r, coord), "v": r.velocity / ref(r)},
-                                 {coord: coord_unit, "v": unit_v if ref is _wall_speed else "v_cen"}, style,
-                                 r.case.parameters()))
+                                 + label_of(res.case), cols, units, style, r.case.parameters()))
         return out
 
     def coord_of(r, coord):
@@ -376,9 +380,13 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
                        r"$v_x / V_{wall}$", "linear", "log",
                        tuple(velocity_curves(planar, lambda c: f"wg{c.weight:g}", lambda c: f"w_g = {c.weight:g}",
                                              "y", "d", _wall_speed))),
-        "fig3c": Panel("fig3c", "vertical chute, W = 40 d", "x", "v", "x/d", r"$v_y / v_{cen}$", "linear", "log",
+        "fig3c": Panel("fig3c", "vertical chute, W = 40 d, speed relative to the centre", "x", "deficit", "x/d",
+                       r"$(v_{cen} - v_y) / v_{cen}$", "linear", "log",
                        tuple(velocity_curves(chute, lambda c: f"wg{c.weight:g}", lambda c: f"w_g = {c.weight:g}",
-                                             "x", "d", _center_speed))),
+                                             "x", "d", _center_speed)),
+                       note="Columns v = v/v_cen and deficit = (v_cen - v)/v_cen (integrated from the centre line, "
+                            "so it keeps its relative precision); the figure draws the deficit on a log axis, which "
+                            "shows the creep of the central plug over several decades (the local law: none)."),
     }
     xi_results = [((XI_CASES[0][0], "annular"), annular[ANNULAR_RADII.index(50.0)]),
                   ((XI_CASES[1][0], "planar"), planar[PLANAR_WEIGHTS.index(0.04)]),
@@ -401,6 +409,14 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
     }
     log.info("paper curves computed in %.3f s", seconds)
     return PaperData(panels=panels, summary=summary, seconds=seconds, with_local=bool(with_local), points=points)
+
+
+def _center_deficit(res):
+    """``(v_cen - v(x)) / v_cen = integral_0^|x| gamma_dot / v_cen`` for a case mirrored about ``x = 0``."""
+    centre = res.x.size // 2
+    half = cumulative_integral(res.x[centre:], res.shear_rate[centre:])
+    full = np.concatenate([half[:0:-1], half])
+    return full / res.scalars["center_velocity"]
 
 
 def _wall_speed(res):
