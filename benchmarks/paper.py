@@ -1,0 +1,65 @@
+"""Benchmark: computing every model curve of Kamrin & Koval (2012), figures 2 and 3 (no plotting).
+
+Times :func:`ngflow.paper.compute_paper` (14 nonlocal solves at N = 2000 nodes, the local law, and the
+three xi inversions of fig. 3d) over several repeats and prints the median and its ratio to the goal of
+issue 3 (all curves of both figures well under 1 s). Also the two parts alone: the 14 solves, and the
+three profile inversions of :func:`ngflow.analysis.locus.locus_from_result`.
+
+    python benchmarks/paper.py              # 7 repeats
+    python benchmarks/paper.py --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import ngflow
+from ngflow import paper
+from ngflow.analysis.locus import locus_from_result
+
+GOAL_SECONDS = 1.0
+
+
+def _cases():
+    return ([ngflow.AnnularShear(radius=r, wall_speed=paper.ANNULAR_SPEED) for r in paper.ANNULAR_RADII]
+            + [ngflow.AnnularShear(radius=paper.RATE_RADIUS, wall_speed=v) for v in paper.ANNULAR_SPEEDS]
+            + [ngflow.PlanarShear(height=paper.PLANAR_HEIGHT, weight=w, wall_speed=paper.PLANAR_SPEED)
+               for w in paper.PLANAR_WEIGHTS]
+            + [ngflow.VerticalChute(width=paper.CHUTE_WIDTH, weight=w) for w in paper.CHUTE_WEIGHTS])
+
+
+def _median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), min(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7, help="timed repeats (default 7)")
+    args = parser.parse_args(argv)
+    paper.compute_paper()                       # warm-up: imports, mesh cache
+    cases = _cases()
+    results = [ngflow.solve(c) for c in cases]
+    wanted = [("annular", "radius", 50.0), ("planar", "weight", 0.04), ("chute", "weight", 0.0225)]
+    inverted = [next(r for r in results if r.case.name == name and getattr(r.case, attr) == value
+                     and getattr(r.case, "wall_speed", 2.5) == 2.5) for name, attr, value in wanted]
+    rows = [("all curves (compute_paper)", lambda: paper.compute_paper()),
+            ("all curves + local law (--with-local)", lambda: paper.compute_paper(with_local=True)),
+            (f"the {len(cases)} nonlocal solves alone", lambda: [ngflow.solve(c) for c in cases]),
+            ("the 3 xi inversions of fig. 3d alone", lambda: [locus_from_result(r) for r in inverted])]
+    print(f"ngflow paper benchmark: median of {args.repeats} repeats (goal: all curves < {GOAL_SECONDS:g} s)")
+    for name, fn in rows:
+        med, best = _median_time(fn, args.repeats)
+        print(f"  {name:<42s} median {med * 1e3:8.1f} ms   best {best * 1e3:8.1f} ms   "
+              f"{med / GOAL_SECONDS:6.3f} x goal")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
