@@ -16,8 +16,9 @@ __all__ = ["clustered_mesh"]
 
 
 def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
-                   spacing_b: float | None = 0.05, uniform_fraction: float = 0.5) -> np.ndarray:
-    """Return ``n`` increasing nodes on ``[a, b]``, clustered at the ends with a given ``spacing``.
+                   spacing_b: float | None = 0.05, uniform_fraction: float = 0.5,
+                   interior: tuple = (), interior_spacing: float = 0.05) -> np.ndarray:
+    """Return ``n`` increasing nodes on ``[a, b]``, clustered at the ends and at given interior points.
 
     Parameters
     ----------
@@ -29,6 +30,11 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
         Clustering length ``delta`` at each end (same units as ``x``); ``None`` for no clustering there.
     uniform_fraction : float
         Share of the map given to the uniform part, in (0, 1].
+    interior : tuple of float
+        Interior points to cluster at (density ``1/sqrt(delta**2 + (x - x_k)**2)``, smooth), e.g. where
+        ``mu = mu_s``; points within ``interior_spacing`` of an end are ignored.
+    interior_spacing : float
+        Clustering length at the interior points (> 0).
     """
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 5:
         raise InputError(f"points must be an integer >= 5, got {n!r}")
@@ -40,7 +46,10 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
     db = None if spacing_b is None else check_real("spacing_b", spacing_b, low=0.0) / length
     la = np.log1p(1.0 / da) if da is not None else 0.0
     lb = np.log1p(1.0 / db) if db is not None else 0.0
-    logs = la + lb
+    di = check_real("interior_spacing", interior_spacing, low=0.0) / length
+    centres = [(xk - a) / length for xk in interior if di < (xk - a) / length < 1.0 - di]
+    li = [np.arcsinh((1.0 - zk) / di) + np.arcsinh(zk / di) for zk in centres]
+    logs = la + lb + sum(li)
     if logs == 0.0 or uniform_fraction == 1.0:
         return a + length * np.linspace(0.0, 1.0, n)
     slope = uniform_fraction / (1.0 - uniform_fraction) * logs   # = 1/ell in units of the length
@@ -52,6 +61,8 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
             out = out + np.log1p(z / da)
         if db is not None:
             out = out + lb - np.log1p((1.0 - z) / db)
+        for zk in centres:
+            out = out + np.arcsinh((z - zk) / di) + np.arcsinh(zk / di)
         return out
 
     def dphi(z):
@@ -60,6 +71,8 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
             out = out + 1.0 / (da + z)
         if db is not None:
             out = out + 1.0 / (db + 1.0 - z)
+        for zk in centres:
+            out = out + 1.0 / np.sqrt(di * di + (z - zk) ** 2)
         return out
 
     target = np.linspace(0.0, total, n)

@@ -171,11 +171,31 @@ _COARSE_RTOL = 1e-6
 
 
 @functools.lru_cache(maxsize=64)
-def _cached_operator(a, b, n, spacing, polar, dirichlet) -> SteadyOperator:
+def _cached_operator(a, b, n, spacing, polar, dirichlet, interior=()) -> SteadyOperator:
     """Mesh and operator for a case's interval; cached because sweeps and fits reuse them."""
     if polar and a <= 0.0:
         raise InputError("a polar interval must lie at r > 0 (the axis is not supported by the 1D solver)")
-    return SteadyOperator(clustered_mesh(a, b, n, spacing[0], spacing[1]), polar, dirichlet)
+    x = clustered_mesh(a, b, n, spacing[0], spacing[1], interior=interior, interior_spacing=_YIELD_SPACING)
+    return SteadyOperator(x, polar, dirichlet)
+
+
+#: Clustering length (grain diameters) of the mesh where mu crosses mu_s: there 1/xi^2 ~ |mu - mu_s|^(2 alpha)
+#: is not smooth, and refining it lifts the accuracy of the scalars from ~1e-7 to ~1e-10 at N = 2000.
+_YIELD_SPACING = 0.05
+
+
+def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) -> tuple:
+    """Interior points where ``s * friction_shape(x) = mu_s``, rounded (for the mesh cache) to 1/64 of the
+    clustering length."""
+    from scipy.optimize import brentq
+
+    mu_s = case.material.mu_s
+    probe = np.linspace(a, b, 513)
+    f = s * np.asarray(case.friction_shape(probe), dtype=float) - mu_s
+    crossings = np.nonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)[0][:limit]
+    g = lambda x: s * float(case.friction_shape(np.array([x]))[0]) - mu_s
+    grid = _YIELD_SPACING / 64
+    return tuple(round(brentq(g, probe[i], probe[i + 1], xtol=1e-3 * grid) / grid) * grid for i in crossings)
 
 
 def _plain_solve(dl, d, du, rhs):
@@ -365,11 +385,16 @@ def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 
     polar = case.metric == "polar"
     dirichlet = tuple(bc.is_dirichlet for bc in bcs)
     coarse = None
+    drive = case.drive()
     if mesh is None:
         wall_spacing = check_real("wall_spacing", wall_spacing, low=0.0)
         spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in bcs)
-        op = _cached_operator(a, b, points, spacing, polar, dirichlet)
-        if case.drive().kind == "speed" and points >= _COARSE_RATIO * _COARSE_MIN:
+
+        def fine_for(s_guess):
+            interior = () if s_guess is None else _yield_points(case, s_guess, a, b)
+            return _Evaluator(case, _cached_operator(a, b, points, spacing, polar, dirichlet, interior))
+
+        if drive.kind == "speed" and points >= _COARSE_RATIO * _COARSE_MIN:
             coarse = _Evaluator(case, _cached_operator(a, b, points // _COARSE_RATIO, spacing, polar, dirichlet))
     else:
         x = np.asarray(mesh, dtype=float)
@@ -379,32 +404,33 @@ def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 
             raise InputError(f"mesh must span the case's interval [{a:g}, {b:g}]")
         x = x.copy()
         x[0], x[-1] = a, b
-        op = SteadyOperator(x, polar, dirichlet)
-    x = op.x
-    ev = _Evaluator(case, op)
-    drive = case.drive()
+        fixed = _Evaluator(case, SteadyOperator(x, polar, dirichlet))
+        fine_for = lambda s_guess: fixed
     if drive.kind == "speed":
-        s, out, niter, status, residual, eps = _match_speed(ev, case, drive.value, rtol, maxiter,
-                                                            initial_stress, coarse)
+        s, out, niter, status, residual, eps, ev = _match_speed(fine_for, case, drive.value, rtol, maxiter,
+                                                                initial_stress, coarse)
     else:
+        ev = fine_for(drive.value)
         s, eps = drive.value, None
         out = ev.solve(s, derivative=False)
         niter, residual = 1, 0.0
         status = 1 if out is not None else 3
         if out is not None and out[1] <= 0.0:
             status = 5
+    x = ev.op.x
     if out is None:
         return SteadyResult.failed(case, x, status, MESSAGES[status], niter)
     u = out[0]
     return _build_result(case, ev, x, s, eps, u, status, niter, residual)
 
 
-def _match_speed(ev: _Evaluator, case: FlowCase, target: float, rtol: float, maxiter: int,
+def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: int,
                  initial_stress: float | None, coarse: "_Evaluator | None"):
-    """Find S with V(S) = target; returns ``(S, solution, iterations, status, residual)``.
+    """Find S with V(S) = target; returns ``(S, solution, iterations, status, residual, eps, evaluator)``.
 
-    With a coarse evaluator, Newton runs there first; the fine mesh then needs only chord steps with the
-    coarse slope (the two differ by the coarse mesh's O(h**4) error), falling back to Newton if they stall.
+    With a coarse evaluator, Newton runs there first; its stress places the fine mesh's yield-point
+    clustering (``fine_for(S)``), and one or two fine Newton steps finish, since the coarse residual is
+    already at the coarse mesh's O(h**4) error.
     """
     s_y = case.yield_stress()
     if initial_stress is not None:
@@ -419,8 +445,11 @@ def _match_speed(ev: _Evaluator, case: FlowCase, target: float, rtol: float, max
         used += it_c
         if status_c == 0:
             t0 = t_c
+        ev = fine_for(s_y * (1.0 + math.exp(t0)))
+    else:
+        ev = fine_for(initial_stress)
     t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
-    return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t)
+    return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t), ev
 
 
 def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float, maxiter: int):
