@@ -255,17 +255,26 @@ def _case_record(result: SteadyResult) -> dict:
             "scalars": {k: (None if v is None else float(v)) for k, v in result.scalars.items()}}
 
 
-def rate_independence(results, radius: float = RATE_RADIUS, reach: float = 1.8) -> dict:
+def rate_independence(results, radius: float = RATE_RADIUS, reach: float = 1.8, samples: int = 801) -> dict:
     """How the annular flow converges as the wall speed falls (fig. 2b): per successive pair of speeds,
     the change of ``mu`` at the wall and ``max |ln(gdot/gdot_wall)_k - ln(gdot/gdot_wall)_{k+1}|`` on
-    ``R <= r <= reach R``; the results must share one mesh and be ordered by decreasing wall speed."""
+    ``R <= r <= reach R`` (each profile interpolated to ``samples`` common radii); ``results`` are annular
+    solutions of one radius, ordered by decreasing wall speed."""
+    reach = float(reach)
+    if not 1.0 < reach <= 2.0:
+        raise InputError(f"reach must be in (1, 2] (a fraction of the gap R..2R), got {reach:g}")
+    r_common = np.linspace(radius, reach * radius, samples)
+
+    def shape(res):
+        if res.x[0] != radius:
+            raise InputError(f"rate_independence needs annular results of radius {radius:g}, got one starting "
+                             f"at r = {res.x[0]:g}")
+        ok = res.shear_rate > 0.0        # the outer wall itself has g = g_loc = 0
+        return np.interp(r_common, res.x[ok], np.log(res.shear_rate[ok] / res.shear_rate[0]))
+
     steps = []
     for fast, slow in zip(results[:-1], results[1:]):
-        if fast.x.shape != slow.x.shape or np.any(fast.x != slow.x):
-            raise InputError("rate_independence needs results on one mesh (same radius and points)")
-        sel = fast.x <= reach * radius
-        shape_f = np.log(fast.shear_rate[sel] / fast.shear_rate[0])
-        shape_s = np.log(slow.shear_rate[sel] / slow.shear_rate[0])
+        shape_f, shape_s = shape(fast), shape(slow)
         steps.append({"from": fast.case.wall_speed, "to": slow.case.wall_speed,
                       "mu_wall_change": abs(slow.scalars["mu_wall"] - fast.scalars["mu_wall"]),
                       "mu_min_change": abs(float(slow.mu[-1] - fast.mu[-1])),

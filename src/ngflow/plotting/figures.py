@@ -92,7 +92,7 @@ def _png(fig, dpi) -> bytes:
     return buf.getvalue()
 
 
-def render_paper_figures(data, dpi: int = 130) -> dict:
+def render_paper_figures(data, dpi: int = 130, overview: bool = True) -> dict:
     """PNG bytes of every panel (``<key>.png``) and of a six-panel overview (:data:`OVERVIEW_NAME`).
 
     Parameters
@@ -101,6 +101,8 @@ def render_paper_figures(data, dpi: int = 130) -> dict:
         The computed panels.
     dpi : int
         Resolution (panels are 4.8 x 3.6 inches).
+    overview : bool
+        Also draw the six panels on one page.
 
     Returns
     -------
@@ -114,6 +116,8 @@ def render_paper_figures(data, dpi: int = 130) -> dict:
         fig = Figure(figsize=(4.8, 3.6), layout="constrained")
         plot_panel(panel, fig.add_subplot(1, 1, 1))
         out[f"{key}.png"] = _png(fig, dpi)
+    if not overview:
+        return out
     fig = Figure(figsize=(14.0, 8.0), layout="constrained")
     for i, panel in enumerate(data.panels.values()):
         plot_panel(panel, fig.add_subplot(2, 3, i + 1))
