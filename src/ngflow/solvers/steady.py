@@ -186,16 +186,27 @@ _YIELD_SPACING = 0.05
 
 def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) -> tuple:
     """Interior points where ``s * friction_shape(x) = mu_s``, rounded (for the mesh cache) to 1/64 of the
-    clustering length."""
-    from scipy.optimize import brentq
-
+    clustering length. Brackets from a probe, narrowed twice by 33-point refinement, then interpolated."""
     mu_s = case.material.mu_s
-    probe = np.linspace(a, b, 513)
-    f = s * np.asarray(case.friction_shape(probe), dtype=float) - mu_s
-    crossings = np.nonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)[0][:limit]
-    g = lambda x: s * float(case.friction_shape(np.array([x]))[0]) - mu_s
+    f = lambda x: s * np.asarray(case.friction_shape(x), dtype=float) - mu_s
+    probe = np.linspace(a, b, 257)
+    fp = f(probe)
+    idx = np.nonzero(np.sign(fp[:-1]) * np.sign(fp[1:]) < 0)[0][:limit]
+    if idx.size == 0:
+        return ()
+    lo, hi = probe[idx], probe[idx + 1]
+    t = np.linspace(0.0, 1.0, 33)
+    for _ in range(2):
+        xs = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+        fs = f(xs)
+        j = np.argmax(np.sign(fs[:, :-1]) * np.sign(fs[:, 1:]) <= 0, axis=1)
+        rows = np.arange(idx.size)
+        lo, hi = xs[rows, j], xs[rows, j + 1]
+    flo, fhi = f(lo), f(hi)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.where(fhi != flo, lo - flo * (hi - lo) / (fhi - flo), lo)
     grid = _YIELD_SPACING / 64
-    return tuple(round(brentq(g, probe[i], probe[i + 1], xtol=1e-3 * grid) / grid) * grid for i in crossings)
+    return tuple(float(round(r / grid) * grid) for r in root)
 
 
 def _plain_solve(dl, d, du, rhs):
