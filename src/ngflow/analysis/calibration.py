@@ -46,7 +46,7 @@ from ..rheology import Material, get_material
 from ..solvers import solve
 
 __all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "FitOptions", "ParameterEstimate", "DatasetFit",
-           "CalibrationResult", "fit", "predict_profile", "load_fit_config"]
+           "CalibrationResult", "fit", "predict_profile", "fit_mesh", "load_fit_config"]
 
 log = logging.getLogger(__name__)
 
@@ -318,9 +318,26 @@ def _interp_profile(x_mesh, v_mesh, x):
     return np.where(pos, lg, lin)
 
 
+def fit_mesh(case, points: int) -> np.ndarray:
+    """A wall-clustered mesh of the case's interval that does not depend on the material parameters.
+
+    A fit keeps one mesh per dataset, so that the discretisation error (about 1e-5 at 400 nodes) is a smooth
+    function of the parameters and finite-difference Jacobians stay clean; the solver's own default mesh is
+    clustered where ``mu`` crosses ``mu_s``, which moves with the parameters and with a warm start.
+    """
+    from ..solvers.mesh import clustered_mesh
+
+    a, b = case.interval()
+    ends = tuple(None if bc.kind == "symmetry" else 0.05 for bc in case.boundary_conditions())
+    return clustered_mesh(a, b, points, ends[0], ends[1])
+
+
 def predict_profile(dataset: ProfileDataset, material: Material, boundary_velocity: float | None = None,
-                    points: int = 400, initial_stress: float | None = None):
+                    points: int = 400, initial_stress: float | None = None, mesh: np.ndarray | None = None):
     """Solve the dataset's flow for ``material`` and return the model velocity at its rows.
+
+    ``mesh`` (nodes of the solved interval, e.g. from :func:`fit_mesh`) replaces the solver's own mesh;
+    ``initial_stress`` warm-starts a wall-speed drive.
 
     Returns
     -------
@@ -336,6 +353,8 @@ def predict_profile(dataset: ProfileDataset, material: Material, boundary_veloci
     if initial_stress is not None and not initial_stress > case.yield_stress() * (1.0 + 1e-12):
         initial_stress = None
     opts = {} if initial_stress is None or case.drive().kind != "speed" else {"initial_stress": initial_stress}
+    if mesh is not None:
+        opts["mesh"] = mesh
     res = solve(case, points=points, **opts)
     if not res.success:
         return None, res, math.nan
@@ -366,7 +385,7 @@ class _Problem:
         self.nuisance = list(nuisance)      # dataset indices with a fitted boundary velocity
         self.options = options
         self.model = model
-        self.warm: dict[int, float] = {}
+        self.meshes: dict[int, np.ndarray] = {}
         self.nfev = 0
         self.bar = None
         self.floors = []
@@ -406,7 +425,10 @@ class _Problem:
                 kept.append((pred, None, None))
                 continue
             try:
-                v, res, _ = predict_profile(ds, mat, bvs.get(k), self.options.points, self.warm.get(k))
+                if k not in self.meshes:
+                    self.meshes[k] = fit_mesh(ds.case(self.base, self._any_bv(ds, bvs.get(k))),
+                                              self.options.points)
+                v, res, _ = predict_profile(ds, mat, bvs.get(k), self.options.points, mesh=self.meshes[k])
             except InputError as exc:
                 log.info("dataset %s: no solution at %s: %s", ds.name, mat, exc)
                 v, res = None, None
@@ -415,8 +437,6 @@ class _Problem:
                 parts.append(np.full(int(np.count_nonzero(ds.included)), _FAILED_RESIDUAL))
                 kept.append((None, res, None))
                 continue
-            if res.scalars.get("wall_shear_stress") is not None and res.case.drive().kind == "speed":
-                self.warm[k] = float(res.scalars["wall_shear_stress"])
             r = self._profile_residual(ds, v, self.floors[k])
             parts.append(r[ds.included])
             kept.append((v, res, bvs.get(k)))
@@ -424,6 +444,10 @@ class _Problem:
         if not np.all(np.isfinite(out)):
             out = np.where(np.isfinite(out), out, _FAILED_RESIDUAL)
         return (out, kept) if keep else (out, None)
+
+    @staticmethod
+    def _any_bv(ds, bv):
+        return ds.nominal_boundary_velocity() if ds.fits_boundary_velocity and bv is None else bv
 
     def _profile_residual(self, ds, v, floor):
         w = np.sqrt(ds.fit_weight * ds.point_weight)
@@ -618,7 +642,8 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
         v0 = min(max(nominal, b0), b1)
         theta0.append(math.log(v0)), initial.append(v0)
     lo, hi, theta0 = np.array(lo), np.array(hi), np.array(theta0)
-    theta0 = np.clip(theta0, lo + 1e-12 * np.abs(lo), hi - 1e-12 * np.abs(hi)) if theta0.size else theta0
+    # a start on a bound (e.g. a boundary velocity at the wall's own speed) can stall the trust region there
+    theta0 = np.clip(theta0, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)) if theta0.size else theta0
     start = time.perf_counter()
     show = options.progress and _is_tty()
     problem.bar = tqdm(total=None, desc=f"{model} fit", unit="eval", disable=not show, leave=False,
@@ -627,7 +652,6 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
         if theta0.size:
             best, costs = None, []
             for t0 in _starting_points(theta0, lo, hi, options.starts):
-                problem.warm.clear()
                 opt = least_squares(lambda t: problem.evaluate(t)[0], t0, bounds=(lo, hi), method="trf",
                                     x_scale=1.0, diff_step=1e-6, ftol=options.ftol, xtol=options.xtol,
                                     gtol=1e-12, max_nfev=options.max_nfev)
