@@ -33,15 +33,18 @@ yield) or barely curved (at the yield point, where ``xi`` diverges), and at the 
 condition ``g = g_loc`` makes both vanish. Rather than fixed cut-offs, every point carries a standard error
 of ``xi**2`` from the spline's Bayesian posterior covariance ``sigma**2 (B'B + lam Omega)**-1`` (Wahba 1983)
 propagated to first order, and ``informative`` marks the points where ``xi**2 > 0``, its relative
-standard error is at most ``max_relative_error`` (default 0.05, i.e. about 2.5 % on ``xi``) and
-``mu >= 0.01 max(mu)`` (``g = gamma_dot/mu`` is a 0/0 where the shear stress vanishes, as on a chute's
+standard error is at most ``max_relative_error`` (default 0.1, i.e. about 5 % on ``xi``) and
+``mu >= 0.05 max(mu)`` (``g = gamma_dot/mu`` is a 0/0 where the shear stress vanishes, as on a chute's
 centre line). Speeds below ``velocity_floor * max(v)`` and points within ``wall_trim`` grain diameters of
 the ends of the data are not fitted (``log v`` is singular at a fixed wall).
 
-What that leaves, measured on the model's own profiles with 2 % multiplicative noise (tests/test_locus.py):
-the creeping zones below yield of annular and planar shear, where ``xi`` is recovered within 10 %; above
-yield ``g - g_loc`` is a fraction of a percent of ``g`` and the chute's central plug varies by only ~3 % in
-speed, so at that noise level those points are (correctly) flagged as not informative.
+What that leaves, measured on the model's own profiles with 2 % multiplicative noise (tests/test_locus.py;
+20 seeds): the creeping zones below yield, ``0.157 <= mu <= 0.19-0.23`` in annular shear (R = 50 d,
+V = 2.5; about a third of the gap) and ``0.21 <= mu <= 0.22-0.23`` in planar shear (w_g = 0.04; some seeds
+none), where ``xi`` is recovered within 10 % (worst 8.9 % and 7.9 %). Above yield ``g - g_loc`` is a fraction
+of a percent of ``g``, and the chute's central plug varies by only ~3 % in speed, so at that noise level
+those points are (correctly) not informative. On noise-free model profiles every point with
+``|mu - mu_s| > 0.02`` is informative and ``xi**2`` comes back within 5e-4 (fig. 3d of ``ngflow paper``).
 
 Reference: K. Kamrin & G. Koval, Phys. Rev. Lett. 108, 178301 (2012), eqs. (1)-(5) and Fig. 3(d).
 """
@@ -86,7 +89,7 @@ LOCUS_FIELDS = {
 _MAX_INTERVALS = 240
 _POINTS_PER_INTERVAL = 4
 _MIN_POINTS = 16
-_MIN_RELATIVE_STRESS = 0.01
+_MIN_RELATIVE_STRESS = 0.05
 
 
 @dataclass(frozen=True)
@@ -366,8 +369,8 @@ def _xi_squared_terms(s1, s2, s3, x, mu, dmu, d2mu, ratio_local, polar):
 
 def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = None, wall_stress=None,
                 metric: str | None = None, material="kk2012-disks", smoothing="gcv", intervals: int | None = None,
-                velocity_floor: float = 1e-9, wall_trim: float = 3.0,
-                max_relative_error: float = 0.05) -> LocusResult:
+                velocity_floor: float = 1e-9, wall_trim: float = 5.0,
+                max_relative_error: float = 0.1) -> LocusResult:
     """Infer ``I(x)``, ``mu(x)``, ``g(x)``, ``g_loc(x)`` and ``xi**2 = (g - g_loc)/laplacian(g)`` from a profile.
 
     ``gamma_dot = |v'|`` (Cartesian) or ``|r (v/r)'|`` (polar); ``g = gamma_dot/mu``; ``g_loc`` from eq. (3);
@@ -396,9 +399,10 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         Points with ``v <= velocity_floor * max(v)`` are dropped, in [0, 1) (default 1e-9: below it a
         solver's velocities, formed by quadrature from the moving wall, carry rounding error).
     wall_trim : float
-        Distance (grain diameters, >= 0, default 3) dropped inside each end of the retained points: at a
-        fixed wall ``v -> 0`` and ``log v`` is singular, which no spline of ``log v`` follows; at a rough
-        driving wall ``g = g_loc`` makes ``xi**2`` a 0/0 anyway.
+        Distance (grain diameters, >= 0, default 5) dropped inside each end of the retained points: at a
+        fixed wall ``v -> 0`` and ``log v`` is singular (``v ~ cosh(u) - 1``, ``u`` the distance in units of
+        ``xi``), which no smooth spline of ``log v`` follows within a few ``xi``; at a rough driving wall
+        ``g = g_loc`` makes ``xi**2`` a 0/0 anyway.
     max_relative_error : float
         Bound on the relative standard error of ``xi**2`` for ``informative``, in (0, 1].
 
@@ -462,7 +466,8 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         xi2, lap_over_g = _xi_squared_terms(s[1], s[2], s[3], xs, mus, dmu, d2mu, ratio_local, polar)
         stderr = _xi_squared_stderr(fit, xs, s, mus, dmu, d2mu, g_loc, polar)
         rel = stderr / np.abs(xi2)
-    # where the shear stress nearly vanishes (a chute's centre line) g = gamma_dot/mu is a 0/0
+    # where the shear stress nearly vanishes (a chute's centre line) g = gamma_dot/mu is a 0/0, which the
+    # first-order error estimate does not see
     stressed = mus >= _MIN_RELATIVE_STRESS * np.max(mus)
     informative = stressed & np.isfinite(xi2) & (xi2 > 0.0) & np.isfinite(rel) & (rel <= max_relative_error)
     info = {"method": "penalised quintic B-spline of log v, penalty on s''''", "rule": fit.rule,
