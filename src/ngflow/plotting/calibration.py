@@ -76,7 +76,7 @@ def plot_profile_fit(result, name: str, ax=None, geometry: str | None = None, ve
     ax.set_ylim(lo / 5.0, hi * 3.0)
     ax.set_xlabel(_LABELS.get(geometry or d.summary.get("geometry", ""), "x/d"))
     ax.set_ylabel(_VUNIT.get(velocity_unit or d.summary.get("velocity_unit", ""), "v"))
-    ax.set_title(f"{d.name}: rms ln-residual {d.rms:.3g}"
+    ax.set_title(f"{d.name}: rms residual {d.rms:.3g}"
                  + (f" (local {result.local._dataset(name).rms:.3g})" if result.local is not None else ""),
                  fontsize=9)
     ax.legend(fontsize=7, loc="best")
