@@ -41,7 +41,7 @@ the ends of the data are not fitted (``log v`` is singular at a fixed wall).
 What that leaves, measured on the model's own profiles with 2 % multiplicative noise (tests/test_locus.py;
 20 seeds): the creeping zones below yield, ``0.157 <= mu <= 0.19-0.23`` in annular shear (R = 50 d,
 V = 2.5; about a third of the gap) and ``0.21 <= mu <= 0.22-0.23`` in planar shear (w_g = 0.04; some seeds
-none), where ``xi`` is recovered within 10 % (worst 8.9 % and 7.9 %). Above yield ``g - g_loc`` is a fraction
+none), where ``xi`` is recovered within 10 % (worst 6.9 % and 6.2 %). Above yield ``g - g_loc`` is a fraction
 of a percent of ``g``, and the chute's central plug varies by only ~3 % in speed, so at that noise level
 those points are (correctly) not informative. On noise-free model profiles every point with
 ``|mu - mu_s| > 0.02`` is informative and ``xi**2`` comes back within 5e-4 (fig. 3d of ``ngflow paper``).
@@ -146,6 +146,27 @@ def _penalty(knots, degree: int, order: int) -> np.ndarray:
     return (d * wq[:, None]).T @ d
 
 
+def _demmler_reinsch(knots, degree: int, order: int, gram, omega):
+    """Eigenvalues ``e`` and vectors ``U`` with ``omega U = gram U diag(e)``, ``U' gram U = I``.
+
+    The penalty's null space (polynomials of degree < ``order``) is built exactly and split off first:
+    the penalty's eigenvalues span ~(number of intervals)**(2 order) and in one generalised eigen-solve
+    rounding would tilt the null space by ~1e-3, which a large ``lam`` turns into a bias of the trend.
+    """
+    m = gram.shape[0]
+    greville = np.array([np.mean(knots[j + 1:j + degree + 1]) for j in range(m)])
+    lo, hi = knots[0], knots[-1]
+    t = (greville - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    colloc = BSpline.design_matrix(np.clip(greville, lo, hi), knots, degree).toarray()
+    poly = np.polynomial.legendre.legvander(t, order - 1)          # exact in the spline space
+    null = linalg.solve(colloc, poly)                              # B-spline coefficients of the polynomials
+    w, v = linalg.eigh(null.T @ gram @ null)
+    null = null @ (v / np.sqrt(w))                                 # gram-orthonormal
+    comp = linalg.null_space(null.T @ gram)                        # gram-orthogonal complement
+    e, vc = linalg.eigh(comp.T @ omega @ comp, comp.T @ gram @ comp)
+    return np.concatenate([np.zeros(order), np.maximum(e, 0.0)]), np.hstack([null, comp @ vc])
+
+
 def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degree: int = 5,
                     penalty_order: int = 4) -> LogSplineFit:
     """Fit a penalised B-spline ``s`` to ``y`` (typically ``log v``) on non-uniform ``x``.
@@ -205,8 +226,7 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     omega = _penalty(knots, degree, penalty_order)
     # a vanishing ridge keeps the Gram matrix definite where a knot interval holds too few points
     gram_r = gram + 1e-12 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
-    eig, u = linalg.eigh(omega, gram_r)        # omega u = e gram u, u' gram u = I
-    eig = np.maximum(eig, 0.0)
+    eig, u = _demmler_reinsch(knots, degree, penalty_order, gram_r, omega)
     z = u.T @ (b.T @ y)                         # coefficients of the fit in the eigenbasis
     scale = float(np.trace(gram) / max(np.trace(omega), 1e-300))
 
