@@ -295,3 +295,29 @@ def test_config_names_the_failing_dataset(annular, tmp_path):
                                      'radius = -1\n')
     with pytest.raises(InputError, match=r"dataset 2: geometry.radius must be > 0"):
         load_fit_config(cfg)
+
+
+def test_measured_stress_replaces_the_ideal_formula(annular, chute):
+    """Measured mu(x), P(x) columns equal to the ideal field give the ideal model's velocities; a biased
+    measured field (5 % too high near the wall) changes them, and excluding the biased bins restores them."""
+    x = annular.x
+    mu_ideal = (50.0 / x) ** 2  # shape only: the level is matched to the wall speed
+    meas = dataclasses.replace(annular, stress_source="measured", mu=0.7 * mu_ideal, pressure=np.ones_like(x))
+    v_ideal, _, _ = predict_profile(annular, TRUE, points=POINTS)
+    v_meas, res, _ = predict_profile(meas, TRUE, points=POINTS)
+    assert res.case.name == "sampled-stress"
+    fast = v_ideal > 1e-3
+    np.testing.assert_allclose(v_meas[fast], v_ideal[fast], rtol=2e-2)
+    biased = 0.7 * mu_ideal * np.where(x - 50.0 < 2.0, 1.05, 1.0)
+    bad = dataclasses.replace(meas, mu=biased)
+    v_bad, _, _ = predict_profile(bad, TRUE, points=POINTS)
+    assert np.max(np.abs(np.log(v_bad[fast] / v_ideal[fast]))) > 0.05
+    cut = dataclasses.replace(bad, stress_mask=x - 50.0 >= 2.0)
+    v_cut, _, _ = predict_profile(cut, TRUE, points=POINTS)
+    assert np.max(np.abs(np.log(v_cut[fast] / v_ideal[fast]))) < np.max(np.abs(np.log(v_bad[fast] / v_ideal[fast])))
+    # the chute: a prescribed measured field, folded about the centre line
+    mc = dataclasses.replace(chute, stress_source="measured", mu=0.0175 * np.abs(chute.x),
+                             pressure=np.ones_like(chute.x))
+    v_c, _, _ = predict_profile(chute, TRUE, points=POINTS)
+    v_m, _, _ = predict_profile(mc, TRUE, points=POINTS)
+    np.testing.assert_allclose(v_m, v_c, rtol=1e-3)

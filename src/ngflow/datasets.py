@@ -340,9 +340,10 @@ def _column(table: dict, name: str, field_name: str, path: str, required: bool) 
 # a flow case with sampled (measured) stresses
 # ---------------------------------------------------------------------------------------------------------
 class _Interpolant:
-    """PCHIP through samples, continued linearly from the end samples out to the walls."""
+    """PCHIP through samples, continued linearly from the end samples out to the walls (clipped at ``low``)."""
 
-    def __init__(self, x, y):
+    def __init__(self, x, y, low=-np.inf):
+        self.low = low
         from scipy.interpolate import PchipInterpolator
 
         self.x = np.asarray(x, dtype=float)
@@ -356,7 +357,7 @@ class _Interpolant:
         out = np.asarray(self.f(x), dtype=float)
         lo, hi = x < self.x[0], x > self.x[-1]
         out = np.where(lo, self.y[0] + self.slope_lo * (x - self.x[0]), out)
-        return np.where(hi, self.y[-1] + self.slope_hi * (x - self.x[-1]), out)
+        return np.maximum(np.where(hi, self.y[-1] + self.slope_hi * (x - self.x[-1]), out), self.low)
 
 
 @dataclass(frozen=True, eq=False)
@@ -631,7 +632,7 @@ class ProfileDataset:
                              f"walls (stress.exclude_walls), got {ux.size}")
         mu_u = np.bincount(inv, weights=mu) / np.bincount(inv)
         p_u = np.bincount(inv, weights=p) / np.bincount(inv)
-        return _Interpolant(ux, mu_u), _Interpolant(ux, p_u)
+        return _Interpolant(ux, mu_u, low=0.0), _Interpolant(ux, p_u)
 
     def to_dict(self) -> dict:
         """A summary (not the table), for reports."""
