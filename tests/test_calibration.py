@@ -321,3 +321,34 @@ def test_measured_stress_replaces_the_ideal_formula(annular, chute):
     v_c, _, _ = predict_profile(chute, TRUE, points=POINTS)
     v_m, _, _ = predict_profile(mc, TRUE, points=POINTS)
     np.testing.assert_allclose(v_m, v_c, rtol=1e-3)
+
+
+@pytest.mark.parametrize("residual", ["log", "linear"])
+def test_exact_data_has_zero_residual_at_the_true_parameters(residual):
+    """Noise-free model data, evaluated at the parameters that made it: every residual is at the level of the
+    discretisation (the data were solved on the solver's own mesh, the fit uses its fixed mesh: ~1e-5), in
+    both residual forms, including the chute in centre-line units (v / v(0)); 10 % off in A is far above it."""
+    ann = synthetic("a", "annular", {"radius": 25.0, "wall_speed": 0.25}, np.linspace(25.5, 45.0, 15), "wall",
+                    noise=0.0)
+    ch = synthetic("c", "chute", {"width": 30.0, "weight": 0.03}, np.linspace(-14.0, 14.0, 15), "centre",
+                   noise=0.0)
+    assert ch.velocity[7] == pytest.approx(1.0, rel=1e-3)  # x = 0 is (near) the 8th row
+    res = fit([ann, ch], [], TRUE, points=POINTS, residual=residual, progress=False, local_fit=False)
+    worst = max(float(np.nanmax(np.abs(d.table["residual"]))) for d in res.datasets)
+    assert worst < 1e-4
+    off = fit([ann, ch], [], dataclasses.replace(TRUE, A=0.44), points=POINTS, residual=residual,
+              progress=False, local_fit=False)
+    assert off.cost > 1e4 * res.cost
+
+
+def test_dimension_mismatch_of_converted_data(tmp_path):
+    f = tmp_path / "d.csv"
+    f.write_text("x,v\n0.01,0.1\n0.02,0.05\n")
+    from ngflow.datasets import dataset_from_spec
+
+    ds = dataset_from_spec({"file": str(f), "geometry": {"type": "planar", "height": "5 cm", "wall_speed": "1 m/s"},
+                            "position": {"unit": "m"}, "velocity": {"unit": "m/s"},
+                            "units": {"grain_diameter": "1 mm", "wall_pressure": "100 Pa", "density": 2500}},
+                           dimension=3)
+    with pytest.raises(InputError, match="converted from dimensional data as 3D but the material is 2D"):
+        fit(ds, ["A"], BASE, progress=False)

@@ -149,7 +149,7 @@ def parse_quantity(value, kind: str, name: str) -> float:
     return check_real(name, value, low=0.0)
 
 
-@dataclass(frozen=True)
+@dataclass
 class Conversion:
     """Scales taking dimensional data to the model's units, and the record of what was converted.
 
@@ -168,7 +168,7 @@ class Conversion:
         Inertial time [s]: ``d sqrt(rho_s/P_wall)`` (3D) or ``sqrt(m/P_wall)`` (2D).
     weight : float or None
         Normalised weight density ``w_g`` from gravity, if gravity was given.
-    steps : tuple of str
+    steps : list of str
         Human-readable record of every conversion made (``"radius: 0.05 m -> 25 d"``).
     """
 
@@ -180,7 +180,7 @@ class Conversion:
     velocity_scale: float
     time_scale: float
     weight: float | None = None
-    steps: tuple = ()
+    steps: list = field(default_factory=list)
 
     @classmethod
     def from_spec(cls, spec: dict, dimension: int) -> "Conversion":
@@ -242,7 +242,7 @@ class Conversion:
                 weight = 4.0 * mass * gravity * phi / (p * math.pi * d)
                 steps.append(f"weight w_g = 4 m g phi / (P_wall pi d) = {weight:.6g}")
         return cls(dimension=dimension, grain_diameter=d, wall_pressure=p, density=rho, grain_mass=mass,
-                   velocity_scale=u0, time_scale=t0, weight=weight, steps=tuple(steps))
+                   velocity_scale=u0, time_scale=t0, weight=weight, steps=list(steps))
 
     def length(self, value, name: str) -> float:
         """A length in grain diameters, from a number already in d or a string with a length unit."""
@@ -263,7 +263,7 @@ class Conversion:
         return check_real(name, value, low=0.0)
 
     def _log(self, line: str) -> None:
-        object.__setattr__(self, "steps", self.steps + (line,))
+        self.steps.append(line)
 
     def to_dict(self) -> dict:
         """Plain data, for the JSON report."""

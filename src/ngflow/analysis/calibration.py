@@ -277,6 +277,9 @@ class CalibrationResult:
             lines.append(f"  {name:<28s} {value:.6g} (fixed)")
         for d in self.datasets:
             lines.append(f"  dataset {d.name}: {d.rows_used} rows, rms residual {d.rms:.4g}")
+            conv = d.summary.get("description", {}).get("conversion") if self.model == "nonlocal" else None
+            if conv:
+                lines += [f"    units: {step}" for step in conv["steps"]]
         if self.local is not None:
             lines.append("local law (A -> 0) for comparison:")
             lines += ["  " + ln for ln in self.local.summary().splitlines()]
@@ -595,6 +598,11 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
     if initial:
         base = dataclasses.replace(base, **{k: check_real(f"initial.{k}", v, low=0.0) for k, v in initial.items()})
     bounds = _check_bounds(bounds or {})
+    for d in datasets:
+        conv = getattr(d, "conversion", None)
+        if conv is not None and conv.dimension != base.dimension:
+            raise InputError(f"dataset {d.name} was converted from dimensional data as {conv.dimension}D but the "
+                             f"material is {base.dimension}D; read it with dimension={base.dimension}")
     if all(isinstance(d, MuIDataset) for d in datasets) and set(parameters) & {"A", "alpha"}:
         raise InputError("mu-I data (homogeneous shear) cannot determine A or alpha: add velocity profiles "
                          "or fit only mu_s and b")
@@ -743,7 +751,7 @@ def _dataset_fits(datasets, problem, kept, mat, r0):
                                                                       if ds.velocity_unit == "wall" else 1.0)
                                             if ds.driven else None)
         summary.update(geometry=ds.geometry, velocity_unit=ds.velocity_unit,
-                       excluded_rows=int(ds.included.size - used))
+                       excluded_rows=int(ds.included.size - used), description=ds.to_dict())
         out.append(DatasetFit(ds.name, ds.kind, used, rms, float(r @ r), ds.fit_weight, bv_out, table, curve,
                               summary))
     return out
