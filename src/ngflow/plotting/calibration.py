@@ -109,7 +109,7 @@ def plot_mu_i_fit(result, ax=None):
     """
     if ax is None:
         _, (ax,) = _figure(1, size=(5.0, 3.8))
-    imax = 0.0
+    imax, imin = 0.0, math.inf
     for k, d in enumerate(result.datasets):
         if d.kind == "mu_I":
             t = d.table
@@ -126,8 +126,11 @@ def plot_mu_i_fit(result, ax=None):
             ax.semilogx(i[keep], mu[keep], "-", color=f"C{k % 10}", lw=1.2, alpha=0.8,
                         label=f"{d.name}: nonlocal model locus")
             imax = max(imax, float(np.max(i)))
+            if np.any(keep):
+                imin = min(imin, float(np.min(i[keep])))
     imax = imax or 1.0
-    grid = np.geomspace(max(imax * 1e-6, 1e-8), imax * 1.2, 200)
+    low = imin if math.isfinite(imin) else imax * 1e-3
+    grid = np.geomspace(max(low, imax * 1e-12), imax * 1.2, 200)
     m = result.material
     ax.plot(grid, m.mu_s + m.b * grid, "-", color="C0", lw=2.0,
             label=f"local law, nonlocal fit: mu_s={m.mu_s:.3g}, b={m.b:.3g}")
