@@ -121,7 +121,7 @@ class Panel:
                 cols.append(np.asarray(values, dtype=float))
         lines.append(",".join(names))
         n = max(col.size for col in cols)
-        text = [["" if i >= col.size else f"{col[i]:.12g}" for col in cols] for i in range(n)]
+        text = [["" if i >= col.size else f"{col[i]:.15g}" for col in cols] for i in range(n)]
         return "\n".join(lines) + "\n" + "\n".join(",".join(row) for row in text) + "\n"
 
 
@@ -204,14 +204,40 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
     p = np.asarray(case.pressure(x), dtype=float)
     kin = case.kinematics
     rate = 1.0 / rh.inertial_time(p, mat)
-    weight, factor = kin.weight(x), kin.factor(x)
+    factor = kin.factor(x)
     i_drive = 0 if case.drive_end == "a" else -1
+    # cells are integrated by 3-point Gauss-Legendre on the exact integrand, split at the yield point where
+    # mu crosses mu_s inside a cell: sixth order on each smooth piece, exactly zero in a plug (a rule using
+    # nodal derivatives would smear the kink into small negative speeds there)
+    gauss_t, gauss_w = np.polynomial.legendre.leggauss(3)
+
+    def integrand(s, xq):
+        mu = s * np.asarray(case.friction_shape(xq), dtype=float)
+        t_i = rh.inertial_time(np.asarray(case.pressure(xq), dtype=float), mat)
+        return kin.weight(xq) * rh.local_inertial_number(mu, mat) / t_i
+
+    def cell_integrals(s, lo, hi):
+        mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        xq = mid[:, None] + half[:, None] * gauss_t[None, :]
+        return half * (integrand(s, xq) @ gauss_w)
 
     def fields(s):
         mu = s * shape
         gdot = rh.local_inertial_number(mu, mat) * rate
-        cum = cumulative_integral(x, weight * gdot)
-        v = factor * ((cum[-1] - cum) if kin.fixed_end == "b" else cum)
+        lo, hi = x[:-1].copy(), x[1:].copy()
+        excess = mu - mat.mu_s
+        cross = np.nonzero(np.sign(excess[:-1]) * np.sign(excess[1:]) < 0)[0]
+        cells = cell_integrals(s, lo, hi)
+        for i in cross:
+            f = lambda z: s * float(case.friction_shape(np.array([z]))[0]) - mat.mu_s  # noqa: E731
+            z = brentq(f, x[i], x[i + 1], xtol=1e-14 * max(1.0, abs(x[i])))
+            cells[i] = cell_integrals(s, np.array([x[i], z]), np.array([z, x[i + 1]])).sum()
+        cum = np.concatenate([[0.0], np.cumsum(cells)])
+        if kin.fixed_end == "b":
+            # summed from the fixed end, so that slow speeds keep their relative precision
+            v = factor * np.concatenate([np.cumsum(cells[::-1])[::-1], [0.0]])
+        else:
+            v = factor * cum
         return mu, gdot, v
 
     drive = case.drive()
@@ -363,7 +389,9 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
                 cols = {coord: coord_of(r, coord), "v": r.velocity / ref(r)}
                 units = {coord: coord_unit, "v": unit_v if ref is _wall_speed else "v_cen"}
                 if ref is _center_speed:
-                    cols["deficit"] = _center_deficit(r)
+                    # the local law's kink at the plug edge defeats the smooth quadrature from the centre;
+                    # its speeds are exact cell sums, so the difference is exact (zero in the plug)
+                    cols["deficit"] = _center_deficit(r) if style == "model" else 1.0 - r.velocity / ref(r)
                     units["deficit"] = "v_cen"
                 out.append(Curve(prefix + key_of(res.case), ("" if style == "model" else "local: ")
                                  + label_of(res.case), cols, units, style, r.case.parameters()))
