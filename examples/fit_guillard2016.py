@@ -16,7 +16,8 @@ Model (Henann & Kamrin 2013 form of Kamrin & Koval 2012, in units of d, P_c and 
     to the plate: fitted, at most U)
 
 Parameters: mu_s = 0.3819, b = 0.9377, alpha = 0.5 fixed (glass beads, Henann & Kamrin 2013); A fitted; the
-boundary speed u_b fitted; H/d scanned over ``HD_SCAN``. The local law (A -> 0) is fitted to the same data with
+boundary speed u_b fitted; H/d scanned over ``HD_SCAN``. Variants at the best H/d: alpha free (rough and
+zero-flux bottom plate), the slowest bins excluded (``exclude.min_velocity``), the boundary speed prescribed. The local law (A -> 0) is fitted to the same data with
 mu_s free (in planar shear its u/U profile depends on mu_s and b only through the yield depth, so they cannot
 both be fitted). Residuals: ln u, with an assumed 5 % digitisation uncertainty.
 
@@ -97,6 +98,10 @@ def main(out_dir: str = "guillard2016-fit") -> dict:
     # a zero-flux bottom plate (a modelling choice the data cannot confirm either)
     two = fit(dataset_for(spec, best_hd), ["A", "alpha"], **common)
     flux = fit(dataset_for(spec, best_hd, walls={"fixed": "zero_flux"}), ["A", "alpha"], **common)
+    # the slowest creep is the least steady in DEM: leave out bins below 0.005 U and see what moves
+    slow = fit(dataset_for(spec, best_hd, exclude={"min_velocity": 0.005}), ["A"], **common)
+    # and a prescribed (not fitted) boundary speed: the plate's own (no slip)
+    noslip = fit(dataset_for(spec, best_hd, velocity={"boundary_velocity": "wall"}), ["A"], **common)
     files = write_outputs(best, out_dir, force=True)
     elapsed = time.perf_counter() - start
 
@@ -110,6 +115,9 @@ def main(out_dir: str = "guillard2016-fit") -> dict:
     print(f"A and alpha free, rough walls:      {line(two)}; rms {two.datasets[0].rms:.2f}")
     print(f"A and alpha free, zero-flux bottom: {line(flux)}; rms {flux.datasets[0].rms:.2f}")
     print(f"A-alpha correlation (rough walls): {two.correlation[0, 1]:.3f}")
+    print(f"bins below 0.005 U excluded ({slow.datasets[0].summary['excluded_rows']} rows): {line(slow)}; "
+          f"rms {slow.datasets[0].rms:.2f}")
+    print(f"boundary speed prescribed = U (no slip): {line(noslip)}; rms {noslip.datasets[0].rms:.2f}")
     rel = [scan[h].parameters["A"].relative_stderr for h in HD_SCAN]
     rms = [scan[h].datasets[0].rms for h in HD_SCAN]
     amp = [scan[h].parameters["A"].value for h in HD_SCAN]
@@ -135,11 +143,14 @@ What this profile determines, and what it does not:
     {flux.datasets[0].rms:.2f} (rough plate: {two.datasets[0].rms:.2f}) and gives alpha = {flux.parameters["alpha"].value:.2f} +- {flux.parameters["alpha"].stderr:.2f}
     with A {"undetermined" if not flux.parameters["A"].determined else "determined"}: what is inferred depends on a wall condition that this profile
     cannot check on its own.
+  * The slowest bin(s) (u < 0.005 U, next to the bottom plate, where DEM creep is least steady) carry much of
+    the misfit: leaving them out lowers the rms from {best.datasets[0].rms:.2f} to {slow.datasets[0].rms:.2f} and moves A by
+    {slow.parameters["A"].value / best.parameters["A"].value - 1:+.0%}.
   * The systematic S-shaped residual is larger than the assumed 5 % digitisation error: with these fixed values
     the model does not reproduce this profile exactly. Calibrating a material needs more than one profile
     (other H, U, P_c), measured stresses and the grain size.""")
     print(f"\nwrote {', '.join(files)} to {out_dir}/; {elapsed:.1f} s in all")
-    return {"best_hd": best_hd, "scan": scan, "two": two, "flux": flux}
+    return {"best_hd": best_hd, "scan": scan, "two": two, "flux": flux, "slow": slow, "noslip": noslip}
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import ngflow
-from ngflow.analysis.calibration import FitOptions, fit, load_fit_config, predict_profile
+from ngflow.analysis.calibration import fit, load_fit_config, predict_profile
 from ngflow.cli import main
 from ngflow.datasets import MuIDataset, ProfileDataset
 from ngflow.errors import InputError
