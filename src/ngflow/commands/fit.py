@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
                        description="Fit the nonlocal model's parameters to measured profiles (jointly across "
                                    "datasets) from a TOML configuration; see docs/calibration.md.")
     p.add_argument("config", metavar="CONFIG", help="fit configuration (TOML)")
-    p.add_argument("--out", metavar="DIR", help="output folder (default: <CONFIG stem>-fit beside CONFIG)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: <CONFIG stem>-fit in the current folder)")
     p.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
 
 def _run(args) -> int:
     cfg = load_fit_config(args.config)
-    out = args.out or os.path.splitext(os.path.abspath(args.config))[0] + "-fit"
+    out = args.out or os.path.splitext(os.path.basename(args.config))[0] + "-fit"
     _check_out(out, args.force)
     options = cfg.pop("options")
     if args.no_progress:
