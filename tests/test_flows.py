@@ -192,3 +192,13 @@ def test_drive_speed_derivative_matches_finite_difference():
     _, v, dv = ev.solve(s, derivative=True)
     fd = (ev.solve(s + h, derivative=False)[1] - ev.solve(s - h, derivative=False)[1]) / (2 * h)
     assert dv == pytest.approx(fd, rel=1e-7)
+
+
+@pytest.mark.parametrize("points", [400, 2000])
+def test_warm_start_does_not_change_the_discrete_problem(points):
+    """Fits difference results: a warm start may save iterations, never move the mesh or the answer."""
+    case = ngflow.AnnularShear(radius=50, wall_speed=2.5)
+    cold = ngflow.solve(case, points=points)
+    warm = ngflow.solve(case, points=points, initial_stress=1.001 * cold.scalars["wall_shear_stress"])
+    np.testing.assert_array_equal(warm.x, cold.x)
+    assert warm.scalars["wall_shear_stress"] == pytest.approx(cold.scalars["wall_shear_stress"], rel=1e-12)

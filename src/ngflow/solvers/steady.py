@@ -458,7 +458,7 @@ def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: 
             t0 = t_c
         ev = fine_for(s_y * (1.0 + math.exp(t0)))
     else:
-        ev = fine_for(initial_stress)
+        ev = fine_for(None)   # the mesh must not depend on a warm start (fits difference results)
     t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
     return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t), ev
 
