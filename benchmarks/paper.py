@@ -5,24 +5,26 @@ three xi inversions of fig. 3d) over several repeats and prints the median and i
 issue 3 (all curves of both figures well under 1 s). Also the two parts alone: the 14 solves, and the
 three profile inversions of :func:`ngflow.analysis.locus.locus_from_result`.
 
-    python benchmarks/paper.py              # 7 repeats
-    python benchmarks/paper.py --repeats 3
+    python benchmarks/paper.py                    # 7 repeats, BLAS threads as the environment sets them
+    python benchmarks/paper.py --blas-threads 1   # single-threaded BLAS
+
+The matrices of the xi inversion are at most 245 x 245; on a loaded machine a multi-threaded BLAS can
+spend far longer waiting for its threads than computing (measured on a shared 2-core machine: median
+~140 ms single-threaded, 0.25-4 s with OpenBLAS's default threads while other jobs ran).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import sys
 import time
-
-import ngflow
-from ngflow import paper
-from ngflow.analysis.locus import locus_from_result
 
 GOAL_SECONDS = 1.0
 
 
-def _cases():
+def _cases(ngflow, paper):
     return ([ngflow.AnnularShear(radius=r, wall_speed=paper.ANNULAR_SPEED) for r in paper.ANNULAR_RADII]
             + [ngflow.AnnularShear(radius=paper.RATE_RADIUS, wall_speed=v) for v in paper.ANNULAR_SPEEDS]
             + [ngflow.PlanarShear(height=paper.PLANAR_HEIGHT, weight=w, wall_speed=paper.PLANAR_SPEED)
@@ -42,9 +44,20 @@ def _median_time(fn, repeats):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats (default 7)")
+    parser.add_argument("--blas-threads", type=int, default=None,
+                        help="set OPENBLAS/OMP/MKL thread counts before numpy loads (default: leave them)")
     args = parser.parse_args(argv)
+    if args.blas_threads is not None:
+        if "numpy" in sys.modules:
+            parser.error("--blas-threads must be set before numpy is imported")
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = str(args.blas_threads)
+    import ngflow
+    from ngflow import paper
+    from ngflow.analysis.locus import locus_from_result
+
     paper.compute_paper()                       # warm-up: imports, mesh cache
-    cases = _cases()
+    cases = _cases(ngflow, paper)
     results = [ngflow.solve(c) for c in cases]
     wanted = [("annular", "radius", 50.0), ("planar", "weight", 0.04), ("chute", "weight", 0.0225)]
     inverted = [next(r for r in results if r.case.name == name and getattr(r.case, attr) == value
@@ -53,7 +66,9 @@ def main(argv=None) -> int:
             ("all curves + local law (--with-local)", lambda: paper.compute_paper(with_local=True)),
             (f"the {len(cases)} nonlocal solves alone", lambda: [ngflow.solve(c) for c in cases]),
             ("the 3 xi inversions of fig. 3d alone", lambda: [locus_from_result(r) for r in inverted])]
-    print(f"ngflow paper benchmark: median of {args.repeats} repeats (goal: all curves < {GOAL_SECONDS:g} s)")
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    print(f"ngflow paper benchmark: median of {args.repeats} repeats (goal: all curves < {GOAL_SECONDS:g} s; "
+          f"BLAS threads: {threads}; {os.cpu_count()} CPUs)")
     for name, fn in rows:
         med, best = _median_time(fn, args.repeats)
         print(f"  {name:<42s} median {med * 1e3:8.1f} ms   best {best * 1e3:8.1f} ms   "

@@ -57,7 +57,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import linalg
+from scipy import linalg, sparse
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import minimize_scalar
 
@@ -510,14 +510,16 @@ def _xi_squared_stderr(fit: LogSplineFit, xs, s, mus, dmu, d2mu, g_loc, polar):
         return _xi_squared_terms(s1, s2, s3, xs, mus, dmu, d2mu, g_loc / g, polar)[0]
 
     base = xi2_of(*s)
-    jac = np.zeros((xs.size, fit.coefficients.size))
+    jac = None
     for k in range(4):
         step = 1e-6 * np.maximum(1.0, np.abs(s[k]))
         shifted = list(s)
         shifted[k] = s[k] + step
         partial = (xi2_of(*shifted) - base) / step
-        jac += partial[:, None] * fit.basis(xs, k)
-    var = np.sum((jac @ fit.covariance) * jac, axis=1)
+        term = sparse.csr_array(partial[:, None] * fit.basis(xs, k))
+        jac = term if jac is None else jac + term
+    # jac has degree + 1 entries a row: a sparse product, not an (n x m) x (m x m) dense one
+    var = np.asarray(jac.multiply(jac @ fit.covariance).sum(axis=1)).ravel()
     return np.sqrt(np.maximum(var, 0.0))
 
 
