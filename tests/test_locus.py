@@ -44,6 +44,10 @@ def test_exponential_creep_below_yield_cartesian():
     np.testing.assert_allclose(loc.shear_rate, np.exp(-loc.x / xi0) / xi0, rtol=1e-5)
     np.testing.assert_allclose(loc.inertial_number, loc.shear_rate, rtol=1e-12)   # P = m = 1
     assert np.all(loc.local_fluidity == 0.0)
+    # order of the samples does not matter
+    perm = np.random.default_rng(0).permutation(x.size)
+    shuffled = infer_locus(x[perm], v[perm], mu=np.full_like(x, mu0), wall_trim=0.0)
+    np.testing.assert_allclose(shuffled.xi_squared, loc.xi_squared, rtol=1e-9)
 
 
 def test_nonlocal_correction_above_yield_cartesian():

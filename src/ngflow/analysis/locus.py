@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, sparse
 from scipy.interpolate import BSpline, make_interp_spline
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from .. import rheology as rh
 from ..errors import InputError, check_choice, check_real
@@ -268,8 +268,6 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
         if sign.size == 0:
             t_best = grid[0] if vals[0] > 0 else grid[-1]
         else:
-            from scipy.optimize import brentq
-
             j = int(sign[0])
             t_best = brentq(discrepancy, grid[j], grid[j + 1], xtol=1e-4)
         lam = scale * 10.0 ** t_best
@@ -388,7 +386,7 @@ def _xi_squared_terms(s1, s2, s3, x, mu, dmu, d2mu, ratio_local, polar):
 
 
 def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = None, wall_stress=None,
-                metric: str | None = None, material="kk2012-disks", smoothing="gcv", intervals: int | None = None,
+                metric: str | None = None, material=None, smoothing="gcv", intervals: int | None = None,
                 velocity_floor: float = 1e-9, wall_trim: float = 5.0,
                 max_relative_error: float = 0.1) -> LocusResult:
     """Infer ``I(x)``, ``mu(x)``, ``g(x)``, ``g_loc(x)`` and ``xi**2 = (g - g_loc)/laplacian(g)`` from a profile.
@@ -411,7 +409,7 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         The drive stress ``S`` (``mu = S * case.friction_shape(x)``).
     metric : {"cartesian", "polar"}, optional
         Geometry of the Laplacian (default the case's, else Cartesian).
-    material : str or Material
+    material : str or Material, optional
         For ``g_loc`` and ``t_i`` (default the case's, else ``"kk2012-disks"``), used in dimensionless form.
     smoothing, intervals
         Passed to :func:`fit_log_profile`.
@@ -443,13 +441,13 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
         if mu is not None or pressure is not None:
             raise InputError("give either case (with wall_stress if it is speed-driven) or mu and pressure, not both")
         metric = case.metric if metric is None else metric
-        material = case.material if material == "kk2012-disks" else material
+        material = case.material if material is None else material
     elif mu is None:
         raise InputError("give the stress field: mu (and pressure, default 1) arrays, or a flow case")
     metric = "cartesian" if metric is None else metric
     check_choice("metric", metric, ("cartesian", "polar"))
     polar = metric == "polar"
-    mat = rh.get_material(material).dimensionless()
+    mat = rh.get_material("kk2012-disks" if material is None else material).dimensionless()
     velocity_floor = check_real("velocity_floor", velocity_floor, low=0.0, high=1.0, low_open=False)
     wall_trim = check_real("wall_trim", wall_trim, low=0.0, low_open=False)
     keep = np.isfinite(x) & np.isfinite(v) & (v > 0.0)
