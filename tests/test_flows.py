@@ -201,4 +201,5 @@ def test_warm_start_does_not_change_the_discrete_problem(points):
     cold = ngflow.solve(case, points=points)
     warm = ngflow.solve(case, points=points, initial_stress=1.001 * cold.scalars["wall_shear_stress"])
     np.testing.assert_array_equal(warm.x, cold.x)
-    assert warm.scalars["wall_shear_stress"] == pytest.approx(cold.scalars["wall_shear_stress"], rel=1e-12)
+    # the same discrete problem: answers agree to the drive tolerance (1e-10 in V)
+    assert warm.scalars["wall_shear_stress"] == pytest.approx(cold.scalars["wall_shear_stress"], rel=1e-10)

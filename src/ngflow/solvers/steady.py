@@ -265,6 +265,14 @@ class _Evaluator:
         k, dk, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
         return mu, k, dk, gl, dgl
 
+    def local_speed(self, s: float, eps: float):
+        """Drive speed of the local law (g = g_loc) and its S-derivative: quadrature only, no solve."""
+        mu, excess = self.stress(s, eps)
+        _, _, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
+        w = self.speed_weights * self.shape
+        base = float(w @ gl)
+        return s * base, base + s * float(w @ (dgl * self.shape))
+
     def _bc_values(self, gl, dgl):
         u, du = [0.0, 0.0], [0.0, 0.0]
         for j, (bc, i) in enumerate(zip(self.bcs, (0, -1))):
@@ -444,12 +452,12 @@ def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: 
     already at the coarse mesh's O(h**4) error.
     """
     s_y = case.yield_stress()
+    log_target = math.log(target)
     if initial_stress is not None:
         s0 = check_real("initial_stress", initial_stress, low=s_y)
         t0 = math.log(s0 / s_y - 1.0)
     else:
-        t0 = math.log(0.3)
-    log_target = math.log(target)
+        t0 = _local_law_guess(coarse if coarse is not None else fine_for(None), s_y, log_target)
     used = 0
     if coarse is not None:
         t_c, _, it_c, status_c, _, _ = _newton(coarse, s_y, log_target, t0, _COARSE_RTOL, maxiter)
@@ -461,6 +469,28 @@ def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: 
         ev = fine_for(None)   # the mesh must not depend on a warm start (fits difference results)
     t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
     return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t), ev
+
+
+def _local_law_guess(ev: _Evaluator, s_y: float, log_target: float) -> float:
+    """Starting t = log(S/S_y - 1) from the local law (g = g_loc), which costs quadratures, not solves.
+
+    Newton on log V_loc to 1e-3, a few steps; it saves about one nonlocal solve per drive on average
+    (the nonlocal speed exceeds the local one by the creep, most in the slow regime).
+    """
+    t = math.log(0.3)
+    for _ in range(12):
+        eps = math.exp(t)
+        s = s_y * (1.0 + eps)
+        speed, dspeed = ev.local_speed(s, eps)
+        if not speed > 0.0:
+            t += 2.0
+            continue
+        f = math.log(speed) - log_target
+        slope = dspeed * s_y * eps / speed
+        if abs(f) < 1e-3 or not slope > 0.0:
+            break
+        t -= max(-8.0, min(8.0, f / slope))
+    return t
 
 
 def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float, maxiter: int):
