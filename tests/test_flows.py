@@ -203,3 +203,19 @@ def test_warm_start_does_not_change_the_discrete_problem(points):
     np.testing.assert_array_equal(warm.x, cold.x)
     # the same discrete problem: answers agree to the drive tolerance (1e-10 in V)
     assert warm.scalars["wall_shear_stress"] == pytest.approx(cold.scalars["wall_shear_stress"], rel=1e-10)
+
+
+def test_creep_tail_keeps_relative_precision():
+    """Far from the moving wall v is many decades below V: summed from the fixed wall it stays positive
+    wherever material shears, and agrees with an independent quadrature of gamma_dot / r there."""
+    res = ngflow.solve(ngflow.AnnularShear(radius=200, wall_speed=2.5))
+    inner = res.x < 399.0
+    assert np.all(res.velocity[inner] > 0.0)
+    assert res.velocity[inner].min() < 1e-30 * res.velocity[0]   # the tail spans tens of decades
+    # v(r) = r int_r^{2R} gamma_dot/s ds: compare on the outer part with scipy's cumulative Simpson
+    from scipy.integrate import cumulative_simpson
+
+    f = (res.shear_rate / res.x)[::-1]
+    tail = cumulative_simpson(f, x=-res.x[::-1], initial=0.0)[::-1]   # int_r^{2R}, summed from 2R
+    sel = (res.x > 300) & (res.x < 399.0)
+    np.testing.assert_allclose(res.velocity[sel], (res.x * tail)[sel], rtol=1e-4)

@@ -42,15 +42,23 @@ def apply_derivative(diag, f: np.ndarray) -> np.ndarray:
     return df
 
 
-def cumulative_integral(x: np.ndarray, f: np.ndarray, diag=None) -> np.ndarray:
-    """``F(x_i) = int_{x_0}^{x_i} f`` at every node, fourth order; ``F[0] = 0``."""
+def cumulative_integral(x: np.ndarray, f: np.ndarray, diag=None, from_end: bool = False) -> np.ndarray:
+    """``F(x_i) = int_{x_0}^{x_i} f`` at every node, fourth order; ``F[0] = 0``.
+
+    With ``from_end``, ``int_{x_i}^{x_{n-1}} f`` instead, summed from the last node, so that values far
+    smaller than the total (creep tails decades below the wall speed) keep their relative precision.
+    """
     diag = derivative_diagonals(x) if diag is None else diag
     h = np.diff(x)
     df = apply_derivative(diag, f)
     cells = 0.5 * h * (f[:-1] + f[1:]) - h * h / 12.0 * (df[1:] - df[:-1])
     out = np.empty_like(f)
-    out[0] = 0.0
-    np.cumsum(cells, out=out[1:])
+    if from_end:
+        out[-1] = 0.0
+        out[:-1] = np.cumsum(cells[::-1])[::-1]
+    else:
+        out[0] = 0.0
+        np.cumsum(cells, out=out[1:])
     return out
 
 

@@ -528,7 +528,7 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
             hi = min(hi, t)
         step = -f / slope if slope > 0.0 and math.isfinite(slope) else (2.0 if f < 0 else -2.0)
         # close to the root a quadratic step lands within rtol: the next solve needs no slope
-        want_slope = not (dspeed is not None and abs(f) < 1e-2 * math.sqrt(rtol))
+        want_slope = not (dspeed is not None and abs(f) < 0.3 * math.sqrt(rtol))
         t_new = t + max(-8.0, min(8.0, step))
         if not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else t + (8.0 if f < 0 else -8.0)
@@ -552,11 +552,8 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -
     inertial = rh.inertial_number(gdot, p, mat)
     kin = case.kinematics
     integrand = kin.weight(x) * gdot
-    cum = cumulative_integral(x, integrand, op.deriv)
-    if kin.fixed_end == "b":
-        v = kin.factor(x) * (cum[-1] - cum)
-    else:
-        v = kin.factor(x) * cum
+    # integrate from the fixed wall, so that slow creep keeps its relative precision
+    v = kin.factor(x) * cumulative_integral(x, integrand, op.deriv, from_end=kin.fixed_end == "b")
     i_wall = 0 if case.wall_end == "a" else -1
     i_drive = 0 if case.drive_end == "a" else -1
     mu_wall = float(mu[i_wall])
