@@ -21,7 +21,8 @@ It writes fig2a.png ... fig3d.png, the CSV of each panel, summary.json and repor
 
 import sys
 
-from ngflow.paper import compute_paper, write_outputs
+from ngflow.paper import compute_paper
+from ngflow.results import write_files
 from ngflow.plotting.figures import render_paper_figures
 
 
@@ -29,7 +30,7 @@ def main(out="paper-figures-example"):
     data = compute_paper(with_local=True)
     files = data.text_files()
     files.update(render_paper_figures(data, dpi=100, overview=False))
-    write_outputs(out, files)
+    write_files(out, files)
     print(f"computed all curves in {data.seconds:.3f} s; wrote {len(files)} files to {out}/")
     for row in data.summary["checks"]["rate_independence"]["steps"]:
         print(f"  V {row['from']:g} -> {row['to']:g}: mu_wall changes by {row['mu_wall_change']:.2e}, "

@@ -21,7 +21,8 @@ import pytest
 import ngflow
 from ngflow import rheology as rh
 from ngflow.cli import main
-from ngflow.paper import compute_paper, rate_independence, solve_local, write_outputs
+from ngflow.paper import compute_paper, rate_independence, solve_local
+from ngflow.results import write_files
 
 MAT = ngflow.MATERIALS["kk2012-disks"]
 ROOT = Path(__file__).resolve().parents[1]
@@ -271,9 +272,9 @@ def test_solve_local_rejects_non_cases():
 
 def test_write_outputs_is_all_or_nothing(tmp_path):
     with pytest.raises(ngflow.InputError, match="plain file names"):
-        write_outputs(tmp_path, {"a.csv": "1\n", "b.png": b"\x89PNG", "sub/c.csv": "2\n"})
+        write_files(tmp_path, {"a.csv": "1\n", "b.png": b"\x89PNG", "sub/c.csv": "2\n"})
     assert os.listdir(tmp_path) == []
-    written = write_outputs(tmp_path / "new", {"a.csv": "1\n", "b.png": b"\x89PNG"})
+    written = write_files(tmp_path / "new", {"a.csv": "1\n", "b.png": b"\x89PNG"})
     assert sorted(os.listdir(tmp_path / "new")) == ["a.csv", "b.png"] and len(written) == 2
     assert (tmp_path / "new" / "b.png").read_bytes() == b"\x89PNG"
 

@@ -29,8 +29,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -41,12 +39,12 @@ from . import rheology as rh
 from .analysis.locus import locus_from_result
 from .errors import MESSAGES, InputError
 from .geometries import AnnularShear, FlowCase, PlanarShear, VerticalChute
-from .results import SteadyResult
+from .results import SteadyResult, write_files
 from .solvers import DEFAULT_POINTS, solve
 from .solvers.mesh import clustered_mesh
 from .solvers.quadrature import cumulative_integral
 
-__all__ = ["Curve", "Panel", "PaperData", "compute_paper", "solve_local", "rate_independence", "write_outputs",
+__all__ = ["Curve", "Panel", "PaperData", "compute_paper", "solve_local", "rate_independence", "write_files",
            "PANEL_KEYS", "ANNULAR_RADII", "ANNULAR_SPEEDS", "PLANAR_WEIGHTS", "CHUTE_WEIGHTS"]
 
 log = logging.getLogger(__name__)
@@ -464,32 +462,3 @@ def _center_speed(res):
     return res.scalars["center_velocity"]
 
 
-def write_outputs(folder, files: dict) -> list:
-    """Write ``name -> text or bytes`` into ``folder`` (created if missing), each file whole or not at all.
-
-    Returns the paths written. Every file goes to a temporary name first and is renamed into place only
-    after all of them are on disk, so an error leaves no partial file and no mixed set of new and old files
-    (short of a failure between the renames).
-    """
-    folder = os.fspath(folder)
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise InputError(f"out must be a folder; {folder!r} is a file")
-    os.makedirs(folder, exist_ok=True)
-    staged = []
-    try:
-        for name, content in files.items():
-            if os.path.basename(name) != name:
-                raise InputError(f"output names must be plain file names, got {name!r}")
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=name)
-            staged.append((tmp, os.path.join(folder, name)))
-            data = content.encode("utf-8") if isinstance(content, str) else bytes(content)
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-    except BaseException:
-        for tmp, _ in staged:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        raise
-    for tmp, path in staged:
-        os.replace(tmp, path)
-    return [path for _, path in staged]

@@ -6,6 +6,7 @@ renamed into place only when every file is written.
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import shutil
@@ -13,7 +14,7 @@ import tempfile
 
 from ..analysis.calibration import fit, load_fit_config
 from ..errors import InputError
-from ..results import write_atomic
+from ..results import current_umask, write_files
 
 __all__ = ["add_parser", "write_outputs"]
 
@@ -56,6 +57,15 @@ def _check_out(out: str, force: bool) -> None:
         raise InputError(f"--out {out}: the parent folder {parent} does not exist")
 
 
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    return buf.getvalue()
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name) or "dataset"
 
@@ -68,39 +78,28 @@ def write_outputs(result, out: str, plots: bool = True, force: bool = False) -> 
     """
     out = os.path.abspath(out)
     _check_out(out, force)
+    files = {"report.json": result.to_json(indent=2) + "\n"}
+    for d in result.datasets:
+        base = _safe(d.name)
+        files[f"{base}.csv"] = result.table_csv(d.name)
+        if d.curve:
+            files[f"{base}-curve.csv"] = result.curve_csv(d.name)
+    if plots:
+        from ..plotting.calibration import plot_mu_i_fit, plot_profiles
+
+        if any(d.kind == "profile" for d in result.datasets):
+            files["profiles.png"] = _png(plot_profiles(result))
+        ax = plot_mu_i_fit(result)
+        ax.figure.tight_layout()
+        files["mu_I.png"] = _png(ax.figure)
+    names = list(files)
     parent = os.path.dirname(out)
     tmp = tempfile.mkdtemp(prefix=".ngflow-fit-", dir=parent)
-    names = []
     try:
-        write_atomic(os.path.join(tmp, "report.json"), result.to_json(indent=2) + "\n")
-        names.append("report.json")
-        for d in result.datasets:
-            base = _safe(d.name)
-            write_atomic(os.path.join(tmp, f"{base}.csv"), result.table_csv(d.name))
-            names.append(f"{base}.csv")
-            if d.curve:
-                write_atomic(os.path.join(tmp, f"{base}-curve.csv"), result.curve_csv(d.name))
-                names.append(f"{base}-curve.csv")
-        if plots:
-            import matplotlib
-
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
-
-            from ..plotting.calibration import plot_mu_i_fit, plot_profiles
-
-            if any(d.kind == "profile" for d in result.datasets):
-                fig = plot_profiles(result)
-                fig.savefig(os.path.join(tmp, "profiles.png"), dpi=120)
-                plt.close(fig)
-                names.append("profiles.png")
-            ax = plot_mu_i_fit(result)
-            ax.figure.tight_layout()
-            ax.figure.savefig(os.path.join(tmp, "mu_I.png"), dpi=120)
-            plt.close(ax.figure)
-            names.append("mu_I.png")
+        write_files(tmp, files)
+        os.chmod(tmp, 0o777 & ~current_umask())   # mkdtemp makes 0700
         old = None
-        if os.path.isdir(out):
+        if os.path.isdir(out):   # replaced whole: no stale files from an earlier fit survive
             old = tempfile.mkdtemp(prefix=".ngflow-old-", dir=parent)
             os.rmdir(old)
             os.rename(out, old)

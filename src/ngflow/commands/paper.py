@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
 
 
 def _run(args) -> int:
-    from ..paper import compute_paper, write_outputs
+    from ..paper import compute_paper
+    from ..results import write_files
     from ..plotting.figures import render_paper_figures
 
     if os.path.exists(args.out) and not os.path.isdir(args.out):
@@ -38,7 +39,7 @@ def _run(args) -> int:
     files = data.text_files()
     files.update(pngs)
     start = time.perf_counter()
-    paths = write_outputs(args.out, files)
+    paths = write_files(args.out, files)
     writing = time.perf_counter() - start
     print(f"ngflow paper: Kamrin & Koval (2012) figures 2-3, {args.points} points per solve"
           f"{', with the local law' if args.with_local else ''}")
