@@ -21,7 +21,8 @@ import pytest
 import ngflow
 from ngflow import rheology as rh
 from ngflow.cli import main
-from ngflow.paper import compute_paper, rate_independence, solve_local
+from ngflow.paper import compute_paper, rate_independence
+from ngflow.solvers import solve_local
 from ngflow.results import write_files
 
 MAT = ngflow.MATERIALS["kk2012-disks"]
