@@ -305,7 +305,7 @@ def test_measured_stress_replaces_the_ideal_formula(annular, chute):
     meas = dataclasses.replace(annular, stress_source="measured", mu=0.7 * mu_ideal, pressure=np.ones_like(x))
     v_ideal, _, _ = predict_profile(annular, TRUE, points=POINTS)
     v_meas, res, _ = predict_profile(meas, TRUE, points=POINTS)
-    assert res.case.name == "sampled-stress"
+    assert res.case.name == "stress-field" and res.case.drive().kind == "speed"
     fast = v_ideal > 1e-3
     np.testing.assert_allclose(v_meas[fast], v_ideal[fast], rtol=2e-2)
     biased = 0.7 * mu_ideal * np.where(x - 50.0 < 2.0, 1.05, 1.0)

@@ -137,8 +137,7 @@ def test_fluidity_is_positive_and_velocity_monotone(kind, size, log_speed, weigh
     assert res.success, res.message
     assert np.all(res.fluidity >= 0.0) and np.all(np.isfinite(res.fluidity))
     half = res.velocity[res.x >= 0] if kind == "chute" else res.velocity
-    # monotone to the quadrature's rounding of tails it under-resolves (coarse mesh, small A)
-    assert np.all(np.diff(half) <= 1e-9 * half[0]) and np.all(half >= -1e-9 * half[0])
+    assert np.all(np.diff(half) <= 0.0) and np.all(half >= 0.0)
 
 
 @pytest.mark.parametrize("make, words", [

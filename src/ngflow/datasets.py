@@ -75,8 +75,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from .errors import InputError, check_choice, check_real
-from .geometries import (AnnularShear, Drive, FlowCase, FluidityBC, Kinematics, PlanarShear, StressField,
-                         VerticalChute)
+from .geometries import AnnularShear, FlowCase, PlanarShear, StressField, VerticalChute
 from .rheology import Material
 
 __all__ = [
@@ -87,7 +86,6 @@ __all__ = [
     "dataset_from_spec",
     "parse_quantity",
     "read_table",
-    "SampledStressCase",
 ]
 
 log = logging.getLogger(__name__)
@@ -360,80 +358,6 @@ class _Interpolant:
         return np.maximum(np.where(hi, self.y[-1] + self.slope_hi * (x - self.x[-1]), out), self.low)
 
 
-@dataclass(frozen=True, eq=False)
-class SampledStressCase(FlowCase):
-    """A flow with a measured stress field, driven by a wall speed: ``mu(x) = S mu_m(x) / mu_m(x_drive)``.
-
-    The measured friction sets the *shape*; its level ``S`` is found by matching the driving wall speed, as the
-    paper does (the velocity depends exponentially on ``mu - mu_s`` in creeping zones, so the measured level is
-    not used directly). ``P`` is the measured pressure in ``P_wall`` units.
-
-    Parameters
-    ----------
-    a, b : float
-        Interval in d.
-    mu_samples, pressure_samples : callable
-        Measured friction and pressure as functions of ``x``.
-    wall_speed : float
-        Speed of the material at the driving end (the end that is not ``fixed_end``).
-    geometry_metric : {"cartesian", "polar"}
-    fixed_end : {"a", "b"}
-    material : Material
-    bc_a, bc_b : FluidityBC or str or float
-    """
-
-    a: float
-    b: float
-    mu_samples: Any
-    pressure_samples: Any
-    wall_speed: float
-    geometry_metric: str = "cartesian"
-    fixed_end: str = "b"
-    material: Any = "kk2012-disks"
-    bc_a: Any = "local"
-    bc_b: Any = "local"
-
-    name: ClassVar[str] = "sampled-stress"
-    metric = property(lambda self: self.geometry_metric)
-    drive_end = property(lambda self: "a" if self.fixed_end == "b" else "b")
-    wall_end = property(lambda self: self.drive_end)
-
-    def __post_init__(self):
-        from .rheology import get_material
-
-        object.__setattr__(self, "material", get_material(self.material))
-        object.__setattr__(self, "bc_a", FluidityBC.parse(self.bc_a))
-        object.__setattr__(self, "bc_b", FluidityBC.parse(self.bc_b))
-        x_drive = self.a if self.drive_end == "a" else self.b
-        ref = float(self.mu_samples(np.array([x_drive]))[0])
-        if not ref > 0:
-            raise InputError("the measured friction must be > 0 at the driving wall")
-        object.__setattr__(self, "_mu_ref", ref)
-
-    def interval(self):
-        return (self.a, self.b)
-
-    def friction_shape(self, x):
-        return np.asarray(self.mu_samples(np.asarray(x, dtype=float)), dtype=float) / self._mu_ref
-
-    def pressure(self, x):
-        return np.asarray(self.pressure_samples(np.asarray(x, dtype=float)), dtype=float)
-
-    def drive(self):
-        return Drive("speed", self.wall_speed)
-
-    def boundary_conditions(self):
-        return (self.bc_a, self.bc_b)
-
-    @property
-    def kinematics(self) -> Kinematics:
-        return Kinematics(fixed_end=self.fixed_end, polar=self.geometry_metric == "polar")
-
-    def parameters(self) -> dict:
-        return {"a": self.a, "b": self.b, "geometry_metric": self.geometry_metric, "fixed_end": self.fixed_end,
-                "wall_speed": self.wall_speed, "stress": "measured (shape), level matched to wall_speed"}
-
-
 # ---------------------------------------------------------------------------------------------------------
 # datasets
 # ---------------------------------------------------------------------------------------------------------
@@ -605,9 +529,8 @@ class ProfileDataset:
             if speed is None:
                 return StressField(a=a, b=b, mu=mu_f, pressure_field=p_f, geometry_metric=metric,
                                    bc_a=bc_a, bc_b=bc_b, fixed_end=fixed, material=material)
-            return SampledStressCase(a=a, b=b, mu_samples=mu_f, pressure_samples=p_f, wall_speed=speed,
-                                     geometry_metric=metric, fixed_end=fixed, material=material,
-                                     bc_a=bc_a, bc_b=bc_b)
+            return StressField(a=a, b=b, mu=mu_f, pressure_field=p_f, wall_speed=speed, geometry_metric=metric,
+                               fixed_end=fixed, material=material, bc_a=bc_a, bc_b=bc_b)
         if self.geometry == "annular":
             return AnnularShear(radius=p["radius"], wall_speed=speed, material=material,
                                 inner_wall=bc_a, outer_wall=bc_b)

@@ -411,6 +411,10 @@ class StressField(FlowCase):
         Fluidity conditions (default ``"local"``).
     fixed_end : {"a", "b"}
         The end where the velocity is zero; the other end is where ``center_velocity``-like speed is read.
+    wall_speed : float, optional
+        If given (> 0), the flow is driven by the other end's speed and ``mu`` gives only the shape of the
+        friction: ``mu(x) = S mu_given(x) / mu_given(x_drive)``, the level ``S`` found to match the speed (as a
+        measured stress field whose level is uncertain). Otherwise ``mu`` is used as given.
     """
 
     a: float
@@ -422,6 +426,7 @@ class StressField(FlowCase):
     bc_b: FluidityBC | str | float = "local"
     fixed_end: str = "b"
     material: Material | str = "kk2012-disks"
+    wall_speed: float | None = None
 
     name: ClassVar[str] = "stress-field"
     metric = property(lambda self: self.geometry_metric)
@@ -449,18 +454,25 @@ class StressField(FlowCase):
             raise InputError("mu must be finite and >= 0 on [a, b]")
         if not np.all(np.isfinite(p)) or np.any(p <= 0):
             raise InputError("pressure_field must be finite and > 0 on [a, b]")
+        scale = 1.0
+        if self.wall_speed is not None:
+            object.__setattr__(self, "wall_speed", check_real("wall_speed", self.wall_speed, low=0.0))
+            scale = float(self._mu(np.array([a if self.drive_end == "a" else b]))[0])
+            if not scale > 0:
+                raise InputError("with a wall_speed drive, mu must be > 0 at the driving end")
+        object.__setattr__(self, "_mu_scale", scale)
 
     def interval(self):
         return (self.a, self.b)
 
     def friction_shape(self, x):
-        return np.asarray(self._mu(np.asarray(x, dtype=float)), dtype=float)
+        return np.asarray(self._mu(np.asarray(x, dtype=float)), dtype=float) / self._mu_scale
 
     def pressure(self, x):
         return np.asarray(self._p(np.asarray(x, dtype=float)), dtype=float)
 
     def drive(self):
-        return Drive("prescribed", 1.0)
+        return Drive("prescribed", 1.0) if self.wall_speed is None else Drive("speed", self.wall_speed)
 
     def boundary_conditions(self):
         return (self.bc_a, self.bc_b)
@@ -471,4 +483,4 @@ class StressField(FlowCase):
 
     def parameters(self) -> dict:
         return {"a": self.a, "b": self.b, "geometry_metric": self.geometry_metric, "fixed_end": self.fixed_end,
-                "bc_a": self.bc_a.kind, "bc_b": self.bc_b.kind}
+                "bc_a": self.bc_a.kind, "bc_b": self.bc_b.kind, "wall_speed": self.wall_speed}

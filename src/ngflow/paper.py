@@ -37,7 +37,7 @@ from . import rheology as rh
 from .analysis.locus import locus_from_result
 from .errors import InputError
 from .geometries import AnnularShear, PlanarShear, VerticalChute
-from .results import SteadyResult, write_files
+from .results import SteadyResult
 from .solvers import DEFAULT_POINTS, solve
 from .solvers.local import solve_local
 from .solvers.quadrature import cumulative_integral

@@ -42,16 +42,22 @@ def apply_derivative(diag, f: np.ndarray) -> np.ndarray:
     return df
 
 
-def cumulative_integral(x: np.ndarray, f: np.ndarray, diag=None, from_end: bool = False) -> np.ndarray:
+def cumulative_integral(x: np.ndarray, f: np.ndarray, diag=None, from_end: bool = False,
+                        positive: bool = False) -> np.ndarray:
     """``F(x_i) = int_{x_0}^{x_i} f`` at every node, fourth order; ``F[0] = 0``.
 
     With ``from_end``, ``int_{x_i}^{x_{n-1}} f`` instead, summed from the last node, so that values far
     smaller than the total (creep tails decades below the wall speed) keep their relative precision.
+    With ``positive`` (for ``f >= 0``), a cell whose end correction would make its integral negative, which
+    happens only where the mesh under-resolves ``f``, falls back to the trapezoid rule, so ``F`` is monotone.
     """
     diag = derivative_diagonals(x) if diag is None else diag
     h = np.diff(x)
     df = apply_derivative(diag, f)
-    cells = 0.5 * h * (f[:-1] + f[1:]) - h * h / 12.0 * (df[1:] - df[:-1])
+    trapezoid = 0.5 * h * (f[:-1] + f[1:])
+    cells = trapezoid - h * h / 12.0 * (df[1:] - df[:-1])
+    if positive:
+        cells = np.where(cells < 0.0, trapezoid, cells)
     out = np.empty_like(f)
     if from_end:
         out[-1] = 0.0

@@ -95,7 +95,7 @@ class SteadyOperator:
     def weights(self, q: np.ndarray):
         """Interior weights, blended toward second order only where the mesh under-resolves xi."""
         wl, wd, wu = self.wl, self.wd, self.wu
-        if float(np.max(q)) * self.guard <= _M_MATRIX_LIMIT:
+        if q.max() * self.guard <= _M_MATRIX_LIMIT:
             return wl, wd, wu, 0
         load = np.maximum(wl * q[:-2] * self.hm, wu * q[2:] * self.hp)
         theta = np.minimum(1.0, _M_MATRIX_LIMIT / np.maximum(load, 1e-300))
@@ -246,6 +246,7 @@ class _Evaluator:
         # V = factor(x_drive) * int weight * gamma_dot over the whole interval
         self.speed_weights = abs(float(kin.factor(x[[i_drive]])[0])) * self.op.quad * kin.weight(x)
         self.cu = self.speed_weights * self.op.phi * self.shape   # V = S * cu @ u
+        self.local_weights = self.speed_weights * self.shape      # V_loc = S * local_weights @ g_loc
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         m_max = case.material.mu_s / case.yield_stress()
         self.shape_rel = self.shape / m_max
@@ -268,10 +269,9 @@ class _Evaluator:
     def local_speed(self, s: float, eps: float):
         """Drive speed of the local law (g = g_loc) and its S-derivative: quadrature only, no solve."""
         mu, excess = self.stress(s, eps)
-        _, _, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
-        w = self.speed_weights * self.shape
-        base = float(w @ gl)
-        return s * base, base + s * float(w @ (dgl * self.shape))
+        gl, dgl, _ = rh.local_fluidity_derivatives(mu, self.pressure, self.material, excess)
+        base = float(self.local_weights @ gl)
+        return s * base, base + s * float(self.local_weights @ (dgl * self.shape))
 
     def _bc_values(self, gl, dgl):
         u, du = [0.0, 0.0], [0.0, 0.0]
@@ -309,7 +309,7 @@ class _Evaluator:
         gs = (dk * gl + k * dgl) * (self.shape * op.sqrtJ if op.polar else self.shape)
         rs = op.sensitivity_rhs(qs * u - gs, w, du_bc, lams)
         us, info = lapack.dgttrs(*lu, rs)
-        dspeed = float(self.cu @ u) + s * float(self.cu @ us)
+        dspeed = speed / s + s * float(self.cu @ us)
         return u, speed, dspeed
 
 
@@ -553,7 +553,7 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -
     kin = case.kinematics
     integrand = kin.weight(x) * gdot
     # integrate from the fixed wall, so that slow creep keeps its relative precision
-    v = kin.factor(x) * cumulative_integral(x, integrand, op.deriv, from_end=kin.fixed_end == "b")
+    v = kin.factor(x) * cumulative_integral(x, integrand, op.deriv, from_end=kin.fixed_end == "b", positive=True)
     i_wall = 0 if case.wall_end == "a" else -1
     i_drive = 0 if case.drive_end == "a" else -1
     mu_wall = float(mu[i_wall])
