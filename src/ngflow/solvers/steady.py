@@ -184,27 +184,24 @@ def _cached_operator(a, b, n, spacing, polar, dirichlet, interior=()) -> SteadyO
 _YIELD_SPACING = 0.05
 
 
+_PROBE, _REFINE = np.linspace(0.0, 1.0, 257), np.linspace(0.0, 1.0, 129)
+
+
 def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) -> tuple:
     """Interior points where ``s * friction_shape(x) = mu_s``, rounded (for the mesh cache) to 1/64 of the
-    clustering length. Brackets from a probe, narrowed twice by 33-point refinement, then interpolated."""
+    clustering length: brackets from a 257-point probe, one 129-point refinement, then interpolation."""
     mu_s = case.material.mu_s
-    f = lambda x: s * np.asarray(case.friction_shape(x), dtype=float) - mu_s
-    probe = np.linspace(a, b, 257)
-    fp = f(probe)
-    idx = np.nonzero(np.sign(fp[:-1]) * np.sign(fp[1:]) < 0)[0][:limit]
+    probe = a + (b - a) * _PROBE
+    fp = s * np.asarray(case.friction_shape(probe), dtype=float) - mu_s
+    idx = np.nonzero(fp[:-1] * fp[1:] < 0.0)[0][:limit]
     if idx.size == 0:
         return ()
-    lo, hi = probe[idx], probe[idx + 1]
-    t = np.linspace(0.0, 1.0, 33)
-    for _ in range(2):
-        xs = lo[:, None] + (hi - lo)[:, None] * t[None, :]
-        fs = f(xs)
-        j = np.argmax(np.sign(fs[:, :-1]) * np.sign(fs[:, 1:]) <= 0, axis=1)
-        rows = np.arange(idx.size)
-        lo, hi = xs[rows, j], xs[rows, j + 1]
-    flo, fhi = f(lo), f(hi)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        root = np.where(fhi != flo, lo - flo * (hi - lo) / (fhi - flo), lo)
+    xs = probe[idx, None] + (probe[1] - probe[0]) * _REFINE[None, :]
+    fs = s * np.asarray(case.friction_shape(xs), dtype=float) - mu_s
+    j = np.argmax(fs[:, :-1] * fs[:, 1:] <= 0.0, axis=1)
+    rows = np.arange(idx.size)
+    lo, hi, flo, fhi = xs[rows, j], xs[rows, j + 1], fs[rows, j], fs[rows, j + 1]
+    root = lo - flo * (hi - lo) / np.where(fhi != flo, fhi - flo, 1.0)
     grid = _YIELD_SPACING / 64
     return tuple(float(round(r / grid) * grid) for r in root)
 
@@ -293,6 +290,7 @@ class _Evaluator:
             q, gsrc = k, k * gl
         w4 = op.weights(q)
         w, self.blended = w4[:3], w4[3]
+        self.last_local = (s, gl)
         u_bc, du_bc = self._bc_values(gl, dgl)
         dl, d, du, rhs, lams = op.assemble(q, gsrc, u_bc, w)
         if not derivative:
@@ -527,8 +525,9 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
         else:
             hi = min(hi, t)
         step = -f / slope if slope > 0.0 and math.isfinite(slope) else (2.0 if f < 0 else -2.0)
-        # close to the root a quadratic step lands within rtol: the next solve needs no slope
-        want_slope = not (dspeed is not None and abs(f) < 0.3 * math.sqrt(rtol))
+        # close to the root the Newton step lands within rtol (observed r_next <= 0.2 r**2 on the paper's
+        # cases): the next solve needs no slope; if it misses, a chord step with this slope follows
+        want_slope = not (dspeed is not None and 0.5 * f * f < rtol)
         t_new = t + max(-8.0, min(8.0, step))
         if not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else t + (8.0 if f < 0 else -8.0)
@@ -547,7 +546,9 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -
     p = ev.pressure
     mat = ev.material
     g = op.phi * u
-    gl = rh.local_fluidity_derivatives(mu, p, mat, excess)[0]
+    last_s, gl = getattr(ev, "last_local", (None, None))
+    if last_s != s:
+        gl = rh.local_fluidity_derivatives(mu, p, mat, excess)[0]
     gdot = mu * g
     inertial = rh.inertial_number(gdot, p, mat)
     kin = case.kinematics
