@@ -121,8 +121,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     repeats = 20 if args.quick else 200
     print(f"{'case':28s} {'cold ms':>8s} {'warm ms':>8s} {'err':>9s} | {'bvp tol':>8s} {'bvp ms':>9s} "
-          f"{'bvp err':>9s} {'nodes':>6s} | {'ratio':>7s}")
-    ratios = {}
+          f"{'bvp err':>9s} {'nodes':>6s} | {'cold x':>7s} {'warm x':>7s}")
+    ratios, warm_ratios = {}, {}
     for label, case in FIG2 + OTHERS:
         cold, res = time_ngflow(case, repeats, cold=True)
         warm, _ = time_ngflow(case, repeats, cold=False)
@@ -142,15 +142,19 @@ def main(argv=None):
         tol, t_bvp, bvp_err, nodes = found
         # time solve_bvp again at the chosen tolerance (median of a few)
         t_bvp = statistics.median(solve_with_bvp(case, tol)[0] for _ in range(3 if args.quick else 5))
-        ratios[label] = t_bvp / cold
+        ratios[label], warm_ratios[label] = t_bvp / cold, t_bvp / warm
         print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | {tol:8.0e} {t_bvp * 1e3:9.2f} "
-              f"{bvp_err:9.1e} {nodes:6d} | {t_bvp / cold:7.1f}x")
-    fig2 = [ratios[label] for label, _ in FIG2 if label in ratios]
-    if fig2:
-        print(f"\nfigure 2 annular cases: solve_bvp / ngflow (cold) time ratio: min {min(fig2):.1f}x, "
-              f"geometric mean {math.exp(statistics.fmean(map(math.log, fig2))):.1f}x (goal >= 30x)")
+              f"{bvp_err:9.1e} {nodes:6d} | {t_bvp / cold:6.1f}x {t_bvp / warm:6.1f}x")
+    gmean = lambda values: math.exp(statistics.fmean(map(math.log, values)))  # noqa: E731
+    for name, table in (("cold", ratios), ("warm", warm_ratios)):
+        fig2 = [table[label] for label, _ in FIG2 if label in table]
+        if fig2:
+            print(f"figure 2 annular cases, solve_bvp / ngflow ({name} mesh cache): min {min(fig2):.1f}x, "
+                  f"geometric mean {gmean(fig2):.1f}x (goal >= 30x)")
     cold, _ = time_ngflow(FIG2[1][1], repeats, cold=True)
-    print(f"driven annular R=50 V=2.5 at N=2000: {cold * 1e3:.3f} ms cold (goal < 0.5 ms: ratio {cold / 5e-4:.2f})")
+    warm, _ = time_ngflow(FIG2[1][1], repeats, cold=False)
+    print(f"driven annular R=50 V=2.5 at N=2000: {cold * 1e3:.3f} ms cold, {warm * 1e3:.3f} ms warm "
+          f"(goal < 0.5 ms: ratios {cold / 5e-4:.2f}, {warm / 5e-4:.2f})")
 
 
 if __name__ == "__main__":
