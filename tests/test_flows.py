@@ -115,11 +115,17 @@ PAPER_CASES = [
 
 @pytest.mark.parametrize("case", PAPER_CASES, ids=lambda c: f"{c.name}")
 def test_default_resolution_gives_scalars_to_1e6(case):
+    """The issue asks 1e-6; with the yield-point clustering the default mesh gives 1e-9 (the excess stress
+    S - S_y, which keeps its meaning in the slow regime, to 1e-8)."""
     coarse = ngflow.solve(case)
     fine = ngflow.solve(case, points=16000)
     for key in ("mu_wall", "wall_shear_stress", "center_velocity"):
         if coarse.scalars[key] is not None:
-            assert coarse.scalars[key] == pytest.approx(fine.scalars[key], rel=1e-6)
+            assert coarse.scalars[key] == pytest.approx(fine.scalars[key], rel=1e-9)
+    if case.name != "chute":
+        s_y = case.yield_stress()
+        excess = lambda r: r.scalars["wall_shear_stress"] - s_y   # noqa: E731
+        assert excess(coarse) == pytest.approx(excess(fine), rel=1e-8)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
