@@ -232,9 +232,9 @@ class _Evaluator:
         x = op.x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
         self.pressure = np.asarray(case.pressure(x), dtype=float)
-        if not (np.all(np.isfinite(self.shape)) and np.all(np.isfinite(self.pressure))):
+        if not math.isfinite(float(self.shape.sum()) + float(self.pressure.sum())):
             raise InputError("the case's stress field is not finite on its interval")
-        if np.any(self.pressure <= 0.0):
+        if not self.pressure.min() > 0.0:
             raise InputError("the case's pressure must be positive on its whole interval")
         kin = case.kinematics
         if kin.fixed_end == case.drive_end:
@@ -472,8 +472,8 @@ def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: 
 def _local_law_guess(ev: _Evaluator, s_y: float, log_target: float) -> float:
     """Starting t = log(S/S_y - 1) from the local law (g = g_loc), which costs quadratures, not solves.
 
-    Newton on log V_loc to 1e-3, a few steps; it saves about one nonlocal solve per drive on average
-    (the nonlocal speed exceeds the local one by the creep, most in the slow regime).
+    Newton on log V_loc to 1e-2 (the nonlocal speed differs from the local one by the creep anyway), a few
+    steps; it saves about one nonlocal solve per drive on average.
     """
     t = math.log(0.3)
     for _ in range(12):
@@ -485,7 +485,7 @@ def _local_law_guess(ev: _Evaluator, s_y: float, log_target: float) -> float:
             continue
         f = math.log(speed) - log_target
         slope = dspeed * s_y * eps / speed
-        if abs(f) < 1e-3 or not slope > 0.0:
+        if abs(f) < 1e-2 or not slope > 0.0:
             break
         t -= max(-8.0, min(8.0, f / slope))
     return t
