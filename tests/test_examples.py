@@ -7,7 +7,10 @@ import sys
 
 import pytest
 
-EXAMPLES = sorted((pathlib.Path(__file__).parent.parent / "examples").glob("*.py"))
+#: examples whose output a dedicated test checks in detail (tests/test_paper.py); run there, not twice
+CHECKED_ELSEWHERE = {"paper_figures.py", "annular_shear_rate_independence.py"}
+EXAMPLES = sorted(p for p in (pathlib.Path(__file__).parent.parent / "examples").glob("*.py")
+                  if p.name not in CHECKED_ELSEWHERE)
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
