@@ -244,19 +244,16 @@ class Conversion:
 
     def length(self, value, name: str) -> float:
         """A length in grain diameters, from a number already in d or a string with a length unit."""
-        if isinstance(value, str):
-            si = parse_quantity(value, "length", name)
-            out = si / self.grain_diameter
-            self._log(f"{name}: {value} -> {out:.6g} d")
-            return out
-        return check_real(name, value, low=0.0)
+        return self._scaled(value, name, "length", self.grain_diameter, "d")
 
     def speed(self, value, name: str) -> float:
         """A speed in model units, from a number already dimensionless or a string with a velocity unit."""
+        return self._scaled(value, name, "velocity", self.velocity_scale, "(model velocity units)")
+
+    def _scaled(self, value, name: str, kind: str, scale: float, unit: str) -> float:
         if isinstance(value, str):
-            si = parse_quantity(value, "velocity", name)
-            out = si / self.velocity_scale
-            self._log(f"{name}: {value} -> {out:.6g} (model velocity units)")
+            out = parse_quantity(value, kind, name) / scale
+            self._log(f"{name}: {value} -> {out:.6g} {unit}")
             return out
         return check_real(name, value, low=0.0)
 
@@ -628,6 +625,17 @@ _TOP_KEYS = ("kind", "file", "name", "fit_weight", "dimension", "geometry", "col
              "stress", "exclude", "units", "walls", "path")
 
 
+def load_toml(path, what: str) -> dict:
+    """Read a TOML file; a missing or malformed file is an :class:`InputError` naming ``what`` and the path."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{what} not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+
+
 def read_dataset(path, dimension: int | None = None, overrides: dict | None = None):
     """Read a dataset from its TOML sidecar (or from the CSV, finding ``<stem>.toml`` beside it).
 
@@ -648,13 +656,7 @@ def read_dataset(path, dimension: int | None = None, overrides: dict | None = No
     path = os.fspath(path)
     if path.endswith(".csv"):
         path = path[:-4] + ".toml"
-    try:
-        with open(path, "rb") as fh:
-            spec = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"dataset description not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    spec = load_toml(path, "dataset description")
     for key, value in (overrides or {}).items():
         if isinstance(value, dict) and isinstance(spec.get(key), dict):
             spec[key] = {**spec[key], **value}

@@ -794,16 +794,10 @@ def load_fit_config(path) -> dict:
     """
     import os
 
-    from ..datasets import _check_keys, dataset_from_spec, tomllib
+    from ..datasets import _check_keys, dataset_from_spec, load_toml
 
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as fh:
-            cfg = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"fit configuration not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    cfg = load_toml(path, "fit configuration")
     _check_keys(cfg, _CONFIG_KEYS, "fit configuration")
     mat_spec = cfg.get("material", "kk2012-disks")
     if isinstance(mat_spec, str):
