@@ -93,3 +93,10 @@ def test_every_command_has_help(capsys):
             main(argv)
         assert exc.value.code == 0
         assert "usage: ngflow" in capsys.readouterr().out
+
+
+def test_summary_says_when_the_drive_is_in_the_rate_independent_regime(capsys):
+    code, out, _ = run(capsys, "solve", "annular", "--radius", "50", "--wall-speed", "1e-8", "--points", "800")
+    assert code == 0 and "converged" in out and "rate-independent regime" in out
+    code, out, _ = run(capsys, "solve", "annular", "--radius", "50", "--wall-speed", "2.5", "--points", "800")
+    assert "rate-independent" not in out

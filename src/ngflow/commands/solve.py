@@ -81,6 +81,10 @@ def _summary(res, elapsed: float, csv) -> str:
     if sc["mu_wall"] is not None:
         lines.append(f"  mu at the wall        {sc['mu_wall']:.12g}")
         lines.append(f"  wall shear stress S   {sc['wall_shear_stress']:.12g}  (P_wall)")
+        excess = sc["mu_wall"] - case.material.mu_s
+        note = ("  (rate-independent regime: mu_wall -> mu_s, the profile scales with the drive)"
+                if excess < 1e-3 * case.material.mu_s else "")
+        lines.append(f"  mu_wall - mu_s        {excess:.6g}{note}")
     if sc["center_velocity"] is not None:
         lines.append(f"  centre velocity       {sc['center_velocity']:.12g}")
     if csv:
