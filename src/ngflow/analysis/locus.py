@@ -60,6 +60,7 @@ import numpy as np
 from scipy import linalg, sparse
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import brentq, minimize_scalar
+from threadpoolctl import threadpool_limits
 
 from .. import rheology as rh
 from ..errors import InputError, check_choice, check_real
@@ -226,7 +227,9 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     omega = _penalty(knots, degree, penalty_order)
     # a vanishing ridge keeps the Gram matrix definite where a knot interval holds too few points
     gram_r = gram + 1e-12 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
-    eig, u = _demmler_reinsch(knots, degree, penalty_order, gram_r, omega)
+    # a few hundred unknowns: threaded BLAS only contends for the cores here (2.5x slower on 2 cores)
+    with threadpool_limits(limits=1, user_api="blas"):
+        eig, u = _demmler_reinsch(knots, degree, penalty_order, gram_r, omega)
     z = u.T @ (b.T @ y)                         # coefficients of the fit in the eigenbasis
     scale = float(np.trace(gram) / max(np.trace(omega), 1e-300))
 
