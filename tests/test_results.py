@@ -51,3 +51,14 @@ def test_non_convergence_is_reported_not_hidden():
     assert not res.success and res.status == 2 and "no convergence" in res.message
     with pytest.raises(ngflow.ConvergenceError):
         res.raise_for_status()
+
+
+def test_plot_draws_the_velocity_profile_on_log_axes(result):
+    ax = result.plot()
+    line = ax.get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), result.x[result.velocity > 0])
+    np.testing.assert_array_equal(line.get_ydata(), result.velocity[result.velocity > 0])
+    assert ax.get_yscale() == "log" and ax.get_xlabel() == "r/d"
+    import matplotlib.pyplot as plt
+
+    plt.close(ax.figure)
