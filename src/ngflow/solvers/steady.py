@@ -30,12 +30,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
 from .. import rheology as rh
 from ..errors import MESSAGES, ConvergenceError, InputError, check_real
 from ..geometries import FlowCase
 from ..results import SteadyResult
+from . import _kernels
 from .mesh import clustered_mesh
 from .quadrature import cumulative_integral, derivative_diagonals, integral_weights
 
@@ -91,80 +91,27 @@ class SteadyOperator:
         self.neu_right = _neumann_weights(h[-1], h[-2])
         self.deriv = derivative_diagonals(x)
         self.quad = integral_weights(x, self.deriv)
+        bc = np.zeros(_kernels.BC_SIZE)
+        bc[_kernels.BC_DIRICHLET_A], bc[_kernels.BC_DIRICHLET_B] = self.dirichlet
+        bc[_kernels.BC_NEUMANN_A:_kernels.BC_NEUMANN_A + 3] = self.neu_left
+        bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3] = self.neu_right
+        bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h[0], h[-1]
+        bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B] = self.beta[0], self.beta[-1]
+        self.bc_template = bc
         for value in vars(self).values():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
 
-    # -- assembly ---------------------------------------------------------------------------------
-    def weights(self, q: np.ndarray):
+    def weights(self, k: np.ndarray):
         """Interior weights, blended toward second order only where the mesh under-resolves xi."""
         wl, wd, wu = self.wl, self.wd, self.wu
-        if q.max() * self.guard <= _M_MATRIX_LIMIT:
+        if k.max() * self.guard <= _M_MATRIX_LIMIT:   # k >= Q = k - c: a cheap sufficient test
             return wl, wd, wu, 0
+        q = k - self.liouville
         load = np.maximum(wl * q[:-2] * self.hm, wu * q[2:] * self.hp)
         theta = np.minimum(1.0, _M_MATRIX_LIMIT / np.maximum(load, 1e-300))
         second = 0.5 * (self.hp + self.hm)
         return theta * wl, theta * wd + (1.0 - theta) * second, theta * wu, int(np.count_nonzero(theta < 1.0))
-
-    def assemble(self, q, gsrc, u_bc, w):
-        """Tridiagonal matrix (dl, d, du) and right side for ``u'' = q u - gsrc`` with boundary rows."""
-        wl, wd, wu = w
-        n = self.x.size
-        dl = np.empty(n - 1)
-        d = np.empty(n)
-        du = np.empty(n - 1)
-        rhs = np.empty(n)
-        dl[:-1] = self.dl0 - wl * q[:-2]
-        d[1:-1] = self.d0 - wd * q[1:-1]
-        du[1:] = self.du0 - wu * q[2:]
-        rhs[1:-1] = -(wl * gsrc[:-2] + wd * gsrc[1:-1] + wu * gsrc[2:])
-        lams = self._boundary_rows(dl, d, du, rhs, q, gsrc, u_bc)
-        return dl, d, du, rhs, lams
-
-    def _boundary_rows(self, dl, d, du, rhs, q, gsrc, u_bc):
-        """Fill the two boundary rows; a zero-flux row's third entry is eliminated with its neighbour row."""
-        h = self.x[1] - self.x[0], self.x[-1] - self.x[-2]
-        lams = [0.0, 0.0]
-        if self.dirichlet[0]:
-            d[0], du[0], rhs[0] = 1.0, 0.0, u_bc[0]
-        else:
-            wa, wb, wc = self.neu_left
-            c0 = -1.0 - h[0] * self.beta[0] - wa * q[0]   # zero flux: u' = beta u
-            c1 = 1.0 - wb * q[1]
-            c2 = -wc * q[2]
-            r0 = -(wa * gsrc[0] + wb * gsrc[1] + wc * gsrc[2])
-            lam = c2 / du[1]
-            d[0], du[0], rhs[0] = c0 - lam * dl[0], c1 - lam * d[1], r0 - lam * rhs[1]
-            lams[0] = lam
-        if self.dirichlet[1]:
-            d[-1], dl[-1], rhs[-1] = 1.0, 0.0, u_bc[1]
-        else:
-            wa, wb, wc = self.neu_right
-            c0 = -1.0 + h[1] * self.beta[-1] - wa * q[-1]
-            c1 = 1.0 - wb * q[-2]
-            c2 = -wc * q[-3]
-            r0 = -(wa * gsrc[-1] + wb * gsrc[-2] + wc * gsrc[-3])
-            lam = c2 / dl[-2]
-            d[-1], dl[-1], rhs[-1] = c0 - lam * du[-1], c1 - lam * d[-2], r0 - lam * rhs[-2]
-            lams[1] = lam
-        return lams
-
-    def sensitivity_rhs(self, fs, w, du_bc, lams):
-        """Right side of the sensitivity system: the same weights applied to ``F_S = Q_S u - G_S``."""
-        wl, wd, wu = w
-        r = np.empty_like(fs)
-        r[1:-1] = wl * fs[:-2] + wd * fs[1:-1] + wu * fs[2:]
-        if self.dirichlet[0]:
-            r[0] = du_bc[0]
-        else:
-            wa, wb, wc = self.neu_left
-            r[0] = wa * fs[0] + wb * fs[1] + wc * fs[2] - lams[0] * r[1]
-        if self.dirichlet[1]:
-            r[-1] = du_bc[1]
-        else:
-            wa, wb, wc = self.neu_right
-            r[-1] = wa * fs[-1] + wb * fs[-2] + wc * fs[-3] - lams[1] * r[-2]
-        return r
 
 
 _COARSE_MIN = 200
@@ -208,21 +155,6 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
     root = lo - flo * (hi - lo) / np.where(fhi != flo, fhi - flo, 1.0)
     grid = _YIELD_SPACING / 64
     return tuple(float(round(r / grid) * grid) for r in root)
-
-
-def _plain_solve(dl, d, du, rhs):
-    *_, x, info = lapack.dgtsv(dl, d, du, rhs, overwrite_dl=1, overwrite_d=1, overwrite_du=1, overwrite_b=1)
-    return x if info == 0 else None
-
-
-def _factor_solve(dl, d, du, rhs):
-    dl2, d2, du2, du3, ipiv, info = lapack.dgttrf(dl, d, du)
-    if info != 0:
-        return None, None
-    x, info = lapack.dgttrs(dl2, d2, du2, du3, ipiv, rhs)
-    if info != 0:
-        return None, None
-    return x, (dl2, d2, du2, du3, ipiv)
 
 
 class _Evaluator:
@@ -285,34 +217,19 @@ class _Evaluator:
         return u, du
 
     def solve(self, s: float, derivative: bool, eps: float | None = None):
+        """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite."""
         op = self.op
         mu, k, dk, gl, dgl = self.fields(s, eps)
-        if op.polar:
-            q = k - op.liouville
-            gsrc = k * gl * op.sqrtJ
-        else:
-            q, gsrc = k, k * gl
-        w4 = op.weights(q)
-        w, self.blended = w4[:3], w4[3]
+        wl, wd, wu, self.blended = op.weights(k)
         self.last_local = (s, gl)
-        u_bc, du_bc = self._bc_values(gl, dgl)
-        dl, d, du, rhs, lams = op.assemble(q, gsrc, u_bc, w)
-        if not derivative:
-            u = _plain_solve(dl, d, du, rhs)
-            speed = math.nan if u is None else s * float(self.cu @ u)
-            if not math.isfinite(speed) or not math.isfinite(float(u.sum())):
-                return None
-            return u, speed, None
-        u, lu = _factor_solve(dl, d, du, rhs)
-        if u is None or not math.isfinite(float(u.sum())):
+        bc = op.bc_template.copy()
+        (bc[_kernels.BC_VALUE_A], bc[_kernels.BC_VALUE_B]), (bc[_kernels.BC_DVALUE_A], bc[_kernels.BC_DVALUE_B]) = \
+            self._bc_values(gl, dgl)
+        u, speed, dspeed = _kernels.iterate(k, dk, gl, dgl, self.shape, op.sqrtJ, op.liouville, wl, wd, wu,
+                                            op.dl0, op.d0, op.du0, bc, self.cu, s, derivative)
+        if not (math.isfinite(speed) and math.isfinite(float(u.sum()))):
             return None
-        speed = s * float(self.cu @ u)
-        qs = dk * self.shape
-        gs = (dk * gl + k * dgl) * (self.shape * op.sqrtJ if op.polar else self.shape)
-        rs = op.sensitivity_rhs(qs * u - gs, w, du_bc, lams)
-        us, info = lapack.dgttrs(*lu, rs)
-        dspeed = speed / s + s * float(self.cu @ us)
-        return u, speed, dspeed
+        return u, speed, (dspeed if derivative else None)
 
 
 def solve_fluidity(x, inverse_xi_squared, target, metric: str = "cartesian", boundary=("local", "local")):
@@ -355,15 +272,15 @@ def solve_fluidity(x, inverse_xi_squared, target, metric: str = "cartesian", bou
         raise InputError("polar nodes must lie at x > 0")
     bcs = [FluidityBC.parse(b) for b in boundary]
     op = SteadyOperator(x, metric == "polar", tuple(b.is_dirichlet for b in bcs))
-    u_bc = [0.0, 0.0]
-    for j, (bc, i) in enumerate(zip(bcs, (0, -1))):
-        if bc.is_dirichlet:
-            u_bc[j] = op.sqrtJ[i] * (src[i] if bc.kind == "local" else bc.value)
-    q = k - op.liouville
-    w = op.weights(q)[:3]
-    dl, d, du, rhs, _ = op.assemble(q, k * src * op.sqrtJ, u_bc, w)
-    u = _plain_solve(dl, d, du, rhs)
-    if u is None or not np.all(np.isfinite(u)):
+    bc = op.bc_template.copy()
+    for slot, bcond, i in ((_kernels.BC_VALUE_A, bcs[0], 0), (_kernels.BC_VALUE_B, bcs[1], -1)):
+        if bcond.is_dirichlet:
+            bc[slot] = op.sqrtJ[i] * (src[i] if bcond.kind == "local" else bcond.value)
+    wl, wd, wu, _ = op.weights(k)
+    zeros = np.zeros_like(k)
+    u, _, _ = _kernels.iterate(k, zeros, src, zeros, zeros, op.sqrtJ, op.liouville, wl, wd, wu, op.dl0, op.d0,
+                               op.du0, bc, zeros, 1.0, False)
+    if not np.all(np.isfinite(u)):
         raise ConvergenceError("the tridiagonal solve failed (singular or non-finite system)")
     return op.phi * u
 
