@@ -135,3 +135,27 @@ def iterate(k, dk, gl, dgl, shape, sqrt_j, liouville, wl, wd, wu, dl0, d0, du0, 
     for i in range(n):
         dot += cu[i] * us[i]
     return u, speed, speed / s + s * dot
+
+
+@njit(cache=True)
+def compact_weights(x):
+    """Interior weights of the compact scheme on nodes ``x`` (each of length n - 2).
+
+    ``(u_{i+1} - u_i)/h+ - (u_i - u_{i-1})/h- = wl u''_{i-1} + wd u''_i + wu u''_{i+1}`` is exact for
+    polynomials of degree 4 on any mesh; returns ``(wl, wd, wu, dl0, d0, du0, guard)`` with ``dl0 = 1/h-``,
+    ``du0 = 1/h+``, ``d0 = -(dl0 + du0)`` and ``guard = max(wu h+, wl h-)`` (the M-matrix test's scale).
+    """
+    m = x.size - 2
+    wl, wd, wu = np.empty(m), np.empty(m), np.empty(m)
+    dl0, d0, du0 = np.empty(m), np.empty(m), np.empty(m)
+    guard = 0.0
+    for j in range(m):
+        hm, hp = x[j + 1] - x[j], x[j + 2] - x[j + 1]
+        wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp)
+        wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm)
+        wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j]
+        dl0[j] = 1.0 / hm
+        du0[j] = 1.0 / hp
+        d0[j] = -(dl0[j] + du0[j])
+        guard = max(guard, wu[j] * hp, wl[j] * hm)
+    return wl, wd, wu, dl0, d0, du0, guard

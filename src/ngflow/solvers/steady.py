@@ -71,13 +71,7 @@ class SteadyOperator:
         hm, hp = h[:-1], h[1:]
         self.hm, self.hp = hm, hp
         # compact weights (exact for polynomials of degree 4 on any mesh)
-        self.wu = (hp * hp + hp * hm - hm * hm) / (12.0 * hp)
-        self.wl = (hm * hm + hp * hm - hp * hp) / (12.0 * hm)
-        self.wd = 0.5 * (hp + hm) - self.wu - self.wl
-        self.dl0 = 1.0 / hm
-        self.du0 = 1.0 / hp
-        self.d0 = -(self.dl0 + self.du0)
-        self.guard = max(float(np.max(self.wu * hp)), float(np.max(self.wl * hm)))
+        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.guard = _kernels.compact_weights(x)
         if self.polar:
             self.sqrtJ = np.sqrt(x)
             self.liouville = 0.25 / (x * x)
