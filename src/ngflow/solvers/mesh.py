@@ -75,13 +75,36 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
             out = out + 1.0 / np.sqrt(di * di + (z - zk) ** 2)
         return out
 
-    target = np.linspace(0.0, total, n)
+    # invert phi(z) = target: exactly at 257 knots uniform in the target (Newton from a table), then a cubic
+    # Hermite interpolant of the smooth inverse map (dz/dt = 1/phi'), polished by Newton at every node
     table = np.linspace(0.0, 1.0, 1025)
-    z = np.interp(target, phi(table), table)
-    for _ in range(12):   # Newton from a close start: quadratic, 3-4 steps reach rounding
-        step = (phi(z) - target) / dphi(z)
-        z = np.clip(z - step, 0.0, 1.0)
-        if np.max(np.abs(step)) < 1e-14:
-            break
+    phi_table = phi(table)
+    knots = np.linspace(0.0, total, min(n, 257))
+    zk = _newton_inverse(phi, dphi, knots, np.interp(knots, phi_table, table), 12)
+    if n > knots.size:
+        target = np.linspace(0.0, total, n)
+        dt = knots[1] - knots[0]
+        i = np.minimum((target / dt).astype(np.int64), knots.size - 2)
+        tau = target / dt - i
+        slope_k = dt / dphi(zk)
+        z = (zk[i] * (1 + 2 * tau) * (1 - tau) ** 2 + slope_k[i] * tau * (1 - tau) ** 2
+             + zk[i + 1] * tau * tau * (3 - 2 * tau) + slope_k[i + 1] * tau * tau * (tau - 1))
+        z = _newton_inverse(phi, dphi, target, np.clip(z, 0.0, 1.0), 12, quadratic_stop=1e-7)
+    else:
+        z = zk
     z[0], z[-1] = 0.0, 1.0
     return a + length * z
+
+
+def _newton_inverse(phi, dphi, target, z, iterations, quadratic_stop=1e-14):
+    """Newton for ``phi(z) = target`` (phi increasing on [0, 1]) from a close start, to rounding.
+
+    Stops once a step is below ``quadratic_stop``: from there the next error is its square (times phi''/phi',
+    O(1) on the unit interval), so a step of 1e-7 leaves ~1e-14.
+    """
+    for _ in range(iterations):
+        step = (phi(z) - target) / dphi(z)
+        z = np.clip(z - step, 0.0, 1.0)
+        if np.max(np.abs(step)) < quadratic_stop:
+            break
+    return z
