@@ -1,6 +1,6 @@
 """Benchmark: computing every model curve of Kamrin & Koval (2012), figures 2 and 3 (no plotting).
 
-Times :func:`ngflow.paper.compute_paper` (14 nonlocal solves at N = 2000 nodes, the local law, and the
+Times :func:`ngflow.reproduction.paper.compute_paper` (14 nonlocal solves at N = 2000 nodes, the local law, and the
 three xi inversions of fig. 3d) over several repeats and prints the median and its ratio to the goal of
 issue 3 (all curves of both figures well under 1 s). Also the two parts alone: the 14 solves, and the
 three profile inversions of :func:`ngflow.analysis.locus.locus_from_result`.

@@ -27,7 +27,7 @@ import argparse
 import numpy as np
 
 import ngflow
-from ngflow.paper import rate_independence
+from ngflow.reproduction.paper import rate_independence
 
 RADIUS = 50.0
 SPEEDS = (2.5, 0.25, 0.025, 0.0025, 0.00025, 2.5e-5, 2.5e-6)

@@ -47,7 +47,7 @@ def load():
     """The fit configuration, as the keyword arguments of ``ngflow.analysis.calibration.fit`` plus the raw
     dataset table (to change the grain diameter for the scan)."""
     from ngflow.analysis.calibration import load_fit_config
-    from ngflow.datasets import tomllib
+    from ngflow.io.datasets import tomllib
 
     with open(CONFIG, "rb") as fh:
         raw = tomllib.load(fh)
@@ -56,7 +56,7 @@ def load():
 
 def dataset_for(spec: dict, hd: float, **changes):
     """The Guillard dataset with grain diameter H/hd (and any other sidecar keys changed)."""
-    from ngflow.datasets import dataset_from_spec
+    from ngflow.io.datasets import dataset_from_spec
 
     spec = copy.deepcopy(spec)
     spec["units"]["grain_diameter"] = f"{H_METRES / hd!r} m"

@@ -21,8 +21,8 @@ It writes fig2a.png ... fig3d.png, the CSV of each panel, summary.json and repor
 
 import sys
 
-from ngflow.paper import compute_paper
-from ngflow.results import write_files
+from ngflow.reproduction.paper import compute_paper
+from ngflow.io.atomic import write_files
 from ngflow.plotting.figures import render_paper_figures
 
 

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from ngflow.datasets import (Conversion, MuIDataset, ProfileDataset, dataset_from_spec, parse_quantity,
+from ngflow.io.datasets import (Conversion, MuIDataset, ProfileDataset, dataset_from_spec, parse_quantity,
                              read_dataset, read_table)
 from ngflow.errors import InputError
 

@@ -96,7 +96,7 @@ def test_chute_is_mirror_symmetric_and_matches_a_full_width_solve():
     np.testing.assert_array_equal(res.velocity, res.velocity[::-1])
     assert res.velocity[0] == 0.0 and res.scalars["center_velocity"] == pytest.approx(res.velocity.max())
     # an independent full-width solve on a deliberately asymmetric mesh
-    x = np.sort(np.concatenate([ngflow.solvers.mesh.clustered_mesh(-20, 20, 6001, 0.05, 0.3), [0.0]]))
+    x = np.sort(np.concatenate([ngflow.numerics.mesh.clustered_mesh(-20, 20, 6001, 0.05, 0.3), [0.0]]))
     full = ngflow.StressField(a=-20, b=20, mu=lambda x: 0.02 * np.abs(x), geometry_metric="cartesian")
     fres = ngflow.solve(full, mesh=x)
     g_half = np.interp(x, res.x, res.fluidity)

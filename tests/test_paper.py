@@ -21,9 +21,9 @@ import pytest
 import ngflow
 from ngflow import rheology as rh
 from ngflow.cli import main
-from ngflow.paper import compute_paper, rate_independence
+from ngflow.reproduction.paper import compute_paper, rate_independence
 from ngflow.solvers import solve_local
-from ngflow.results import write_files
+from ngflow.io.atomic import write_files
 
 MAT = ngflow.MATERIALS["kk2012-disks"]
 ROOT = Path(__file__).resolve().parents[1]

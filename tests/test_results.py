@@ -5,7 +5,7 @@ import pytest
 
 import ngflow
 from ngflow.errors import MESSAGES
-from ngflow.results import write_atomic
+from ngflow.io.atomic import write_atomic
 
 
 @pytest.fixture(scope="module")

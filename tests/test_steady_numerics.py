@@ -5,8 +5,8 @@ import pytest
 from scipy.special import iv, kv
 
 import ngflow
-from ngflow.solvers.mesh import clustered_mesh
-from ngflow.solvers.quadrature import cumulative_integral, integral_weights
+from ngflow.numerics.mesh import clustered_mesh
+from ngflow.numerics.quadrature import cumulative_integral, integral_weights
 
 DISKS = ngflow.MATERIALS["kk2012-disks"]
 

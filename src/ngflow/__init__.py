@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 from .errors import ConvergenceError, InputError, NgflowError
-from .geometries import (GEOMETRIES, AnnularShear, FlowCase, FluidityBC, PlanarShear, StressField,
+from .cases import (GEOMETRIES, AnnularShear, FlowCase, FluidityBC, PlanarShear, StressField,
                          VerticalChute,
                          register_geometry)
 from .results import SteadyResult
@@ -18,8 +18,8 @@ from .rheology import (MATERIALS, Material, cooperativity_length, get_material, 
 from .solvers import METHODS, solve, solve_fluidity, solve_local, solve_steady
 from .analysis.locus import LocusResult, fit_log_profile, infer_locus, locus_from_result
 from .analysis.calibration import CalibrationResult, FitOptions, fit, load_fit_config
-from .datasets import MuIDataset, ProfileDataset, read_dataset
-from .paper import compute_paper
+from .io.datasets import MuIDataset, ProfileDataset, read_dataset
+from .reproduction.paper import compute_paper
 
 __version__ = "0.1.0"
 

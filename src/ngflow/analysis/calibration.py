@@ -40,7 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..datasets import MuIDataset, ProfileDataset
+from ..io.datasets import MuIDataset, ProfileDataset
 from ..errors import InputError, check_choice, check_real
 from ..rheology import Material, get_material
 from ..solvers import solve
@@ -328,7 +328,7 @@ def fit_mesh(case, points: int) -> np.ndarray:
     function of the parameters and finite-difference Jacobians stay clean; the solver's own default mesh is
     clustered where ``mu`` crosses ``mu_s``, which moves with the parameters and with a warm start.
     """
-    from ..solvers.mesh import clustered_mesh
+    from ..numerics.mesh import clustered_mesh
 
     a, b = case.interval()
     ends = tuple(None if bc.kind == "symmetry" else 0.05 for bc in case.boundary_conditions())
@@ -794,7 +794,7 @@ def load_fit_config(path) -> dict:
     """
     import os
 
-    from ..datasets import _check_keys, dataset_from_spec, load_toml
+    from ..io.datasets import _check_keys, dataset_from_spec, load_toml
 
     path = os.fspath(path)
     cfg = load_toml(path, "fit configuration")

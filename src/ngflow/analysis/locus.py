@@ -64,8 +64,8 @@ from threadpoolctl import threadpool_limits
 
 from .. import rheology as rh
 from ..errors import InputError, check_choice, check_real
-from ..geometries import FlowCase
-from ..results import write_atomic
+from ..cases import FlowCase
+from ..io.atomic import write_atomic
 
 __all__ = ["LogSplineFit", "fit_log_profile", "LocusResult", "infer_locus", "locus_from_result", "LOCUS_FIELDS"]
 

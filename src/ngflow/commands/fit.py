@@ -14,7 +14,7 @@ import tempfile
 
 from ..analysis.calibration import fit, load_fit_config
 from ..errors import InputError
-from ..results import current_umask, write_files
+from ..io.atomic import current_umask, write_files
 
 __all__ = ["add_parser", "write_outputs"]
 

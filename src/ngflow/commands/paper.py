@@ -26,8 +26,8 @@ def add_parser(sub) -> None:
 
 
 def _run(args) -> int:
-    from ..paper import compute_paper
-    from ..results import write_files
+    from ..reproduction.paper import compute_paper
+    from ..io.atomic import write_files
     from ..plotting.figures import render_paper_figures
 
     if os.path.exists(args.out) and not os.path.isdir(args.out):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 
-from ..geometries import AnnularShear, PlanarShear, VerticalChute
+from ..cases import AnnularShear, PlanarShear, VerticalChute
 from ..rheology import MATERIALS
 from ..solvers import DEFAULT_POINTS, solve
 

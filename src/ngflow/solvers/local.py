@@ -13,9 +13,9 @@ from scipy.optimize import brentq
 
 from .. import rheology as rh
 from ..errors import MESSAGES, InputError
-from ..geometries import FlowCase
+from ..cases import FlowCase
 from ..results import SteadyResult
-from .mesh import clustered_mesh
+from ..numerics.mesh import clustered_mesh
 from .steady import DEFAULT_POINTS
 
 __all__ = ["solve_local"]

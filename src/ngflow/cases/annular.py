@@ -1,0 +1,70 @@
+"""Annular (Couette) shear between a driven inner wall r = R and a fixed outer wall r = 2R."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import check_real
+from ..rheology import Material
+from .base import (FlowCase, FluidityBC, _check_drive, _parse_bcs, _resolve_material,
+                   _sheared_drive, register_geometry)
+
+__all__ = ["AnnularShear"]
+
+
+@register_geometry
+@dataclass(frozen=True)
+class AnnularShear(FlowCase):
+    """Annular (Couette) shear, ``R <= r <= 2R``: ``tau = S (R/r)**2``, ``P = P_wall``, inner wall driven.
+
+    Parameters
+    ----------
+    radius : float
+        Inner radius ``R/d`` (> 0).
+    wall_speed, wall_stress : float
+        Exactly one: inner-wall speed ``V_wall / (d sqrt(P_wall/m))`` (> 0), or inner-wall shear stress
+        ``S / P_wall`` (> mu_s).
+    material : str or Material
+        Preset name or material (default ``"kk2012-disks"``).
+    inner_wall, outer_wall : FluidityBC or str or float
+        Fluidity conditions (default ``"local"``, the rough wall ``g = g_loc``).
+    """
+
+    radius: float
+    wall_speed: float | None = None
+    wall_stress: float | None = None
+    material: Material | str = "kk2012-disks"
+    inner_wall: FluidityBC | str | float = "local"
+    outer_wall: FluidityBC | str | float = "local"
+
+    name: ClassVar[str] = "annular"
+    metric: ClassVar[str] = "polar"
+    coordinate_label: ClassVar[str] = "r/d"
+    velocity_label: ClassVar[str] = "v_theta"
+
+    def __post_init__(self):
+        object.__setattr__(self, "radius", check_real("radius", self.radius, low=0.0))
+        _resolve_material(self)
+        _parse_bcs(self, "inner_wall", "outer_wall")
+        _check_drive(self, self.material.mu_s)
+
+    def interval(self):
+        return (self.radius, 2.0 * self.radius)
+
+    def friction_shape(self, x):
+        return (self.radius / np.asarray(x, dtype=float)) ** 2
+
+    def pressure(self, x):
+        return np.ones_like(np.asarray(x, dtype=float))
+
+    def drive(self):
+        return _sheared_drive(self)
+
+    def boundary_conditions(self):
+        return (self.inner_wall, self.outer_wall)
+
+    def yield_stress(self):
+        return self.material.mu_s

@@ -1,0 +1,195 @@
+"""The flow-case interface: each 1D flow's coordinate, metric, stress field, boundary conditions and drive.
+
+A case never solves anything. It tells a solver, through the :class:`FlowCase` interface:
+
+* the interval ``[a, b]`` it occupies (lengths in grain diameters) and its metric (Cartesian or polar);
+* the stress field ``mu(x) = S * friction_shape(x)`` and ``P(x)``, with ``S`` the drive stress (wall shear
+  stress in units of the wall pressure) that a wall-speed drive makes the solver find;
+* the fluidity boundary condition at each end;
+* the kinematics: ``v(x) = factor(x) * integral_x^{x_fixed} weight(s) gamma_dot(s) ds``.
+
+Units are the paper's: lengths in ``d``, stresses in ``P_wall``, velocities in ``d sqrt(P_wall/m)`` (2D) or
+``sqrt(P_wall/rho_s)`` (3D). Reference: Kamrin & Koval, PRL 108, 178301 (2012), figures 1-3.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+import numpy as np
+
+from ..errors import InputError, check_choice, check_real
+from ..rheology import get_material
+
+__all__ = [
+    "FluidityBC",
+    "Drive",
+    "Kinematics",
+    "FlowCase",
+    "GEOMETRIES",
+    "register_geometry",
+]
+
+BCKind = Literal["local", "value", "zero_flux", "symmetry"]
+
+
+@dataclass(frozen=True)
+class FluidityBC:
+    """Fluidity boundary condition at one end of the interval.
+
+    ``local``: ``g = g_loc(mu, P)`` (the paper's fully rough wall); ``value``: ``g = value``;
+    ``zero_flux``: ``dg/dn = 0``; ``symmetry``: ``dg/dn = 0`` on a mirror plane of the flow.
+    """
+
+    kind: BCKind = "local"
+    value: float | None = None
+
+    def __post_init__(self):
+        check_choice("boundary condition kind", self.kind, ("local", "value", "zero_flux", "symmetry"))
+        if self.kind == "value":
+            object.__setattr__(self, "value", check_real("boundary fluidity value", self.value, low=0.0,
+                                                         low_open=False))
+        elif self.value is not None:
+            raise InputError(f"a {self.kind!r} boundary condition takes no value")
+
+    @classmethod
+    def parse(cls, spec) -> "FluidityBC":
+        """Accept a FluidityBC, one of the kind names (``-`` or ``_``), or a number (a given value)."""
+        if isinstance(spec, FluidityBC):
+            return spec
+        if isinstance(spec, str):
+            return cls(kind=spec.replace("-", "_"))
+        return cls(kind="value", value=spec)
+
+    @property
+    def is_dirichlet(self) -> bool:
+        return self.kind in ("local", "value")
+
+
+@dataclass(frozen=True)
+class Drive:
+    """How the flow is driven: a wall speed to match, a wall shear stress, or a prescribed stress field."""
+
+    kind: Literal["speed", "stress", "prescribed"]
+    value: float = 1.0
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """``v(x) = factor(x) * integral_x^{x_fixed} weight(s) gamma_dot(s) ds``; the fixed wall is end ``fixed_end``."""
+
+    fixed_end: Literal["a", "b"]
+    polar: bool = False
+
+    def weight(self, x):
+        return 1.0 / x if self.polar else np.ones_like(x)
+
+    def factor(self, x):
+        return x if self.polar else np.ones_like(x)
+
+
+class FlowCase(abc.ABC):
+    """The interface a steady 1D solver consumes. Subclasses are frozen dataclasses.
+
+    Attributes every subclass provides: ``name`` (registry key), ``metric`` (``"cartesian"`` or ``"polar"``),
+    ``material`` (a :class:`~ngflow.rheology.Material`), ``drive_end`` (where the drive speed is measured),
+    ``wall_end`` (the wall whose friction and stress are reported) and ``mirrored`` (the interval is half of
+    a flow symmetric about ``a``; outputs are mirrored).
+    """
+
+    name: ClassVar[str]
+    metric: ClassVar[Literal["cartesian", "polar"]]
+    drive_end: ClassVar[Literal["a", "b"]] = "a"
+    wall_end: ClassVar[Literal["a", "b"]] = "a"
+    mirrored: ClassVar[bool] = False
+    coordinate_label: ClassVar[str] = "x/d"
+    velocity_label: ClassVar[str] = "v"
+
+    @abc.abstractmethod
+    def interval(self) -> tuple[float, float]:
+        """The solved interval ``(a, b)`` in grain diameters."""
+
+    @abc.abstractmethod
+    def friction_shape(self, x):
+        """``mu(x) / S``: the friction per unit drive stress (shape of ``x``)."""
+
+    @abc.abstractmethod
+    def pressure(self, x):
+        """``P(x) / P_wall`` (shape of ``x``)."""
+
+    @abc.abstractmethod
+    def drive(self) -> Drive:
+        """The drive: wall speed to match, wall stress given, or the stress field prescribed (``S = 1``)."""
+
+    @abc.abstractmethod
+    def boundary_conditions(self) -> tuple[FluidityBC, FluidityBC]:
+        """Fluidity conditions at ``a`` and at ``b``."""
+
+    @property
+    def kinematics(self) -> Kinematics:
+        return Kinematics(fixed_end="b", polar=self.metric == "polar")
+
+    def output_coordinate(self, x):
+        """The coordinate reported to users (identity unless a case says otherwise)."""
+        return x
+
+    def parameters(self) -> dict:
+        """The case's own parameters, for reports."""
+        out = {}
+        for f in dataclasses.fields(self):
+            if f.name != "material":
+                value = getattr(self, f.name)
+                if isinstance(value, FluidityBC):
+                    value = value.value if value.kind == "value" else value.kind
+                out[f.name] = value
+        return out
+
+    def yield_stress(self) -> float:
+        """Drive stress ``S`` at which ``mu`` first reaches ``mu_s`` somewhere: ``mu_s / max friction_shape``."""
+        a, b = self.interval()
+        probe = np.linspace(a, b, 4097)
+        return self.material.mu_s / float(np.max(self.friction_shape(probe)))
+
+
+#: Registered flow cases by name; any FlowCase subclass can be added with :func:`register_geometry`.
+GEOMETRIES: dict[str, type] = {}
+
+
+def register_geometry(cls):
+    """Class decorator: add a :class:`FlowCase` subclass to :data:`GEOMETRIES` under ``cls.name``."""
+    if not (isinstance(cls, type) and issubclass(cls, FlowCase)):
+        raise TypeError("register_geometry takes a FlowCase subclass")
+    GEOMETRIES[cls.name] = cls
+    return cls
+
+
+def _check_drive(case, yield_stress: float) -> None:
+    speed, stress = case.wall_speed, case.wall_stress
+    if (speed is None) == (stress is None):
+        raise InputError("give exactly one of wall_speed (> 0) or wall_stress (> the yield stress)")
+    if speed is not None:
+        object.__setattr__(case, "wall_speed", check_real("wall_speed", speed, low=0.0))
+    else:
+        s = check_real("wall_stress", stress, low=0.0)
+        if s <= yield_stress:
+            raise InputError(f"wall_stress must exceed the yield stress {yield_stress:.6g} (mu_s * P_wall) "
+                             f"for the material to flow; got {s:g}")
+        object.__setattr__(case, "wall_stress", s)
+
+
+def _sheared_drive(case) -> Drive:
+    if case.wall_speed is not None:
+        return Drive("speed", case.wall_speed)
+    return Drive("stress", case.wall_stress)
+
+
+def _resolve_material(case) -> None:
+    object.__setattr__(case, "material", get_material(case.material))
+
+
+def _parse_bcs(case, *names) -> None:
+    for n in names:
+        object.__setattr__(case, n, FluidityBC.parse(getattr(case, n)))

@@ -1,0 +1,77 @@
+"""Vertical chute flow between two fixed rough walls, driven by gravity."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import InputError, check_real
+from ..rheology import Material
+from .base import (Drive, FlowCase, FluidityBC, _parse_bcs, _resolve_material,
+                   register_geometry)
+
+__all__ = ["VerticalChute"]
+
+
+@register_geometry
+@dataclass(frozen=True)
+class VerticalChute(FlowCase):
+    """Vertical chute of width ``W`` between rough walls: ``mu(x) = w |x|``, ``P = P_wall``, ``v(+-W/2) = 0``.
+
+    Solved on the half ``0 <= x <= W/2`` with a symmetry condition on the centre line, then mirrored.
+
+    Parameters
+    ----------
+    width : float
+        Chute width ``W/d`` (> 0).
+    weight : float
+        Normalised weight density ``w_g`` (> 0, and ``w_g W / 2 > mu_s`` so that the wall friction exceeds
+        yield; otherwise the material is static).
+    material, wall
+        As for :class:`AnnularShear` (``wall`` applies to both walls).
+    """
+
+    width: float
+    weight: float
+    material: Material | str = "kk2012-disks"
+    wall: FluidityBC | str | float = "local"
+
+    name: ClassVar[str] = "chute"
+    metric: ClassVar[str] = "cartesian"
+    drive_end: ClassVar[str] = "a"
+    wall_end: ClassVar[str] = "b"
+    mirrored: ClassVar[bool] = True
+    coordinate_label: ClassVar[str] = "x/d"
+    velocity_label: ClassVar[str] = "v_down"
+
+    def __post_init__(self):
+        object.__setattr__(self, "width", check_real("width", self.width, low=0.0))
+        object.__setattr__(self, "weight", check_real("weight", self.weight, low=0.0))
+        _resolve_material(self)
+        _parse_bcs(self, "wall")
+        mu_wall = self.weight * self.width / 2.0
+        if mu_wall <= self.material.mu_s:
+            need = 2.0 * self.material.mu_s / self.width
+            raise InputError(f"weight must exceed 2 mu_s / width = {need:.6g} so that the wall friction "
+                             f"weight*width/2 exceeds mu_s = {self.material.mu_s:g}; got weight {self.weight:g} "
+                             f"(wall friction {mu_wall:.6g}: the chute would not flow)")
+
+    def interval(self):
+        return (0.0, self.width / 2.0)
+
+    def friction_shape(self, x):
+        return self.weight * np.abs(np.asarray(x, dtype=float))
+
+    def pressure(self, x):
+        return np.ones_like(np.asarray(x, dtype=float))
+
+    def drive(self):
+        return Drive("prescribed", 1.0)
+
+    def boundary_conditions(self):
+        return (FluidityBC("symmetry"), self.wall)
+
+    def yield_stress(self):
+        return self.material.mu_s / (self.weight * self.width / 2.0)

@@ -1,0 +1,74 @@
+"""Planar shear with gravity between a moving top wall and a fixed bottom wall."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import check_real
+from ..rheology import Material
+from .base import (FlowCase, FluidityBC, _check_drive, _parse_bcs, _resolve_material,
+                   _sheared_drive, register_geometry)
+
+__all__ = ["PlanarShear"]
+
+
+@register_geometry
+@dataclass(frozen=True)
+class PlanarShear(FlowCase):
+    """Planar shear with gravity, depth ``0 <= y <= H`` below the moving top wall.
+
+    ``mu(y) = S / (1 + w y)``, ``P(y) = 1 + w y`` (``w`` the normalised weight density ``w_g``); the bottom
+    wall ``y = H`` is fixed.
+
+    Parameters
+    ----------
+    height : float
+        Cell height ``H/d`` (> 0).
+    weight : float
+        Normalised weight density ``w_g = 4 m G nu / (P_wall pi d)`` (>= 0).
+    wall_speed, wall_stress : float
+        Exactly one: top-wall speed (> 0) or top-wall shear stress ``S / P_wall`` (> mu_s).
+    material, top_wall, bottom_wall
+        As for :class:`AnnularShear`.
+    """
+
+    height: float
+    weight: float = 0.0
+    wall_speed: float | None = None
+    wall_stress: float | None = None
+    material: Material | str = "kk2012-disks"
+    top_wall: FluidityBC | str | float = "local"
+    bottom_wall: FluidityBC | str | float = "local"
+
+    name: ClassVar[str] = "planar"
+    metric: ClassVar[str] = "cartesian"
+    coordinate_label: ClassVar[str] = "y/d"
+    velocity_label: ClassVar[str] = "v_x"
+
+    def __post_init__(self):
+        object.__setattr__(self, "height", check_real("height", self.height, low=0.0))
+        object.__setattr__(self, "weight", check_real("weight", self.weight, low=0.0, low_open=False))
+        _resolve_material(self)
+        _parse_bcs(self, "top_wall", "bottom_wall")
+        _check_drive(self, self.material.mu_s)
+
+    def interval(self):
+        return (0.0, self.height)
+
+    def friction_shape(self, x):
+        return 1.0 / (1.0 + self.weight * np.asarray(x, dtype=float))
+
+    def pressure(self, x):
+        return 1.0 + self.weight * np.asarray(x, dtype=float)
+
+    def drive(self):
+        return _sheared_drive(self)
+
+    def boundary_conditions(self):
+        return (self.top_wall, self.bottom_wall)
+
+    def yield_stress(self):
+        return self.material.mu_s

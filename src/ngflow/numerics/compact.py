@@ -1,0 +1,138 @@
+"""The fourth-order compact operator of the steady fluidity equation on a 1D mesh, and its linear solve.
+
+``(1/J) d/dx (J dg/dx) = k(x) (g - s(x))`` with ``J = 1`` (Cartesian) or ``J = x`` (polar). The Liouville
+substitution ``g = u / sqrt(J)`` gives ``u'' = Q u - G`` (``Q = k - c``, ``c = 1/(4x**2)`` in polar), which the
+three-point compact (Numerov-type) scheme for non-uniform meshes solves to fourth order with one tridiagonal
+system; zero-flux ends use a fourth-order compact closure. Where a cell is too coarse for the local ``xi`` the
+weights blend toward the second-order scheme, keeping the matrix an M-matrix (so ``g >= 0``).
+
+This layer knows meshes and coefficient arrays only: no geometry, no material. The steady solver and
+(later) implicit time steppers build on :class:`SteadyOperator` and :func:`solve_fluidity`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cases.base import FluidityBC
+from ..errors import ConvergenceError, InputError
+from . import _kernels
+from .quadrature import derivative_diagonals, integral_weights
+
+__all__ = ["SteadyOperator", "solve_fluidity"]
+
+#: Blend toward second order where a_+ Q h_+ (the size of an off-diagonal correction) exceeds this.
+_M_MATRIX_LIMIT = 0.5
+
+
+def _neumann_weights(h1: float, h2: float):
+    """Weights (A, B, C) with u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact to degree 4."""
+    t = h1 + h2
+    c = -h1 ** 4 / (12.0 * t * h2)
+    b = h1 * h1 / 6.0 + h1 ** 3 / (12.0 * h2)
+    a = 0.5 * h1 * h1 - b - c
+    return a, b, c
+
+
+@dataclass
+class SteadyOperator:
+    """Everything about the discrete operator that depends only on the mesh, metric and boundary kinds."""
+
+    x: np.ndarray
+    polar: bool
+    dirichlet: tuple[bool, bool]
+
+    def __post_init__(self):
+        x = self.x
+        h = np.diff(x)
+        hm, hp = h[:-1], h[1:]
+        self.hm, self.hp = hm, hp
+        # compact weights (exact for polynomials of degree 4 on any mesh)
+        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.guard = _kernels.compact_weights(x)
+        if self.polar:
+            self.sqrtJ = np.sqrt(x)
+            self.liouville = 0.25 / (x * x)
+            self.beta = 0.5 / x
+        else:
+            self.sqrtJ = np.ones_like(x)
+            self.liouville = np.zeros_like(x)
+            self.beta = np.zeros_like(x)
+        self.phi = 1.0 / self.sqrtJ
+        self.neu_left = _neumann_weights(h[0], h[1])
+        self.neu_right = _neumann_weights(h[-1], h[-2])
+        self.deriv = derivative_diagonals(x)
+        self.quad = integral_weights(x, self.deriv)
+        bc = np.zeros(_kernels.BC_SIZE)
+        bc[_kernels.BC_DIRICHLET_A], bc[_kernels.BC_DIRICHLET_B] = self.dirichlet
+        bc[_kernels.BC_NEUMANN_A:_kernels.BC_NEUMANN_A + 3] = self.neu_left
+        bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3] = self.neu_right
+        bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h[0], h[-1]
+        bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B] = self.beta[0], self.beta[-1]
+        self.bc_template = bc
+        for value in vars(self).values():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+
+    def weights(self, k: np.ndarray):
+        """Interior weights, blended toward second order only where the mesh under-resolves xi."""
+        wl, wd, wu = self.wl, self.wd, self.wu
+        if k.max() * self.guard <= _M_MATRIX_LIMIT:   # k >= Q = k - c: a cheap sufficient test
+            return wl, wd, wu, 0
+        q = k - self.liouville
+        load = np.maximum(wl * q[:-2] * self.hm, wu * q[2:] * self.hp)
+        theta = np.minimum(1.0, _M_MATRIX_LIMIT / np.maximum(load, 1e-300))
+        second = 0.5 * (self.hp + self.hm)
+        return theta * wl, theta * wd + (1.0 - theta) * second, theta * wu, int(np.count_nonzero(theta < 1.0))
+
+
+def solve_fluidity(x, inverse_xi_squared, target, metric: str = "cartesian", boundary=("local", "local")):
+    """Solve the linear nonlocal law on given nodes for given coefficient arrays.
+
+    ``(1/J) d/dx (J dg/dx) = k(x) (g - s(x))`` with ``J = 1`` (``"cartesian"``) or ``J = x`` (``"polar"``),
+    ``k = 1/xi**2 >= 0`` and the target fluidity ``s`` (``g_loc`` in the steady law; any array here, which is
+    what manufactured solutions and implicit time steps need).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Strictly increasing nodes (a smooth mesh for fourth order), n >= 5; ``x > 0`` for polar.
+    inverse_xi_squared, target : ndarray, shape (n,)
+        ``k`` and ``s`` at the nodes.
+    metric : {"cartesian", "polar"}
+    boundary : pair of FluidityBC, str or float
+        At ``x[0]`` and ``x[-1]``: ``"local"`` (``g = s``), a number (``g`` given), ``"zero_flux"`` or
+        ``"symmetry"`` (``dg/dx = 0``).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The fluidity ``g`` at the nodes.
+    """
+    x = np.asarray(x, dtype=float)
+    k = np.asarray(inverse_xi_squared, dtype=float)
+    src = np.asarray(target, dtype=float)
+    if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0):
+        raise InputError("x must be a strictly increasing 1D array of at least 5 nodes")
+    if k.shape != x.shape or src.shape != x.shape:
+        raise InputError("inverse_xi_squared and target must have the shape of x")
+    if not (np.all(np.isfinite(k)) and np.all(np.isfinite(src))) or np.any(k < 0):
+        raise InputError("inverse_xi_squared must be finite and >= 0, target finite")
+    if metric not in ("cartesian", "polar"):
+        raise InputError(f"metric must be 'cartesian' or 'polar', got {metric!r}")
+    if metric == "polar" and x[0] <= 0:
+        raise InputError("polar nodes must lie at x > 0")
+    bcs = [FluidityBC.parse(b) for b in boundary]
+    op = SteadyOperator(x, metric == "polar", tuple(b.is_dirichlet for b in bcs))
+    bc = op.bc_template.copy()
+    for slot, bcond, i in ((_kernels.BC_VALUE_A, bcs[0], 0), (_kernels.BC_VALUE_B, bcs[1], -1)):
+        if bcond.is_dirichlet:
+            bc[slot] = op.sqrtJ[i] * (src[i] if bcond.kind == "local" else bcond.value)
+    wl, wd, wu, _ = op.weights(k)
+    zeros = np.zeros_like(k)
+    u, _, _ = _kernels.iterate(k, zeros, src, zeros, zeros, op.sqrtJ, op.liouville, wl, wd, wu, op.dl0, op.d0,
+                               op.du0, bc, zeros, 1.0, False)
+    if not np.all(np.isfinite(u)):
+        raise ConvergenceError("the tridiagonal solve failed (singular or non-finite system)")
+    return op.phi * u

@@ -1,0 +1,108 @@
+"""A granular material for the nonlocal fluidity model (a frozen dataclass) and the published presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+from ..errors import InputError, check_choice, check_real
+
+__all__ = ["Material", "MATERIALS", "get_material", "XiForm"]
+
+XiForm = Literal["kk2012", "hk2013"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Parameters of a granular material for the nonlocal fluidity model (immutable).
+
+    Parameters
+    ----------
+    mu_s : float
+        Static yield friction coefficient, > 0 [-].
+    b : float
+        Slope of the local law ``mu = mu_s + b I``, > 0 [-].
+    A : float
+        Nonlocal amplitude of the cooperativity length, > 0 [-].
+    alpha : float
+        Exponent of the cooperativity length, > 0 [-].
+    d : float
+        Grain diameter [length]; 1 in the dimensionless units of the flow cases.
+    dimension : {2, 3}
+        2 for disks (uses ``mass``), 3 for spheres (uses ``density``).
+    mass : float, optional
+        Grain mass [mass], 2D only; defaults to 1.
+    density : float, optional
+        Solid density [mass / length**3], 3D only; defaults to 1.
+    xi_form : {"kk2012", "hk2013"}
+        ``"kk2012"``: ``xi = A d ((1 + H(mu_s - mu)) / |mu - mu_s|)**alpha`` (eq. 4 of the paper, a
+        factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013).
+    name : str
+        A label; the preset's key for presets.
+    """
+
+    mu_s: float
+    b: float
+    A: float
+    alpha: float
+    d: float = 1.0
+    dimension: int = 2
+    mass: float | None = None
+    density: float | None = None
+    xi_form: XiForm = "kk2012"
+    name: str = ""
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "mu_s", check_real("mu_s", self.mu_s, low=0.0))
+        set_(self, "b", check_real("b", self.b, low=0.0))
+        set_(self, "A", check_real("A", self.A, low=0.0))
+        set_(self, "alpha", check_real("alpha", self.alpha, low=0.0))
+        set_(self, "d", check_real("d", self.d, low=0.0))
+        check_choice("dimension", self.dimension, (2, 3))
+        check_choice("xi_form", self.xi_form, ("kk2012", "hk2013"))
+        if self.dimension == 2:
+            if self.density is not None:
+                raise InputError("density applies to 3D materials only (dimension=3); give mass for 2D disks")
+            set_(self, "mass", 1.0 if self.mass is None else check_real("mass", self.mass, low=0.0))
+        else:
+            if self.mass is not None:
+                raise InputError("mass applies to 2D materials only (dimension=2); give density for 3D spheres")
+            set_(self, "density", 1.0 if self.density is None else check_real("density", self.density, low=0.0))
+
+    @property
+    def subyield_factor(self) -> float:
+        """The factor ``c`` multiplying ``1/|mu - mu_s|`` in xi below yield (2 for kk2012, 1 for hk2013)."""
+        return 2.0 if self.xi_form == "kk2012" else 1.0
+
+    def dimensionless(self) -> "Material":
+        """The same material in units of grain size, wall pressure and inertial time (d = m = rho_s = 1)."""
+        if self.d == 1.0 and (self.mass if self.dimension == 2 else self.density) == 1.0:
+            return self
+        if self.dimension == 2:
+            return dataclasses.replace(self, d=1.0, mass=1.0)
+        return dataclasses.replace(self, d=1.0, density=1.0)
+
+    def to_dict(self) -> dict:
+        """Plain-data view, for JSON."""
+        return dataclasses.asdict(self)
+
+
+#: Published parameter sets, by name.
+MATERIALS: dict[str, Material] = {
+    "kk2012-disks": Material(mu_s=0.26, b=1.05, A=0.31, alpha=0.6, dimension=2, xi_form="kk2012",
+                             name="kk2012-disks"),
+    "hk2013-glass-beads": Material(mu_s=0.3819, b=0.9377, A=0.48, alpha=0.5, dimension=3, xi_form="hk2013",
+                                   name="hk2013-glass-beads"),
+}
+
+
+def get_material(material: "str | Material") -> Material:
+    """Return a :class:`Material` from a preset name or a material object."""
+    if isinstance(material, Material):
+        return material
+    if isinstance(material, str) and material in MATERIALS:
+        return MATERIALS[material]
+    names = ", ".join(sorted(MATERIALS))
+    raise InputError(f"material must be a Material or one of the presets {names}; got {material!r}")
