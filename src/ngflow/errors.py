@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["NgflowError", "InputError", "ConvergenceError", "MESSAGES", "check_real", "check_choice"]
+__all__ = ["NgflowError", "InputError", "ConvergenceError", "MESSAGES", "check_real", "check_int", "check_choice"]
 
 
 class NgflowError(Exception):
@@ -48,6 +48,27 @@ def check_real(name: str, value: Any, *, low: float | None = None, high: float |
     if high is not None and (x >= high if high_open else x > high):
         raise InputError(f"{name} must be {rng}, got {x:g}")
     return x
+
+
+def check_int(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
+    """Return ``value`` as an ``int`` (Python or NumPy integer, never a bool, float or string), or raise
+    :class:`InputError` naming ``name`` and the allowed range ``low <= value <= high``."""
+    import numbers
+
+    if low is not None and high is not None:
+        rng = f"in [{low}, {high}]"
+    elif low is not None:
+        rng = f">= {low}"
+    elif high is not None:
+        rng = f"<= {high}"
+    else:
+        rng = "(any integer)"
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{name} must be an integer {rng}, got {value!r}")
+    n = int(value)
+    if (low is not None and n < low) or (high is not None and n > high):
+        raise InputError(f"{name} must be an integer {rng}, got {n}")
+    return n
 
 
 def check_choice(name: str, value: Any, allowed) -> Any:

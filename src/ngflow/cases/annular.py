@@ -41,6 +41,13 @@ class AnnularShear(FlowCase):
     outer_wall: FluidityBC | str | float = "local"
 
     name: ClassVar[str] = "annular"
+    summary: ClassVar[str] = "annular (Couette) shear, R <= r <= 2R, inner wall driven"
+    axis_label: ClassVar[str] = "r/d"
+    size_parameter: ClassVar[str] = "radius"
+    size_symbol: ClassVar[str] = "R"
+    origins: ClassVar[tuple] = ("model", "axis", "inner_wall")
+    wall_fields: ClassVar[tuple] = ("inner_wall", "outer_wall")
+    parameter_help: ClassVar[dict] = {"radius": "inner radius R/d (> 0)"}
     metric: ClassVar[str] = "polar"
     coordinate_label: ClassVar[str] = "r/d"
     velocity_label: ClassVar[str] = "v_theta"
@@ -50,6 +57,10 @@ class AnnularShear(FlowCase):
         _resolve_material(self)
         _parse_bcs(self, "inner_wall", "outer_wall")
         _check_drive(self, self.material.mu_s)
+
+    @classmethod
+    def _from_origin(cls, x, origin, parameters):
+        return x + parameters["radius"] if origin == "inner_wall" else x
 
     def interval(self):
         return (self.radius, 2.0 * self.radius)

@@ -98,9 +98,24 @@ class FlowCase(abc.ABC):
     ``material`` (a :class:`~ngflow.rheology.Material`), ``drive_end`` (where the drive speed is measured),
     ``wall_end`` (the wall whose friction and stress are reported) and ``mirrored`` (the interval is half of
     a flow symmetric about ``a``; outputs are mirrored).
+
+    Facts the rest of the package reads from the class instead of repeating them (adding a flow is one
+    file): ``summary`` (one line, for the CLI), ``coordinate_label`` / ``axis_label`` (short and long
+    coordinate names), ``velocity_label``, ``size_parameter`` and ``size_symbol`` (the field giving the cell
+    size and its symbol as a position unit, e.g. ``"radius"``, ``"R"``), ``origins`` (the names of the
+    points a measured position may be counted from; see :meth:`model_position`), ``wall_fields`` (the
+    fields holding the fluidity condition at ``a`` and ``b``) and ``parameter_help`` (field -> one line with
+    its allowed range).
     """
 
     name: ClassVar[str]
+    summary: ClassVar[str] = ""
+    axis_label: ClassVar[str] = "x/d"
+    size_parameter: ClassVar[str | None] = None
+    size_symbol: ClassVar[str | None] = None
+    origins: ClassVar[tuple[str, ...]] = ("model",)
+    wall_fields: ClassVar[tuple[str, ...]] = ()
+    parameter_help: ClassVar[dict] = {}
     metric: ClassVar[Literal["cartesian", "polar"]]
     drive_end: ClassVar[Literal["a", "b"]] = "a"
     wall_end: ClassVar[Literal["a", "b"]] = "a"
@@ -131,6 +146,19 @@ class FlowCase(abc.ABC):
     @property
     def kinematics(self) -> Kinematics:
         return Kinematics(fixed_end="b", polar=self.metric == "polar")
+
+    @classmethod
+    def model_position(cls, x, origin: str, parameters: dict):
+        """Map positions ``x`` (in d) counted from ``origin`` (one of :attr:`origins`) to the model
+        coordinate, for a case with the given parameters (``origin = "model"``: unchanged)."""
+        if origin not in cls.origins:
+            names = ", ".join(repr(o) for o in cls.origins)
+            raise InputError(f"position origin for {cls.name} must be one of {names}, got {origin!r}")
+        return cls._from_origin(np.asarray(x, dtype=float), origin, parameters)
+
+    @classmethod
+    def _from_origin(cls, x, origin, parameters):
+        return x
 
     def output_coordinate(self, x):
         """The coordinate reported to users (identity unless a case says otherwise)."""

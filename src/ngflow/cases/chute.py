@@ -39,6 +39,14 @@ class VerticalChute(FlowCase):
     wall: FluidityBC | str | float = "local"
 
     name: ClassVar[str] = "chute"
+    summary: ClassVar[str] = "vertical chute between rough walls, driven by gravity"
+    axis_label: ClassVar[str] = "x/d from the centre line"
+    size_parameter: ClassVar[str] = "width"
+    size_symbol: ClassVar[str] = "W"
+    origins: ClassVar[tuple] = ("model", "centre", "wall")
+    wall_fields: ClassVar[tuple] = ("wall",)
+    parameter_help: ClassVar[dict] = {"width": "chute width W/d (> 0)",
+                                      "weight": "normalised weight density w_g (> 0)"}
     metric: ClassVar[str] = "cartesian"
     drive_end: ClassVar[str] = "a"
     wall_end: ClassVar[str] = "b"
@@ -57,6 +65,10 @@ class VerticalChute(FlowCase):
             raise InputError(f"weight must exceed 2 mu_s / width = {need:.6g} so that the wall friction "
                              f"weight*width/2 exceeds mu_s = {self.material.mu_s:g}; got weight {self.weight:g} "
                              f"(wall friction {mu_wall:.6g}: the chute would not flow)")
+
+    @classmethod
+    def _from_origin(cls, x, origin, parameters):
+        return x - parameters["width"] / 2.0 if origin == "wall" else x
 
     def interval(self):
         return (0.0, self.width / 2.0)

@@ -44,6 +44,14 @@ class PlanarShear(FlowCase):
     bottom_wall: FluidityBC | str | float = "local"
 
     name: ClassVar[str] = "planar"
+    summary: ClassVar[str] = "planar shear with gravity, depth y below the moving top wall"
+    axis_label: ClassVar[str] = "depth y/d below the moving wall"
+    size_parameter: ClassVar[str] = "height"
+    size_symbol: ClassVar[str] = "H"
+    origins: ClassVar[tuple] = ("model", "moving_wall", "fixed_wall")
+    wall_fields: ClassVar[tuple] = ("top_wall", "bottom_wall")
+    parameter_help: ClassVar[dict] = {"height": "cell height H/d (> 0)",
+                                      "weight": "normalised weight density w_g (>= 0)"}
     metric: ClassVar[str] = "cartesian"
     coordinate_label: ClassVar[str] = "y/d"
     velocity_label: ClassVar[str] = "v_x"
@@ -54,6 +62,10 @@ class PlanarShear(FlowCase):
         _resolve_material(self)
         _parse_bcs(self, "top_wall", "bottom_wall")
         _check_drive(self, self.material.mu_s)
+
+    @classmethod
+    def _from_origin(cls, x, origin, parameters):
+        return parameters["height"] - x if origin == "fixed_wall" else x
 
     def interval(self):
         return (0.0, self.height)

@@ -15,10 +15,38 @@ from .base import (Drive, FlowCase, FluidityBC, Kinematics, _parse_bcs, _resolve
 __all__ = ["StressField"]
 
 
+class _Constant:
+    """A constant field (a class, not a lambda, so that the case pickles)."""
+
+    def __init__(self, value: float):
+        self.value = value
+
+    def __call__(self, x):
+        return np.full(np.shape(x), self.value)
+
+
+class _Checked:
+    """A user's field function, its values broadcast to the shape of ``x`` or refused by name."""
+
+    def __init__(self, func, name: str):
+        self.func, self.name = func, name
+
+    def __call__(self, x):
+        try:
+            values = np.asarray(self.func(x), dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{self.name} must return real numbers for an array of positions: {exc}") from None
+        try:
+            return np.broadcast_to(values, np.shape(x)).copy()
+        except ValueError:
+            raise InputError(f"{self.name} must return one value per position (shape {np.shape(x)}) or a "
+                             f"scalar; it returned shape {values.shape}") from None
+
+
 def _field(spec, name):
     """A callable x -> values from a callable, a constant, or sampled ``(x, values)`` arrays (cubic spline)."""
     if callable(spec):
-        return spec
+        return _Checked(spec, name)
     if isinstance(spec, tuple) and len(spec) == 2:
         from scipy.interpolate import CubicSpline
 
@@ -28,8 +56,7 @@ def _field(spec, name):
         if not np.all(np.isfinite(ys)):
             raise InputError(f"{name} samples must be finite")
         return CubicSpline(xs, ys)
-    value = check_real(name, spec)
-    return lambda x: np.full(np.shape(x), value)
+    return _Constant(check_real(name, spec))
 
 
 @register_geometry
@@ -69,6 +96,8 @@ class StressField(FlowCase):
     wall_speed: float | None = None
 
     name: ClassVar[str] = "stress-field"
+    summary: ClassVar[str] = "a prescribed (or measured) stress field mu(x), P(x) on [a, b]"
+    wall_fields: ClassVar[tuple] = ("bc_a", "bc_b")
     metric = property(lambda self: self.geometry_metric)
     drive_end = property(lambda self: "a" if self.fixed_end == "b" else "b")
     wall_end = property(lambda self: self.drive_end)
