@@ -3,35 +3,45 @@
 >>> import ngflow
 >>> res = ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=2.5))
 >>> round(res.scalars["mu_wall"], 4)  # doctest: +SKIP
+
+The public names below are loaded on first use (PEP 562), so ``import ngflow`` and ``ngflow --help`` stay
+fast: a name's module is imported only when the name is touched.
 """
 
 from __future__ import annotations
 
-from .errors import ConvergenceError, InputError, NgflowError
-from .cases import (GEOMETRIES, AnnularShear, FlowCase, FluidityBC, PlanarShear, StressField,
-                         VerticalChute,
-                         register_geometry)
-from .results import SteadyResult
-from .rheology import (MATERIALS, Material, cooperativity_length, get_material, inertial_number,
-                       inverse_squared_cooperativity_length, local_fluidity, local_friction,
-                       local_inertial_number)
-from .solvers import METHODS, solve, solve_fluidity, solve_local, solve_steady
-from .analysis.locus import LocusResult, fit_log_profile, infer_locus, locus_from_result
-from .analysis.calibration import CalibrationResult, FitOptions, fit, load_fit_config
-from .io.datasets import MuIDataset, ProfileDataset, read_dataset
-from .reproduction.paper import compute_paper
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "Material", "MATERIALS", "get_material",
-    "inertial_number", "local_friction", "local_inertial_number", "local_fluidity",
-    "cooperativity_length", "inverse_squared_cooperativity_length",
-    "FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField", "GEOMETRIES", "register_geometry",
-    "solve", "solve_steady", "solve_local", "solve_fluidity", "METHODS", "SteadyResult",
-    "infer_locus", "locus_from_result", "fit_log_profile", "LocusResult",
-    "ProfileDataset", "MuIDataset", "read_dataset", "fit", "FitOptions", "CalibrationResult", "load_fit_config",
-    "compute_paper",
-    "NgflowError", "InputError", "ConvergenceError",
-    "__version__",
-]
+#: public name -> the module (relative to this package) that defines it
+_EXPORTS = {
+    **dict.fromkeys(("Material", "MATERIALS", "get_material", "inertial_number", "local_friction",
+                     "local_inertial_number", "local_fluidity", "cooperativity_length",
+                     "inverse_squared_cooperativity_length"), ".rheology"),
+    **dict.fromkeys(("FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField",
+                     "GEOMETRIES", "register_geometry"), ".cases"),
+    **dict.fromkeys(("solve", "solve_steady", "solve_local", "METHODS"), ".solvers"),
+    "solve_fluidity": ".numerics",
+    "SteadyResult": ".results",
+    **dict.fromkeys(("infer_locus", "locus_from_result", "fit_log_profile", "LocusResult"), ".analysis.locus"),
+    **dict.fromkeys(("ProfileDataset", "MuIDataset", "read_dataset"), ".io.datasets"),
+    **dict.fromkeys(("fit", "FitOptions", "CalibrationResult", "load_fit_config"), ".analysis.calibration"),
+    "compute_paper": ".reproduction.paper",
+    **dict.fromkeys(("NgflowError", "InputError", "ConvergenceError"), ".errors"),
+}
+
+__all__ = [*_EXPORTS, "__version__"]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ngflow' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value   # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

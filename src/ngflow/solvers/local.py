@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .. import rheology as rh
 from ..errors import MESSAGES, InputError
@@ -67,6 +66,8 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
         mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
         xq = mid[:, None] + half[:, None] * gauss_t[None, :]
         return half * (integrand(s, xq) @ gauss_w)
+
+    from scipy.optimize import brentq   # here, not at the top: scipy.optimize costs ~0.3 s to import
 
     def fields(s):
         mu = s * shape
