@@ -8,13 +8,14 @@ Kamrin & Koval, Phys. Rev. Lett. 108, 178301 (2012), equations (1)-(5):
 * steady nonlocal law, eq. (5): ``xi**2 laplacian(g) = g - g_loc``.
 
 The inertial time ``t_i(P)`` is ``sqrt(m / P)`` for 2D disks (P a force per length) and
-``d sqrt(rho_s / P)`` for 3D spheres. Nothing here knows about geometries or solvers.
+``d sqrt(rho_s / P)`` for 3D spheres. Nothing here knows about geometries or solvers. The functions use only the elementwise operations of
+:mod:`ngflow.rheology._ops` (no ``np.divide(where=)``), so they evaluate on NumPy arrays and, with a
+registered set of operations, on a finite-element library's coefficient functions.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
+from ._ops import ops_for
 from .material import Material
 
 __all__ = [
@@ -30,32 +31,38 @@ __all__ = [
     "nonlocal_coefficients",
 ]
 
-def _arr(x):
-    return np.asarray(x, dtype=float)
-
-
 def inertial_time(pressure, material: Material):
     """Inertial time ``t_i``: ``sqrt(m/P)`` in 2D, ``d sqrt(rho_s/P)`` in 3D; shape of ``pressure``."""
-    p = _arr(pressure)
+    ops = ops_for(pressure)
+    p = ops.asarray(pressure)
     if material.dimension == 2:
-        return np.sqrt(material.mass / p)
-    return material.d * np.sqrt(material.density / p)
+        return ops.sqrt(material.mass / p)
+    return material.d * ops.sqrt(material.density / p)
+
+
+def _rate(pressure, material: Material, ops):
+    """``1 / t_i(P)``."""
+    p = ops.asarray(pressure)
+    if material.dimension == 2:
+        return ops.sqrt(p / material.mass)
+    return ops.sqrt(p / material.density) / material.d
 
 
 def inertial_number(shear_rate, pressure, material: Material):
     """Inertial number ``I = gamma_dot t_i(P)`` (eq. 1 of the paper and its 3D form); broadcasts."""
-    return _arr(shear_rate) * inertial_time(pressure, material)
+    ops = ops_for(shear_rate, pressure)
+    return ops.asarray(shear_rate) * inertial_time(pressure, material)
 
 
 def local_friction(inertial, material: Material):
     """Local law ``mu(I) = mu_s + b I`` for ``I >= 0`` (the inverse of eq. 1 above yield)."""
-    i = _arr(inertial)
-    return material.mu_s + material.b * i
+    return material.mu_s + material.b * ops_for(inertial).asarray(inertial)
 
 
 def local_inertial_number(mu, material: Material):
     """Eq. (1): ``I(mu) = H(mu - mu_s) (mu - mu_s) / b``, zero at and below yield."""
-    return np.maximum(_arr(mu) - material.mu_s, 0.0) / material.b
+    ops = ops_for(mu)
+    return ops.maximum(ops.asarray(mu) - material.mu_s, 0.0) / material.b
 
 
 def local_fluidity(mu, pressure, material: Material):
@@ -71,17 +78,21 @@ def local_fluidity_derivatives(mu, pressure, material: Material, excess=None):
     ``excess``, optional, is ``mu - mu_s`` computed by the caller without cancellation (for ``mu`` within
     rounding of ``mu_s``, as in the rate-independent limit); by default it is formed from ``mu``.
     """
-    m = _arr(mu)
-    p = _arr(pressure)
-    rate = 1.0 / inertial_time(p, material)
-    excess = np.maximum((m - material.mu_s) if excess is None else _arr(excess), 0.0)
-    above = excess > 0.0
-    bm = material.b * m
-    shape = np.broadcast(m, p).shape
-    g = np.divide(excess * rate, bm, out=np.zeros(shape), where=above)
-    dg_dmu = np.divide(material.mu_s * rate, bm * m, out=np.zeros(shape), where=above)
-    dg_dp = g / (2.0 * p)
-    return g, dg_dmu, dg_dp
+    ops = ops_for(mu, pressure, excess)
+    m = ops.asarray(mu)
+    p = ops.asarray(pressure)
+    e = (m - material.mu_s) if excess is None else ops.asarray(excess)
+    g, dg_dmu = _local(m, p, e, material, ops)
+    return g, dg_dmu, g / (2.0 * p)
+
+
+def _local(m, p, e, material: Material, ops):
+    """``(g_loc, dg_loc/dmu)`` from friction ``m``, pressure ``p`` and excess ``e = m - mu_s``."""
+    # above yield mu > mu_s, so max(mu, mu_s) = mu there, and the factor H(e) or max(e, 0) makes every
+    # other point zero: no division by a vanishing mu, and no branch
+    mm = ops.maximum(m, material.mu_s)
+    per_mu = _rate(p, material, ops) / (material.b * mm)   # rate / (b mu)
+    return ops.maximum(e, 0.0) * per_mu, ops.heaviside(e) * (material.mu_s * per_mu / mm)
 
 
 def cooperativity_length(mu, material: Material):
@@ -90,8 +101,13 @@ def cooperativity_length(mu, material: Material):
     Infinite at ``mu = mu_s``; solvers use :func:`inverse_squared_cooperativity_length`, which is finite.
     """
     inv = inverse_squared_cooperativity_length(mu, material)
-    with np.errstate(divide="ignore"):
-        return 1.0 / np.sqrt(inv)
+    ops = ops_for(inv)
+    if ops is ops_for():   # NumPy: infinity at mu_s is the answer, not an error
+        import numpy as np
+
+        with np.errstate(divide="ignore"):
+            return 1.0 / np.sqrt(inv)
+    return 1.0 / ops.sqrt(inv)
 
 
 def inverse_squared_cooperativity_length(mu, material: Material):
@@ -107,37 +123,32 @@ def inverse_squared_cooperativity_length_derivative(mu, material: Material, exce
     for ``alpha > 1/2``; the mean of the one-sided limits at 1/2; infinite for ``alpha < 1/2``).
     ``excess`` is as in :func:`local_fluidity_derivatives`.
     """
-    excess = (_arr(mu) - material.mu_s) if excess is None else _arr(excess)
+    ops = ops_for(mu, excess)
+    e = (ops.asarray(mu) - material.mu_s) if excess is None else ops.asarray(excess)
+    return _cooperativity(e, material, ops)
+
+
+def _cooperativity(e, material: Material, ops):
+    """``(1/xi**2, d(1/xi**2)/dmu)`` from the excess friction ``e = mu - mu_s``."""
     two_alpha = 2.0 * material.alpha
-    inv = np.abs(excess) ** two_alpha
-    inv *= 1.0 / (material.A * material.d) ** 2
+    k = ops.abs(e) ** two_alpha * (1.0 / (material.A * material.d) ** 2)
     if material.subyield_factor != 1.0:
-        inv *= 1.0 + (material.subyield_factor ** (-two_alpha) - 1.0) * (excess < 0.0)
-    dinv = np.divide(two_alpha * inv, excess, out=np.zeros(inv.shape), where=excess != 0.0)
-    return inv, dinv
+        k = k * (1.0 + (material.subyield_factor ** (-two_alpha) - 1.0) * ops.heaviside(-e))
+    # at e = 0 exactly, k = 0 and the denominator is 1: the derivative is set to 0 there, without a branch
+    dk = two_alpha * k / (e + (1.0 - ops.heaviside(ops.abs(e))))
+    return k, dk
 
 
 def nonlocal_coefficients(mu, pressure, material: Material, excess=None):
     """Everything the steady law needs at once: ``(1/xi**2, d(1/xi**2)/dmu, g_loc, dg_loc/dmu)``.
 
-    The same values as :func:`inverse_squared_cooperativity_length_derivative` and
-    :func:`local_fluidity_derivatives`, sharing their intermediate arrays (solvers call this in their
-    inner loop). ``excess`` is ``mu - mu_s`` formed without cancellation, as there.
+    :func:`inverse_squared_cooperativity_length_derivative` and :func:`local_fluidity_derivatives` at the
+    same point (solvers call this in their inner loop). ``excess`` is ``mu - mu_s`` formed without
+    cancellation, as there.
     """
-    m = _arr(mu)
-    e = (m - material.mu_s) if excess is None else _arr(excess)
-    two_alpha = 2.0 * material.alpha
-    k = np.abs(e) ** two_alpha
-    k *= 1.0 / (material.A * material.d) ** 2
-    if material.subyield_factor != 1.0:
-        k *= np.where(e < 0.0, material.subyield_factor ** (-two_alpha), 1.0)
-    zeros = np.zeros(k.shape)
-    dk = np.divide(two_alpha * k, e, out=zeros.copy(), where=e != 0.0)
-    above = e > 0.0
-    rate_over_b = np.sqrt(_arr(pressure) / material.mass if material.dimension == 2
-                          else _arr(pressure) / material.density) / (material.b * (1.0 if material.dimension == 2
-                                                                                     else material.d))
-    inv_bmu = np.divide(rate_over_b, m, out=zeros.copy(), where=above)   # rate / (b mu) above yield
-    gloc = e * inv_bmu
-    dgloc = np.divide(material.mu_s * inv_bmu, m, out=zeros, where=above)
+    ops = ops_for(mu, pressure, excess)
+    m = ops.asarray(mu)
+    e = (m - material.mu_s) if excess is None else ops.asarray(excess)
+    k, dk = _cooperativity(e, material, ops)
+    gloc, dgloc = _local(m, ops.asarray(pressure), e, material, ops)
     return k, dk, gloc, dgloc
