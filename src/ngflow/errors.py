@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["NgflowError", "InputError", "ConvergenceError", "MESSAGES", "check_real", "check_int", "check_choice"]
+__all__ = ["NgflowError", "InputError", "ConvergenceError", "MESSAGES", "check_real", "check_int", "check_bool",
+           "check_choice"]
 
 
 class NgflowError(Exception):
@@ -69,6 +70,14 @@ def check_int(name: str, value: Any, *, low: int | None = None, high: int | None
     if (low is not None and n < low) or (high is not None and n > high):
         raise InputError(f"{name} must be an integer {rng}, got {n}")
     return n
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """Return ``value`` if it is a boolean (Python or NumPy; never a string such as ``"false"`` or a number),
+    or raise :class:`InputError` naming ``name``."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_":
+        return bool(value)
+    raise InputError(f"{name} must be true or false (a boolean, not a string or a number), got {value!r}")
 
 
 def check_choice(name: str, value: Any, allowed) -> Any:
