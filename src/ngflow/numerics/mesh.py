@@ -8,11 +8,16 @@ the fourth-order compact scheme needs.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import InputError, check_real
 
 __all__ = ["clustered_mesh"]
+
+#: Smallest clustering length, as a fraction of the interval, that double precision represents.
+_MIN_RELATIVE_SPACING = 1e-12
 
 
 def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
@@ -38,15 +43,21 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
     """
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 5:
         raise InputError(f"points must be an integer >= 5, got {n!r}")
+    a, b = float(a), float(b)
     if not b > a:
         raise InputError(f"the interval must have b > a, got [{a}, {b}]")
     uniform_fraction = check_real("uniform_fraction", uniform_fraction, low=0.0, high=1.0, high_open=False)
     length = b - a
-    da = None if spacing_a is None else check_real("spacing_a", spacing_a, low=0.0) / length
-    db = None if spacing_b is None else check_real("spacing_b", spacing_b, low=0.0) / length
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(length)):
+        raise InputError(f"the interval must be finite, got [{a}, {b}]")
+    # a clustering length below 1e-12 of the interval is finer than double precision resolves next to an
+    # end at |x| ~ length (and 1/delta overflows for tiny ones): refuse it by name
+    smallest = _MIN_RELATIVE_SPACING * length
+    da = None if spacing_a is None else check_real("spacing_a", spacing_a, low=smallest, low_open=False) / length
+    db = None if spacing_b is None else check_real("spacing_b", spacing_b, low=smallest, low_open=False) / length
     la = np.log1p(1.0 / da) if da is not None else 0.0
     lb = np.log1p(1.0 / db) if db is not None else 0.0
-    di = check_real("interior_spacing", interior_spacing, low=0.0) / length
+    di = check_real("interior_spacing", interior_spacing, low=smallest, low_open=False) / length
     centres = [(xk - a) / length for xk in interior if di < (xk - a) / length < 1.0 - di]
     li = [np.arcsinh((1.0 - zk) / di) + np.arcsinh(zk / di) for zk in centres]
     logs = la + lb + sum(li)
@@ -75,12 +86,18 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
             out = out + 1.0 / np.sqrt(di * di + (z - zk) ** 2)
         return out
 
-    # invert phi(z) = target: exactly at 257 knots uniform in the target (Newton from a table), then a cubic
-    # Hermite interpolant of the smooth inverse map (dz/dt = 1/phi'), polished by Newton at every node
-    table = np.linspace(0.0, 1.0, 1025)
+    # Invert phi(z) = t on a uniform grid of t. phi is strictly increasing, so every inversion is bracketed;
+    # a bracketed (safeguarded) Newton iteration cannot leave [0, 1] or lose monotonicity, however strong the
+    # clustering (a plain Newton from a uniform table diverged on long domains, where delta/L ~ 1e-5, and
+    # clipping to [0, 1] then produced backward steps). First exactly at <= 257 knots, from a table that is
+    # itself clustered, then a cubic Hermite interpolant of the smooth inverse (dz/dt = 1/phi') between knots,
+    # polished at every node inside its knot interval.
+    table = _start_table(da, db, centres, di)
     phi_table = phi(table)
     knots = np.linspace(0.0, total, min(n, 257))
-    zk = _newton_inverse(phi, dphi, knots, np.interp(knots, phi_table, table), 12)
+    zk = _bracketed_newton(phi, dphi, knots, np.interp(knots, phi_table, table), np.zeros_like(knots),
+                           np.ones_like(knots), total)
+    zk[0], zk[-1] = 0.0, 1.0
     if n > knots.size:
         target = np.linspace(0.0, total, n)
         dt = knots[1] - knots[0]
@@ -89,22 +106,58 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
         slope_k = dt / dphi(zk)
         z = (zk[i] * (1 + 2 * tau) * (1 - tau) ** 2 + slope_k[i] * tau * (1 - tau) ** 2
              + zk[i + 1] * tau * tau * (3 - 2 * tau) + slope_k[i + 1] * tau * tau * (tau - 1))
-        z = _newton_inverse(phi, dphi, target, np.clip(z, 0.0, 1.0), 12, quadratic_stop=1e-7)
+        z = _bracketed_newton(phi, dphi, target, z, zk[i], zk[i + 1], total)
     else:
         z = zk
     z[0], z[-1] = 0.0, 1.0
-    return a + length * z
+    x = a + length * z
+    x[0], x[-1] = a, b
+    if not np.all(np.diff(x) > 0.0):
+        # only when the nodes' own rounding (ulp of |x|) reaches the smallest spacing
+        raise InputError(f"the mesh of {n} nodes on [{a:g}, {b:g}] with clustering lengths {spacing_a}, "
+                         f"{spacing_b}, {interior_spacing} cannot be represented in double precision: "
+                         f"use fewer points or larger clustering lengths")
+    return x
 
 
-def _newton_inverse(phi, dphi, target, z, iterations, quadratic_stop=1e-14):
-    """Newton for ``phi(z) = target`` (phi increasing on [0, 1]) from a close start, to rounding.
+def _start_table(da, db, centres, di):
+    """Points of [0, 1] clustered like the mesh (geometric from each clustered point), whose image under phi
+    gives a close start for the inversion everywhere, including inside clusters of width 1e-9."""
+    parts = [np.linspace(0.0, 1.0, 257)]
+    for centre, width in [(0.0, da), (1.0, db)] + [(zk, di) for zk in centres]:
+        if width is None:
+            continue
+        offsets = width * np.expm1(np.linspace(0.0, np.log1p(1.0 / width), 96))
+        parts.extend([centre + offsets, centre - offsets])
+    table = np.concatenate(parts)
+    return np.unique(table[(table >= 0.0) & (table <= 1.0)])
 
-    Stops once a step is below ``quadratic_stop``: from there the next error is its square (times phi''/phi',
-    O(1) on the unit interval), so a step of 1e-7 leaves ~1e-14.
+
+def _bracketed_newton(phi, dphi, target, z, lo, hi, total, maxiter=100):
+    """Solve ``phi(z) = target`` (phi increasing) for each entry, keeping ``lo <= z <= hi``.
+
+    A Newton step that would leave the current bracket is replaced by bisection, so every entry converges;
+    iteration stops per entry once ``|phi(z) - target|`` is at the rounding level of phi (a few ulp of
+    ``total``), i.e. the node is exact to a 1e-16 * n fraction of its cell.
     """
-    for _ in range(iterations):
-        step = (phi(z) - target) / dphi(z)
-        z = np.clip(z - step, 0.0, 1.0)
-        if np.max(np.abs(step)) < quadratic_stop:
+    z = np.clip(np.asarray(z, dtype=float), lo, hi).copy()
+    lo, hi = np.array(lo, dtype=float, copy=True), np.array(hi, dtype=float, copy=True)
+    tol = 16.0 * np.finfo(float).eps * total
+    active = np.arange(z.size)
+    for _ in range(maxiter):
+        zi, ti = z[active], target[active]
+        f = phi(zi) - ti
+        done = np.abs(f) <= tol
+        below = f < 0.0
+        lo[active] = np.where(below, zi, lo[active])
+        hi[active] = np.where(below, hi[active], zi)
+        step = zi - f / dphi(zi)
+        l, h = lo[active], hi[active]
+        inside = (step > l) & (step < h)
+        new = np.where(inside, step, 0.5 * (l + h))
+        z[active] = np.where(done, zi, new)
+        # an entry whose bracket has closed to adjacent floats is as exact as double allows
+        active = active[~done & (h - l > 2.0 * np.finfo(float).eps * np.maximum(np.abs(h), 1e-300))]
+        if active.size == 0:
             break
     return z
