@@ -109,6 +109,8 @@ class FlowCase(abc.ABC):
     """
 
     name: ClassVar[str]
+    #: the registered method :func:`ngflow.solve` uses for this case by default
+    solver: ClassVar[str] = "steady-1d"
     summary: ClassVar[str] = ""
     axis_label: ClassVar[str] = "x/d"
     size_parameter: ClassVar[str | None] = None

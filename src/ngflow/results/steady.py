@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ConvergenceError
 from ..io.atomic import write_atomic
+from .base import FieldResult
 
 __all__ = ["SteadyResult", "PROFILE_FIELDS"]
 
@@ -27,7 +27,7 @@ PROFILE_FIELDS = {
 
 
 @dataclass
-class SteadyResult:
+class SteadyResult(FieldResult):
     """The solution of a steady flow case.
 
     Attributes
@@ -61,6 +61,8 @@ class SteadyResult:
     residual: float
     extra: dict = field(default_factory=dict)
 
+    FIELDS: ClassVar[dict] = PROFILE_FIELDS
+
     @classmethod
     def failed(cls, case, x, status, message, niter) -> "SteadyResult":
         """A result with no fields (all NaN is never returned silently: ``success`` is False)."""
@@ -69,16 +71,6 @@ class SteadyResult:
                    shear_rate=nan, inertial_number=nan,
                    scalars={"mu_wall": None, "wall_shear_stress": None, "center_velocity": None},
                    success=False, status=status, message=message, niter=niter, residual=float("nan"))
-
-    def raise_for_status(self) -> "SteadyResult":
-        """Raise :class:`~ngflow.errors.ConvergenceError` unless the solve succeeded; return self."""
-        if not self.success:
-            raise ConvergenceError(self.message)
-        return self
-
-    def profile(self) -> dict[str, np.ndarray]:
-        """The profile columns as a dict of arrays, in :data:`PROFILE_FIELDS` order."""
-        return {name: getattr(self, name) for name in PROFILE_FIELDS}
 
     def to_dict(self) -> dict:
         """Plain-data form (the CLI's ``--json`` object)."""
@@ -111,22 +103,6 @@ class SteadyResult:
         table = np.column_stack(list(cols.values()))
         body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in table)
         write_atomic(path, "\n".join(lines) + "\n" + body + "\n")
-
-    def to_dataframe(self):
-        """The profile as a :class:`pandas.DataFrame` (needs pandas)."""
-        import pandas as pd
-
-        return pd.DataFrame(self.profile())
-
-    def to_xarray(self):
-        """The profile as an :class:`xarray.Dataset` on coordinate ``x``, scalars as attributes (needs xarray)."""
-        import xarray as xr
-
-        cols = self.profile()
-        x = cols.pop("x")
-        attrs = {k: (np.nan if v is None else v) for k, v in self.scalars.items()}
-        attrs.update(geometry=self.case.name, success=int(self.success), message=self.message)
-        return xr.Dataset({k: ("x", v) for k, v in cols.items()}, coords={"x": x}, attrs=attrs)
 
     def plot(self, ax=None, **kwargs):
         """Velocity profile on log axes (needs matplotlib); returns the axes."""

@@ -1,10 +1,16 @@
-"""Solvers: they know the interfaces of flow cases and materials, never a particular one."""
+"""Solvers: they know the interfaces of flow cases and materials, never a particular one.
+
+:func:`solve` dispatches on the case: each case class names its default method in ``solver`` (the steady
+1D cases say ``"steady-1d"``; transient and field cases will name theirs), and ``method=`` overrides it.
+"""
 
 from __future__ import annotations
 
+from ..defaults import POINTS as DEFAULT_POINTS
 from ..errors import InputError
+from ..numerics.compact import solve_fluidity
 from .local import solve_local
-from .steady import DEFAULT_POINTS, solve_fluidity, solve_steady
+from .steady import solve_steady
 
 __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", "DEFAULT_POINTS"]
 
@@ -13,10 +19,16 @@ __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", 
 METHODS = {"steady-1d": solve_steady, "local-1d": solve_local}
 
 
-def solve(case, method: str = "steady-1d", **options):
-    """Solve ``case`` with a registered method (default the steady 1D solver); see :func:`solve_steady`."""
+def solve(case, method=None, **options):
+    """Solve ``case`` with its default method (``case.solver``) or the registered ``method`` (a name or a
+    callable); options go to the method (see :func:`solve_steady`)."""
     if callable(method):
         return method(case, **options)
+    if method is None:
+        method = getattr(case, "solver", None)
+        if method is None:
+            raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear) or name its solver, got "
+                             f"{type(case).__name__}")
     if method not in METHODS:
         raise InputError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     return METHODS[method](case, **options)
