@@ -229,3 +229,56 @@ def test_bad_spline_options(kwargs, message):
     with pytest.raises(ngflow.InputError) as err:
         fit_log_profile(_X, np.log(_V), **kwargs)
     assert message in str(err.value)
+
+
+# -- process-wide state ----------------------------------------------------------------------------------------
+
+def _blas_threads():
+    from threadpoolctl import threadpool_info
+
+    return sorted((i["filepath"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas")
+
+
+def test_infer_locus_leaves_the_blas_thread_settings_alone(model_profiles, monkeypatch):
+    """BLAS thread counts are process-wide: infer_locus must neither change them during its eigen-solves
+    (observed from inside scipy.linalg.eigh) nor leave them changed. The caller's setting is made 2 threads
+    first, so that a library-imposed limit of 1 would be seen."""
+    from threadpoolctl import threadpool_limits
+
+    from ngflow.analysis import locus
+
+    seen = []
+    eigh = locus.linalg.eigh
+
+    def watched(*args, **kwargs):
+        seen.append(_blas_threads())
+        return eigh(*args, **kwargs)
+
+    monkeypatch.setattr(locus.linalg, "eigh", watched)
+    res = model_profiles["annular"]
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = _blas_threads()
+        if all(n < 2 for _, n in before):
+            pytest.skip("this BLAS runs single-threaded only: a limit of 1 could not be observed")
+        locus_from_result(res)
+        after = _blas_threads()
+    assert seen and all(s == before for s in seen)
+    assert after == before
+
+
+def test_single_threaded_blas_limits_inside_and_restores_after(model_profiles):
+    """The opt-in context manager: one thread inside the block, the caller's settings after it, and the
+    same locus as without it where the locus is informative (the thread count changes the rounding, which
+    moves the GCV optimum of the flat criterion slightly: observed 1.3e-5 on xi**2 there)."""
+    from ngflow._threads import single_threaded_blas
+
+    before = _blas_threads()
+    with single_threaded_blas():
+        inside = _blas_threads()
+        loc_1 = locus_from_result(model_profiles["annular"])
+    assert [n for _, n in inside] == [1] * len(inside) and len(inside) == len(before)
+    assert _blas_threads() == before
+    loc_n = locus_from_result(model_profiles["annular"])
+    both = loc_1.informative & loc_n.informative
+    assert np.count_nonzero(both) >= 0.99 * np.count_nonzero(loc_1.informative) > 500
+    np.testing.assert_allclose(loc_1.xi_squared[both], loc_n.xi_squared[both], rtol=1e-4)

@@ -26,6 +26,11 @@ deviation of ``log v``, i.e. the relative noise). The Laplacian is formed from `
 form (``laplacian(g) / g`` from the derivatives of ``log g``), so profiles decaying over many decades lose
 no precision, and ``mu'``, ``mu''`` come from an interpolating cubic spline of the (noise-free) stress samples.
 
+The eigen-decomposition is of a matrix of at most ~250 x 250, where a multi-threaded BLAS mostly waits for
+its threads (three inversions: 122 ms single-threaded, 0.28-1.3 s with 2 OpenBLAS threads on a loaded 2-core
+machine). Nothing here changes the process-wide thread settings: a caller who wants the speed (the command
+line, a benchmark, a script) wraps its own block in :func:`ngflow._threads.single_threaded_blas`.
+
 Where the profile is informative
 --------------------------------
 ``xi**2`` is a ratio of two small quantities wherever the flow is nearly local (``g ~ g_loc``: far above
@@ -60,7 +65,6 @@ import numpy as np
 from scipy import linalg, sparse
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import brentq, minimize_scalar
-from threadpoolctl import threadpool_limits
 
 from .. import rheology as rh
 from ..errors import InputError, check_choice, check_real
@@ -227,9 +231,8 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     omega = _penalty(knots, degree, penalty_order)
     # a vanishing ridge keeps the Gram matrix definite where a knot interval holds too few points
     gram_r = gram + 1e-12 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])
-    # a few hundred unknowns: threaded BLAS only contends for the cores here (2.5x slower on 2 cores)
-    with threadpool_limits(limits=1, user_api="blas"):
-        eig, u = _demmler_reinsch(knots, degree, penalty_order, gram_r, omega)
+    # BLAS threads are the caller's choice (see the module docstring): no thread limits set here
+    eig, u = _demmler_reinsch(knots, degree, penalty_order, gram_r, omega)
     z = u.T @ (b.T @ y)                         # coefficients of the fit in the eigenbasis
     scale = float(np.trace(gram) / max(np.trace(omega), 1e-300))
 

@@ -245,6 +245,12 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
     PaperData
         ``panels`` (keys :data:`PANEL_KEYS`), ``summary`` (scalars of every case and the checks) and the
         wall-clock ``seconds`` of the computation.
+
+    Notes
+    -----
+    The BLAS thread settings are left as the caller has them. The three profile inversions of fig. 3(d)
+    run several times faster single-threaded on a small machine (see :mod:`ngflow.analysis.locus`); wrap
+    the call in :func:`ngflow._threads.single_threaded_blas` for that.
     """
     if not isinstance(points, (int, np.integer)) or isinstance(points, bool) or not 50 <= points <= 200000:
         raise InputError(f"points must be an integer in [50, 200000], got {points!r}")
