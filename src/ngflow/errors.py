@@ -36,7 +36,7 @@ def check_real(name: str, value: Any, *, low: float | None = None, high: float |
                low_open: bool = True, high_open: bool = True) -> float:
     """Return ``value`` as a float, or raise :class:`InputError` naming ``name`` and the range."""
     rng = _range_text(low, high, low_open, high_open)
-    if isinstance(value, bool):
+    if isinstance(value, (bool, str, bytes)):   # a string is text, not a number: '50' is refused, not parsed
         raise InputError(f"{name} must be a real number {rng}, got {value!r}")
     try:
         x = float(value)
