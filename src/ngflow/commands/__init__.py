@@ -1,4 +1,52 @@
 """CLI subcommands: each module defines ``add_parser(subparsers)``; the parser's ``run(args)`` does the work.
 
-:mod:`ngflow.cli` discovers every module in this package, so a new command is a new file.
+:mod:`ngflow.cli` discovers every module in this package (names starting with ``_`` excepted), so a new
+command is a new file. A command module imports at its top only what building its parser needs (this
+package, :mod:`argparse`, :mod:`ngflow.defaults`, :mod:`ngflow.errors`): solvers, plots and calibration
+are imported inside ``run``, so that ``ngflow --help`` starts fast.
+
+Helpers shared by the commands live here: argument types that give one-line errors, and the interrupt
+check that outputs call before they are swapped into place.
 """
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["int_in", "check_not_interrupted", "interrupt_seen", "set_interrupt_seen"]
+
+_INTERRUPT = {"seen": False}
+
+
+def set_interrupt_seen(value: bool) -> None:
+    """Record (``True``) or clear an interrupt; :mod:`ngflow.cli`'s SIGINT handler records one."""
+    _INTERRUPT["seen"] = bool(value)
+
+
+def interrupt_seen() -> bool:
+    """Whether an interrupt arrived during this command, even one some code caught and ignored (a
+    ``KeyboardInterrupt`` raised inside a finaliser is printed as "Exception ignored" and dropped)."""
+    return _INTERRUPT["seen"]
+
+
+def check_not_interrupted() -> None:
+    """Raise :class:`KeyboardInterrupt` if an interrupt arrived (given to outputs as ``before_swap``)."""
+    if _INTERRUPT["seen"]:
+        raise KeyboardInterrupt
+
+
+def int_in(name: str, low: int, high: int):
+    """An argparse ``type``: a decimal integer in ``[low, high]``; anything else is a one-line error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text.strip(), 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{low}, {high}], got {text!r}") \
+                from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [{low}, {high}], got {value}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse

@@ -1,20 +1,20 @@
 """``ngflow fit CONFIG [--out DIR]``: calibrate the model from data; write a JSON report, CSVs and plots.
 
-The output folder is written whole or not at all: everything goes to a temporary folder beside it, which is
-renamed into place only when every file is written.
+The output folder is written whole or not at all (:func:`ngflow.io.atomic.write_folder`): everything goes
+to a temporary folder beside it, which is swapped into place only when every file is written. A non-empty
+``--out`` is refused (before the fit, and again at the swap, so a folder another run filled meanwhile is
+not replaced) unless ``--force``; then it is replaced whole, and kept as it was on any failure or interrupt.
 """
 
 from __future__ import annotations
 
+import errno
 import io
 import os
 import re
-import shutil
-import tempfile
 
-from ..analysis.calibration import fit, load_fit_config
 from ..errors import InputError
-from ..io.atomic import current_umask, write_files
+from . import check_not_interrupted
 
 __all__ = ["add_parser", "write_outputs"]
 
@@ -32,6 +32,8 @@ def add_parser(sub) -> None:
 
 
 def _run(args) -> int:
+    from ..analysis.calibration import fit, load_fit_config
+
     cfg = load_fit_config(args.config)
     out = args.out or os.path.splitext(os.path.basename(args.config))[0] + "-fit"
     _check_out(out, args.force)
@@ -41,7 +43,8 @@ def _run(args) -> int:
 
         options = dataclasses.replace(options, progress=False)
     result = fit(options=options, **cfg)
-    files = write_outputs(result, out, plots=not args.no_plots, force=args.force)
+    files = write_outputs(result, out, plots=not args.no_plots, force=args.force,
+                          before_swap=check_not_interrupted)
     print(result.summary())
     print(f"wrote {len(files)} files to {out}")
     return 0 if result.success else 1
@@ -51,7 +54,7 @@ def _check_out(out: str, force: bool) -> None:
     if os.path.exists(out) and not os.path.isdir(out):
         raise InputError(f"--out {out} exists and is not a folder")
     if os.path.isdir(out) and os.listdir(out) and not force:
-        raise InputError(f"--out {out} exists and is not empty; choose another folder or pass --force")
+        raise _not_empty(out)
     parent = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(parent):
         raise InputError(f"--out {out}: the parent folder {parent} does not exist")
@@ -70,14 +73,21 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name) or "dataset"
 
 
-def write_outputs(result, out: str, plots: bool = True, force: bool = False) -> list[str]:
+def _not_empty(out: str) -> InputError:
+    return InputError(f"--out {out} exists and is not empty; choose another folder or pass --force")
+
+
+def write_outputs(result, out: str, plots: bool = True, force: bool = False, before_swap=None) -> list[str]:
     """Write ``report.json``, ``<dataset>.csv``, ``<dataset>-curve.csv`` and the plots into folder ``out``.
 
-    Whole or not at all: written to a temporary sibling folder, then renamed to ``out`` (an existing empty
-    ``out`` is replaced; a non-empty one only with ``force``). Returns the file names written.
+    Whole or not at all (:func:`ngflow.io.atomic.write_folder`): written to a temporary sibling folder, then
+    swapped in (an existing empty ``out`` is replaced; a non-empty one only with ``force``, and restored if
+    the swap fails). ``before_swap`` is called just before the swap. Returns the file names written.
     """
-    out = os.path.abspath(out)
-    _check_out(out, force)
+    from ..io.atomic import write_folder
+
+    shown = out
+    _check_out(shown, force)
     files = {"report.json": result.to_json(indent=2) + "\n"}
     for d in result.datasets:
         base = _safe(d.name)
@@ -92,21 +102,10 @@ def write_outputs(result, out: str, plots: bool = True, force: bool = False) -> 
         ax = plot_mu_i_fit(result)
         ax.figure.tight_layout()
         files["mu_I.png"] = _png(ax.figure)
-    names = list(files)
-    parent = os.path.dirname(out)
-    tmp = tempfile.mkdtemp(prefix=".ngflow-fit-", dir=parent)
     try:
-        write_files(tmp, files)
-        os.chmod(tmp, 0o777 & ~current_umask())   # mkdtemp makes 0700
-        old = None
-        if os.path.isdir(out):   # replaced whole: no stale files from an earlier fit survive
-            old = tempfile.mkdtemp(prefix=".ngflow-old-", dir=parent)
-            os.rmdir(old)
-            os.rename(out, old)
-        os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        write_folder(os.path.abspath(out), files, replace=force, before_swap=before_swap)
+    except FileExistsError as exc:     # filled since the check (e.g. by another fit to the same folder)
+        if exc.errno == errno.ENOTEMPTY:
+            raise _not_empty(shown) from None
         raise
-    return names
+    return list(files)
