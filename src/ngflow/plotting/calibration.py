@@ -18,14 +18,13 @@ _VUNIT = {"model": "v (model units)", "wall": "v / V_wall", "centre": "v / v(0)"
 
 
 def _figure(n, size=(4.6, 3.6)):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    # a Figure object, not pyplot: no backend is chosen and no global figure state is touched
+    from matplotlib.figure import Figure
 
     cols = min(n, 3)
     rows = int(math.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    fig = Figure(figsize=(size[0] * cols, size[1] * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, list(axes.flat[:n])
