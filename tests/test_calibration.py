@@ -162,29 +162,37 @@ def test_fit_weights_scale_the_cost(annular, chute):
     assert heavy.datasets[1].chi2 == pytest.approx(one.datasets[1].chi2, rel=1e-9)
 
 
-def test_local_law_limit_matches_the_analytic_annular_profile():
-    """A -> 0: v(r) = r int_r^{r_c} (S R**2/s**2 - mu_s) / (b s) ds, r_c = R sqrt(S/mu_s) (t_i = 1)."""
+def test_local_law_matches_the_analytic_annular_profile_and_the_small_A_limit():
+    """The local law the fit compares with (``model="local"``, the local-law solver): v(r) = r int_r^{r_c}
+    (S R**2/s**2 - mu_s) / (b s) ds, r_c = R sqrt(S/mu_s) (t_i = 1), zero beyond r_c; and the nonlocal model
+    with A -> 0 (A = 1e-6) agrees with it where the material flows."""
     from scipy.integrate import quad
 
     R = 25.0
-    x = np.linspace(25.5, 40.0, 12)
-    ds = ProfileDataset(name="a", geometry="annular", parameters={"radius": R, "wall_speed": 2.5}, x=x,
+    x = np.linspace(25.5, 49.5, 17)
+    ds = ProfileDataset(name="a", geometry="annular", parameters={"radius": R, "wall_speed": 1.5}, x=x,
                         velocity=np.ones_like(x))
-    local = dataclasses.replace(BASE, A=1e-6)
-    v, res, _ = predict_profile(ds, local, points=2000)
+    v, res, _ = predict_profile(ds, BASE, points=POINTS, model="local")
+    assert "local law" in res.message
     S = res.scalars["wall_shear_stress"]
     rc = R * math.sqrt(S / BASE.mu_s)
-    exact = [r * quad(lambda s: max(S * R * R / s ** 2 - BASE.mu_s, 0.0) / (BASE.b * s), r, rc)[0]
-             if r < rc else 0.0 for r in x]
+    exact = np.array([r * quad(lambda s: max(S * R * R / s ** 2 - BASE.mu_s, 0.0) / (BASE.b * s), r, rc)[0]
+                      if r < rc else 0.0 for r in x])
     flowing = x < rc - 0.5
-    np.testing.assert_allclose(v[flowing], np.array(exact)[flowing], rtol=2e-3)
+    assert np.count_nonzero(flowing) >= 6 and np.count_nonzero(~flowing) >= 2
+    # at the rows: interpolated between the 400 nodes (log-linear), so ~1e-5 of the wall speed
+    np.testing.assert_allclose(v[flowing], exact[flowing], rtol=1e-4, atol=2e-5)
+    assert np.all(v[x > rc] == 0.0)
+    v_small_a, _, _ = predict_profile(ds, dataclasses.replace(BASE, A=1e-6), points=2000)
+    np.testing.assert_allclose(v_small_a[flowing], v[flowing], rtol=2e-3, atol=3e-5)
 
 
 def test_result_exports(annular, chute, tmp_path):
     res = fit([annular, chute], ["A"], TRUE, points=POINTS, progress=False)
     d = json.loads(res.to_json())
     assert set(d["parameters"]) == {"A"} and d["fixed"]["alpha"] == 0.5
-    assert d["local_law"]["model"] == "local" and d["local_law"]["fixed"]["A"] == pytest.approx(1e-6)
+    # the local law has no A or alpha: only mu_s and b are reported as held
+    assert d["local_law"]["model"] == "local" and d["local_law"]["fixed"] == {"mu_s": 0.26, "b": 1.05}
     assert d["datasets"][0]["rows_used"] == 40
     text = res.table_csv("annular")
     header = [ln for ln in text.splitlines() if not ln.startswith("#")][0].split(",")
@@ -293,7 +301,8 @@ def test_config_names_the_failing_dataset(annular, tmp_path):
     cfg = _write_case(tmp_path, annular)
     cfg.write_text(cfg.read_text() + '[[dataset]]\npath = "annular.toml"\nname = "b"\n[dataset.geometry]\n'
                                      'radius = -1\n')
-    with pytest.raises(InputError, match=r"dataset 2: geometry.radius must be > 0"):
+    with pytest.raises(InputError, match=r"fit.toml: dataset 2 \(path = 'annular.toml' and the keys given here\): "
+                                         r"geometry.radius must be > 0"):
         load_fit_config(cfg)
 
 

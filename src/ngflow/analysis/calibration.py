@@ -21,8 +21,15 @@ covariance of ``ln p`` is ``s**2 (J^T J)^-1`` with ``s**2 = sum r**2 / (m - n)``
 *not determined* when ``J^T J`` is singular in its direction, when its relative standard error exceeds
 ``undetermined_rtol``, or when it ends on a bound.
 
-The local law (``A -> 0``, the nonlocal term switched off: ``A = local_A``) is fitted to the same data, with
-the free parameters among mu_s and b, for comparison.
+The local law (eq. 1 alone, ``gamma_dot = I(mu)/t_i``: the limit ``A -> 0``, solved by
+:func:`ngflow.solvers.solve_local`) is fitted to the same data, with the free parameters among mu_s and b, for
+comparison.
+
+A fit whose model cannot be evaluated is never reported as converged: a dataset the model cannot solve, or
+finds static, at the starting parameters is an :class:`~ngflow.errors.InputError` before fitting (for the
+local-law comparison, a failed ``local`` result); one that fails at the optimum makes the result
+``success = False`` with the reason in ``message`` (``raise_for_status`` raises
+:class:`~ngflow.errors.ConvergenceError`).
 
 Reference: Kamrin & Koval, PRL 108, 178301 (2012): one parameter set, fitted to DEM data, for all geometries.
 """
@@ -41,7 +48,7 @@ from typing import Sequence
 import numpy as np
 
 from ..io.datasets import MuIDataset, ProfileDataset
-from ..errors import InputError, check_choice, check_real
+from ..errors import ConvergenceError, InputError, check_bool, check_choice, check_int, check_real
 from ..rheology import Material, get_material
 from ..solvers import solve
 
@@ -78,8 +85,6 @@ class FitOptions:
         Also fit the local law (A -> 0) for comparison.
     local_parameters : tuple of str, optional
         Free parameters of the local fit (subset of mu_s, b); default those of ``parameters`` among them.
-    local_A : float
-        The A standing for 0 in the local law (> 0, small; 1e-6 makes ``xi`` far below any mesh spacing).
     max_nfev : int
         Limit on residual evaluations of each optimisation (>= 1).
     starts : int
@@ -100,7 +105,6 @@ class FitOptions:
     absolute_sigma: bool = False
     local_fit: bool = True
     local_parameters: tuple | None = None
-    local_A: float = 1e-6
     max_nfev: int = 400
     starts: int = 1
     undetermined_rtol: float = 0.5
@@ -109,19 +113,20 @@ class FitOptions:
     xtol: float = 1e-10
 
     def __post_init__(self):
-        if not isinstance(self.points, (int, np.integer)) or isinstance(self.points, bool) or self.points < 50:
-            raise InputError(f"points must be an integer >= 50, got {self.points!r}")
+        check_int("points", self.points, low=50)
         check_choice("residual", self.residual, ("log", "linear"))
         check_real("velocity_floor", self.velocity_floor, low=0.0, high=1.0)
-        check_real("local_A", self.local_A, low=0.0, high=1e-2)
-        if not isinstance(self.max_nfev, (int, np.integer)) or isinstance(self.max_nfev, bool) or self.max_nfev < 1:
-            raise InputError(f"max_nfev must be an integer >= 1, got {self.max_nfev!r}")
-        if not isinstance(self.starts, (int, np.integer)) or isinstance(self.starts, bool) or self.starts < 1:
-            raise InputError(f"starts must be an integer >= 1, got {self.starts!r}")
+        check_int("max_nfev", self.max_nfev, low=1)
+        check_int("starts", self.starts, low=1)
+        for name in ("absolute_sigma", "local_fit", "progress"):
+            check_bool(name, getattr(self, name))
         check_real("undetermined_rtol", self.undetermined_rtol, low=0.0)
         check_real("ftol", self.ftol, low=0.0, high=1.0)
         check_real("xtol", self.xtol, low=0.0, high=1.0)
         if self.local_parameters is not None:
+            if isinstance(self.local_parameters, str) or not isinstance(self.local_parameters, (list, tuple)):
+                raise InputError(f"local_parameters must be a list (a subset of mu_s, b), got "
+                                 f"{self.local_parameters!r}")
             lp = tuple(self.local_parameters)
             for p in lp:
                 check_choice("local_parameters entry", p, ("mu_s", "b"))
@@ -231,6 +236,12 @@ class CalibrationResult:
     options: dict = field(default_factory=dict)
     local: "CalibrationResult | None" = None
 
+    def raise_for_status(self) -> "CalibrationResult":
+        """Raise :class:`~ngflow.errors.ConvergenceError` (with ``message``) unless the fit succeeded."""
+        if not self.success:
+            raise ConvergenceError(f"{self.model} fit failed: {self.message}")
+        return self
+
     @property
     def undetermined(self) -> list:
         """Names of the fitted quantities the data does not determine."""
@@ -336,11 +347,14 @@ def fit_mesh(case, points: int) -> np.ndarray:
 
 
 def predict_profile(dataset: ProfileDataset, material: Material, boundary_velocity: float | None = None,
-                    points: int = 400, initial_stress: float | None = None, mesh: np.ndarray | None = None):
+                    points: int = 400, initial_stress: float | None = None, mesh: np.ndarray | None = None,
+                    model: str = "nonlocal"):
     """Solve the dataset's flow for ``material`` and return the model velocity at its rows.
 
     ``mesh`` (nodes of the solved interval, e.g. from :func:`fit_mesh`) replaces the solver's own mesh;
-    ``initial_stress`` warm-starts a wall-speed drive.
+    ``initial_stress`` warm-starts a wall-speed drive (both for the nonlocal model only). ``model`` is
+    ``"nonlocal"`` (:func:`ngflow.solvers.solve_steady`) or ``"local"`` (the local law alone,
+    :func:`ngflow.solvers.solve_local`, on its own wall-clustered mesh of ``points`` nodes).
 
     Returns
     -------
@@ -352,13 +366,16 @@ def predict_profile(dataset: ProfileDataset, material: Material, boundary_veloci
     scale : float
         The divisor taking model units to the dataset's unit.
     """
+    check_choice("model", model, tuple(_METHODS))
     case = dataset.case(material, boundary_velocity)
-    if initial_stress is not None and not initial_stress > case.yield_stress() * (1.0 + 1e-12):
-        initial_stress = None
-    opts = {} if initial_stress is None or case.drive().kind != "speed" else {"initial_stress": initial_stress}
-    if mesh is not None:
-        opts["mesh"] = mesh
-    res = solve(case, points=points, **opts)
+    opts = {}
+    if model == "nonlocal":
+        if initial_stress is not None and initial_stress > case.yield_stress() * (1.0 + 1e-12) \
+                and case.drive().kind == "speed":
+            opts["initial_stress"] = initial_stress
+        if mesh is not None:
+            opts["mesh"] = mesh
+    res = solve(case, method=_METHODS[model], points=points, **opts)
     if not res.success:
         return None, res, math.nan
     xm = res.x
@@ -373,6 +390,23 @@ def predict_profile(dataset: ProfileDataset, material: Material, boundary_veloci
     else:
         scale = 1.0
     return v / scale, res, scale
+
+
+#: The solver of each model, a key of :data:`ngflow.solvers.METHODS`.
+_METHODS = {"nonlocal": "steady-1d", "local": "local-1d"}
+#: Why a profile gave no usable prediction when the solve "succeeded" with no flow anywhere.
+STATIC = "the model is static for these parameters (no flow anywhere: the friction stays below mu_s)"
+
+
+def failure_reason(result) -> str | None:
+    """Why a solve gives no model profile to compare with flowing data (None when it does)."""
+    if result is None:
+        return "no solution"
+    if not result.success:
+        return result.message
+    if not np.any(np.asarray(result.velocity) > 0):
+        return STATIC
+    return None
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -401,8 +435,6 @@ class _Problem:
 
     def material(self, theta) -> Material:
         values = {n: float(math.exp(t)) for n, t in zip(self.names, theta[:len(self.names)])}
-        if self.model == "local":
-            values["A"] = self.options.local_A
         return dataclasses.replace(self.base, **values)
 
     def boundary_velocities(self, theta) -> dict:
@@ -416,8 +448,9 @@ class _Problem:
             self.bar.update(1)
         try:
             mat = self.material(theta)
-        except InputError:
-            return self._failed(), None
+        except InputError as exc:
+            return self._failed(), ([(None, None, None, f"no material: {exc}")] * len(self.datasets)
+                                    if keep else None)
         bvs = self.boundary_velocities(theta)
         parts, kept = [], []
         for k, ds in enumerate(self.datasets):
@@ -425,24 +458,26 @@ class _Problem:
                 pred = mat.mu_s + mat.b * ds.inertial_number
                 r = np.sqrt(ds.fit_weight * ds.point_weight) * (pred - ds.mu) / ds.sigma
                 parts.append(r[ds.included])
-                kept.append((pred, None, None))
+                kept.append((pred, None, None, None))
                 continue
+            v, res, reason = None, None, None
             try:
-                if k not in self.meshes:
+                if self.model == "nonlocal" and k not in self.meshes:
                     self.meshes[k] = fit_mesh(ds.case(self.base, self._any_bv(ds, bvs.get(k))),
                                               self.options.points)
-                v, res, _ = predict_profile(ds, mat, bvs.get(k), self.options.points, mesh=self.meshes[k])
+                v, res, _ = predict_profile(ds, mat, bvs.get(k), self.options.points, mesh=self.meshes.get(k),
+                                            model=self.model)
+                reason = failure_reason(res)
             except InputError as exc:
-                log.info("dataset %s: no solution at %s: %s", ds.name, mat, exc)
-                v, res = None, None
-            if v is None:
-                log.info("dataset %s: solve failed at %s", ds.name, mat)
+                reason = f"no model for these parameters: {exc}"
+            if reason is not None:
+                log.info("dataset %s: %s model not evaluated at %s: %s", ds.name, self.model, mat, reason)
                 parts.append(np.full(int(np.count_nonzero(ds.included)), _FAILED_RESIDUAL))
-                kept.append((None, res, None))
+                kept.append((None, res, None, reason))
                 continue
             r = self._profile_residual(ds, v, self.floors[k])
             parts.append(r[ds.included])
-            kept.append((v, res, bvs.get(k)))
+            kept.append((v, res, bvs.get(k), None))
         out = np.concatenate(parts) if parts else np.zeros(0)
         if not np.all(np.isfinite(out)):
             out = np.where(np.isfinite(out), out, _FAILED_RESIDUAL)
@@ -653,11 +688,19 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
     # a start on a bound (e.g. a boundary velocity at the wall's own speed) can stall the trust region there
     theta0 = np.clip(theta0, lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)) if theta0.size else theta0
     start = time.perf_counter()
+    failed = _unevaluated(datasets, problem.evaluate(theta0, keep=True)[1])
+    if failed and model == "nonlocal":
+        raise InputError(f"the {model} model cannot be evaluated at the starting parameters "
+                         f"({_describe(problem.material(theta0), parameters)}): {failed}")
     show = options.progress and _is_tty()
     problem.bar = tqdm(total=None, desc=f"{model} fit", unit="eval", disable=not show, leave=False,
                        file=sys.stderr)
     try:
-        if theta0.size:
+        if failed:   # the local-law comparison: reported as failed, not fitted
+            theta, success, message = theta0, False, f"not fitted: at the starting parameters {failed}"
+            r0 = problem.evaluate(theta0)[0]
+            jac = np.zeros((r0.size, theta0.size))
+        elif theta0.size:
             best, costs = None, []
             for t0 in _starting_points(theta0, lo, hi, options.starts):
                 opt = least_squares(lambda t: problem.evaluate(t)[0], t0, bounds=(lo, hi), method="trf",
@@ -675,6 +718,10 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
             theta, success, message = theta0, True, "no free parameters: the model evaluated as given"
             r0, jac = problem.evaluate(theta0)[0], np.zeros((0, 0))
         _, kept = problem.evaluate(theta, keep=True)
+        late = _unevaluated(datasets, kept)
+        if late and not failed:
+            success = False
+            message = f"the {model} model cannot be evaluated at the result: {late} (optimiser: {message})"
     finally:
         problem.bar.close()
         problem.bar = None
@@ -699,7 +746,9 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
         if notes[j]:
             log.info("%s fit: %s not determined: %s", model, name, notes[j])
     mat = problem.material(theta)
-    fixed = {p: float(getattr(mat, p)) for p in PARAMETERS if p not in parameters}
+    # the local law has no A or alpha
+    fixed = {p: float(getattr(mat, p)) for p in (PARAMETERS if model == "nonlocal" else ("mu_s", "b"))
+             if p not in parameters}
     fits = _dataset_fits(datasets, problem, kept, mat, r0)
     name = f"{base.name}-fitted" if base.name else "fitted"
     return CalibrationResult(
@@ -712,9 +761,19 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
         model=model, options=dataclasses.asdict(options))
 
 
+def _unevaluated(datasets, kept) -> str:
+    """``"dataset <name>: <reason>; ..."`` for every dataset the model could not be evaluated on ("" if none)."""
+    return "; ".join(f"dataset {ds.name}{f' ({ds.source})' if ds.source else ''}: {item[3]}"
+                     for ds, item in zip(datasets, kept) if item[3])
+
+
+def _describe(material, names) -> str:
+    return ", ".join(f"{n} = {getattr(material, n):.6g}" for n in PARAMETERS if n in names) or "as given"
+
+
 def _dataset_fits(datasets, problem, kept, mat, r0):
     out, pos = [], 0
-    for k, (ds, (pred, res, bv)) in enumerate(zip(datasets, kept)):
+    for k, (ds, (pred, res, bv, _)) in enumerate(zip(datasets, kept)):
         used = int(np.count_nonzero(ds.included))
         r = r0[pos:pos + used]
         pos += used
@@ -783,9 +842,14 @@ def load_fit_config(path) -> dict:
 
     Keys: ``material`` (a preset name, or a table with ``preset`` and any of mu_s, b, A, alpha, dimension,
     xi_form), ``parameters`` (list), ``[initial]``, ``[bounds]`` (``name = [low, high]``), ``[options]``
-    (fields of :class:`FitOptions`) and one ``[[dataset]]`` table per dataset: ``path`` to a sidecar and/or
-    the sidecar's own keys inline (see :mod:`ngflow.datasets`). Relative paths are taken from the config's
-    folder. Every unknown key or bad value raises :class:`InputError` naming it.
+    (fields of :class:`FitOptions`; booleans are TOML booleans, counts integers) and one ``[[dataset]]`` table
+    per dataset: ``path`` to a sidecar and/or the sidecar's own keys inline (see :mod:`ngflow.io.spec`).
+    Relative paths are taken from the config's folder.
+
+    Raises
+    ------
+    InputError
+        For every unknown key or bad value, naming the file, the dataset (by its position) and the field.
 
     Returns
     -------
@@ -794,53 +858,65 @@ def load_fit_config(path) -> dict:
     """
     import os
 
-    from ..io.datasets import _check_keys, dataset_from_spec, load_toml
+    from ..io.datasets import _check_keys, _table, dataset_from_spec, load_toml
 
     path = os.fspath(path)
     cfg = load_toml(path, "fit configuration")
-    _check_keys(cfg, _CONFIG_KEYS, "fit configuration")
-    mat_spec = cfg.get("material", "kk2012-disks")
-    if isinstance(mat_spec, str):
-        material = get_material(mat_spec)
-    elif isinstance(mat_spec, dict):
-        _check_keys(mat_spec, _MATERIAL_KEYS, "material")
-        fields = {k: v for k, v in mat_spec.items() if k != "preset"}
-        if "preset" in mat_spec:
-            material = dataclasses.replace(get_material(mat_spec["preset"]), **fields)
-        else:
-            missing = [k for k in PARAMETERS if k not in fields]
-            if missing:
-                raise InputError(f"material: give a preset or all of mu_s, b, A, alpha (missing {missing})")
-            material = Material(**fields)
-    else:
-        raise InputError(f"material must be a preset name or a table, got {mat_spec!r}")
-    params = cfg.get("parameters", ["A", "alpha"])
-    if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
-        raise InputError(f"parameters must be a list of names among {', '.join(PARAMETERS)}, got {params!r}")
-    for p in params:
-        check_choice("parameters entry", p, PARAMETERS)
-    opt_spec = cfg.get("options", {})
-    _check_keys(opt_spec, [f.name for f in dataclasses.fields(FitOptions)], "options")
-    if "local_parameters" in opt_spec and not isinstance(opt_spec["local_parameters"], list):
-        raise InputError("options.local_parameters must be a list (subset of mu_s, b)")
-    options = FitOptions(**opt_spec)
-    initial = cfg.get("initial", {})
-    _check_keys(initial, PARAMETERS, "initial")
-    bounds = cfg.get("bounds", {})
-    _check_keys(bounds, PARAMETERS + ("boundary_velocity",), "bounds")
-    _check_bounds(bounds)
-    entries = cfg.get("dataset")
-    if not isinstance(entries, list) or not entries:
-        raise InputError("the fit configuration needs at least one [[dataset]] table")
+    try:
+        _check_keys(cfg, _CONFIG_KEYS, "fit configuration")
+        material = _config_material(cfg.get("material", "kk2012-disks"))
+        params = cfg.get("parameters", ["A", "alpha"])
+        if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
+            raise InputError(f"parameters must be a list of names among {', '.join(PARAMETERS)}, got {params!r}")
+        for p in params:
+            check_choice("parameters entry", p, PARAMETERS)
+        opt_spec = _table(cfg, "options")
+        _check_keys(opt_spec, [f.name for f in dataclasses.fields(FitOptions)], "options")
+        options = FitOptions(**{k: v for k, v in opt_spec.items()})
+        initial = _table(cfg, "initial")
+        _check_keys(initial, PARAMETERS, "initial")
+        bounds = _table(cfg, "bounds")
+        _check_keys(bounds, PARAMETERS + ("boundary_velocity",), "bounds")
+        _check_bounds(bounds)
+        entries = cfg.get("dataset")
+        if not isinstance(entries, list) or not entries:
+            raise InputError("the fit configuration needs at least one [[dataset]] table, got "
+                             f"{'none' if entries is None else repr(entries)}")
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
     base = os.path.dirname(os.path.abspath(path))
     datasets = []
     for k, entry in enumerate(entries, start=1):
+        where = f"{path}: dataset {k}"
+        if not isinstance(entry, dict):
+            hint = f' (for a sidecar: [[dataset]] path = "{entry}")' if isinstance(entry, str) else ""
+            raise InputError(f"{where} must be a table ([[dataset]] with its keys), got {entry!r}{hint}")
+        if "path" in entry and isinstance(entry["path"], str):
+            where += f" (path = {entry['path']!r} and the keys given here)"
         try:
             datasets.append(dataset_from_spec(dict(entry), base_dir=base, dimension=material.dimension))
         except InputError as exc:
-            raise InputError(f"dataset {k}: {exc}") from None
+            raise InputError(f"{where}: {exc}") from None
     return {"datasets": datasets, "parameters": params, "material": material, "initial": initial,
             "bounds": bounds, "options": options}
+
+
+def _config_material(spec) -> Material:
+    """``material`` of a fit configuration: a preset name or a table (``preset`` and material fields)."""
+    from ..io.datasets import _check_keys
+
+    if isinstance(spec, str):
+        return get_material(spec)
+    if not isinstance(spec, dict):
+        raise InputError(f"material must be a preset name or a table, got {spec!r}")
+    _check_keys(spec, _MATERIAL_KEYS, "material")
+    fields = {k: v for k, v in spec.items() if k != "preset"}
+    if "preset" in spec:
+        return dataclasses.replace(get_material(spec["preset"]), **fields)
+    missing = [k for k in PARAMETERS if k not in fields]
+    if missing:
+        raise InputError(f"material: give a preset or all of mu_s, b, A, alpha (missing {missing})")
+    return Material(**fields)
 
 
 def _is_tty() -> bool:

@@ -74,8 +74,8 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ..errors import InputError, check_choice, check_real
-from ..cases import AnnularShear, FlowCase, PlanarShear, StressField, VerticalChute
+from ..errors import InputError, check_choice, check_int, check_real
+from ..cases import AnnularShear, FlowCase, FluidityBC, PlanarShear, StressField, VerticalChute
 from ..rheology import Material
 
 __all__ = [
@@ -143,6 +143,10 @@ def parse_quantity(value, kind: str, name: str) -> float:
         unit = unit.replace(" ", "").replace("**", "^")
         if unit not in table:
             raise InputError(f"{name}: unknown {kind} unit {unit!r}; use one of {', '.join(table)}")
+        try:
+            number = float(number)
+        except ValueError:
+            raise InputError(f"{name} must be '<number> <unit>', got {value!r}") from None
         return check_real(name, number, low=0.0) * table[unit]
     return check_real(name, value, low=0.0)
 
@@ -277,11 +281,7 @@ def read_table(path) -> dict[str, np.ndarray]:
     file, line and column for anything else.
     """
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise InputError(f"data file not found: {path}") from None
+    text = read_text(path, "data file")
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError(f"{path}: no header row (only comments or empty)")
@@ -305,6 +305,35 @@ def read_table(path) -> dict[str, np.ndarray]:
             except ValueError:
                 raise InputError(f"{path}: data row {i - 1}, column {h!r}: not a number: {cell!r}") from None
     return {h: np.asarray(v, dtype=float) for h, v in cols.items()}
+
+
+def read_text(path, what: str) -> str:
+    """The text of a UTF-8 file (a leading byte-order mark is dropped); a missing file or bytes that are not
+    UTF-8 are an :class:`InputError` naming ``what``, the file and the line."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{what} not found: {path}") from None
+    except IsADirectoryError:
+        raise InputError(f"{what} {path} is a folder, not a file") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise InputError(f"{path}: line {line} is not valid UTF-8 text (byte {data[exc.start]:#04x}); save the "
+                         "file as UTF-8") from None
+
+
+def _table(spec: dict, key: str, where: str | None = None) -> dict:
+    """``spec[key]`` as a (copied) dict, ``{}`` when absent; anything but a table is an :class:`InputError`."""
+    value = spec.get(key, {})
+    if not isinstance(value, dict):
+        name = where or key
+        raise InputError(f"{name} must be a table ([{name}] with its keys), got {type(value).__name__} "
+                         f"{value!r}")
+    return dict(value)
 
 
 def _check_keys(spec: dict, allowed, where: str) -> None:
@@ -627,11 +656,9 @@ _TOP_KEYS = ("kind", "file", "name", "fit_weight", "dimension", "geometry", "col
 
 def load_toml(path, what: str) -> dict:
     """Read a TOML file; a missing or malformed file is an :class:`InputError` naming ``what`` and the path."""
+    text = read_text(path, what)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{what} not found: {path}") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
 
@@ -662,7 +689,12 @@ def read_dataset(path, dimension: int | None = None, overrides: dict | None = No
             spec[key] = {**spec[key], **value}
         else:
             spec[key] = value
-    return dataset_from_spec(spec, base_dir=os.path.dirname(os.path.abspath(path)), dimension=dimension)
+    try:
+        return dataset_from_spec(spec, base_dir=os.path.dirname(os.path.abspath(path)), dimension=dimension)
+    except InputError as exc:
+        if overrides:   # the caller names the keys it overrode and this file together
+            raise
+        raise InputError(f"{path}: {exc}") from None
 
 
 def dataset_from_spec(spec: dict, base_dir: str = ".", dimension: int | None = None):
@@ -672,22 +704,34 @@ def dataset_from_spec(spec: dict, base_dir: str = ".", dimension: int | None = N
     configuration's ``[[dataset]]`` entries. Relative file names are taken from ``base_dir``.
     """
     _check_keys(spec, _TOP_KEYS, "dataset")
+    if "dimension" in spec:
+        check_int("dimension", spec["dimension"], low=2, high=3)
     if "path" in spec:
         rest = {k: v for k, v in spec.items() if k != "path"}
-        sidecar = spec["path"] if os.path.isabs(spec["path"]) else os.path.join(base_dir, spec["path"])
+        sidecar = os.path.join(base_dir, _file_name(spec, "path"))
         return read_dataset(sidecar, dimension=dimension, overrides=rest)
     kind = spec.get("kind", "profile")
     check_choice("kind", kind, ("profile", "mu_I"))
     if "file" not in spec:
         raise InputError("dataset: 'file' (the CSV table) is required")
-    file = spec["file"] if os.path.isabs(spec["file"]) else os.path.join(base_dir, spec["file"])
+    file = os.path.join(base_dir, _file_name(spec, "file"))
     name = str(spec.get("name", os.path.splitext(os.path.basename(file))[0]))
+    columns = _table(spec, "columns")
+    for key, column in columns.items():
+        if not isinstance(column, str):
+            raise InputError(f"columns.{key} must be the name of a CSV column (a string), got {column!r}")
     table = read_table(file)
     fit_weight = spec.get("fit_weight", 1.0)
-    columns = dict(spec.get("columns", {}))
     if kind == "mu_I":
         return _mu_i_dataset(spec, table, columns, name, file, fit_weight)
     return _profile_dataset(spec, table, columns, name, file, fit_weight, dimension)
+
+
+def _file_name(spec: dict, key: str) -> str:
+    value = spec[key]
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{key} must be a file name (a string), got {value!r}")
+    return value
 
 
 def _mu_i_dataset(spec, table, columns, name, file, fit_weight):
@@ -699,7 +743,7 @@ def _mu_i_dataset(spec, table, columns, name, file, fit_weight):
     mu = _column(table, columns.get("mu", "mu"), "mu", file, True)
     sigma = _column(table, columns.get("mu_error"), "mu_error", file, False)
     weight = _column(table, columns.get("weight"), "weight", file, False)
-    excl = dict(spec.get("exclude", {}))
+    excl = _table(spec, "exclude")
     _check_keys(excl, ("range",), "exclude")
     reasons = [""] * i.size
     if "range" in excl:
@@ -793,21 +837,23 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
         if dim is None:
             raise InputError(f"dataset {name}: dimensional data ([units]) needs the dimension (2 or 3): set "
                              "'dimension' in the dataset or fit with a material")
-        conv = Conversion.from_spec(dict(spec["units"]), int(dim))
-    geo_spec = dict(spec.get("geometry", {}))
+        dim = check_int("dimension", dim, low=2, high=3)
+        conv = Conversion.from_spec(_table(spec, "units"), dim)
+    geo_spec = _table(spec, "geometry")
     geo = _geometry(geo_spec, conv)
     kind = geo_spec["type"]
 
-    pos_spec = dict(spec.get("position", {}))
+    pos_spec = _table(spec, "position")
     _check_keys(pos_spec, ("unit", "origin"), "position")
-    vel_spec = dict(spec.get("velocity", {}))
+    vel_spec = _table(spec, "velocity")
     _check_keys(vel_spec, ("unit", "boundary_velocity", "relative_error"), "velocity")
-    stress_spec = dict(spec.get("stress", {}))
+    stress_spec = _table(spec, "stress")
     _check_keys(stress_spec, ("source", "exclude_walls"), "stress")
-    excl = dict(spec.get("exclude", {}))
+    excl = _table(spec, "exclude")
     _check_keys(excl, ("walls", "driven_wall", "fixed_wall", "min_velocity", "range"), "exclude")
-    walls = dict(spec.get("walls", {}))
+    walls = _table(spec, "walls")
     _check_keys(walls, ("driven", "fixed"), "walls")
+    bc = tuple(_wall_condition(walls, key) for key in ("driven", "fixed"))
 
     raw_x = _column(table, columns.get("position", "x"), "position", file, True)
     raw_v = _column(table, columns.get("velocity", "v"), "velocity", file, True)
@@ -879,7 +925,6 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
     if source == "measured":
         gap = check_real("stress.exclude_walls", stress_spec.get("exclude_walls", 0.0), low=0.0, low_open=False)
         stress_mask = (to_driven >= gap) & (to_fixed >= gap)
-    bc = (walls.get("driven", "local"), walls.get("fixed", "local"))
     if kind == "stress_field" and geo.get("fixed_end") == "a":
         bc = bc[::-1]
     if sigma is not None and np.any(~np.isfinite(sigma[included]) | (sigma[included] <= 0)):
@@ -893,10 +938,23 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
                           conversion=conv, source=file, bc=bc)
 
 
+def _wall_condition(walls: dict, key: str):
+    """``walls.<key>`` checked now (a bad value would otherwise make every model solve fail in a fit)."""
+    value = walls.get(key, "local")
+    try:
+        FluidityBC.parse(value)
+    except InputError as exc:
+        raise InputError(f"walls.{key} must be \"local\", \"zero_flux\" or a fluidity value >= 0: {exc}") from None
+    return value
+
+
 def _position(raw, spec, kind, geo, conv):
     """Data positions -> the model coordinate of the geometry, in d."""
     unit = spec.get("unit", "d")
     origin = spec.get("origin", "model")
+    if not isinstance(unit, str):
+        raise InputError(f"position.unit must be 'd', 'R', 'H', 'W' or one of {', '.join(UNITS['length'])}; "
+                         f"got {unit!r}")
     check_choice(f"position.origin (for {kind})", origin, _ORIGINS[kind])
     geo_len = {"annular": geo.get("radius"), "planar": geo.get("height"), "chute": geo.get("width")}.get(kind)
     if unit == "d":
@@ -924,6 +982,9 @@ def _position(raw, spec, kind, geo, conv):
 
 
 def _velocity(raw, unit, conv):
+    if not isinstance(unit, str):
+        raise InputError(f"velocity.unit must be 'model', 'wall', 'centre' or one of "
+                         f"{', '.join(UNITS['velocity'])}; got {unit!r}")
     if unit in ("model", "wall", "centre"):
         return raw.astype(float), unit
     if unit in UNITS["velocity"]:
