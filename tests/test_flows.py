@@ -164,7 +164,7 @@ def test_fluidity_is_positive_and_velocity_monotone(kind, size, log_speed, weigh
     (lambda: ngflow.VerticalChute(width=40, weight=0.01), "weight must exceed 2 mu_s / width = 0.013"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, inner_wall="rough"), "boundary condition kind"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, inner_wall=-1.0), "boundary fluidity value"),
-    (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), points=3), "points must be an integer >= 5"),
+    (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), points=3), "points must be an integer in"),
     (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), rtol=0), "rtol must be in"),
     (lambda: ngflow.solve("annular"), "case must be a FlowCase"),
     (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), method="fem"), "method must be one of"),

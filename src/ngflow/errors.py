@@ -28,7 +28,11 @@ MESSAGES = {
     2: "no convergence: the wall-stress iteration hit its iteration limit",
     3: "no convergence: the linear solve produced non-finite values",
     4: "no convergence: the drive residual stalled above the tolerance",
-    5: "no flow: the friction is below mu_s everywhere, so the fluidity vanishes",
+    5: "no flow: the friction is below mu_s everywhere, so the fluidity vanishes (no longer returned: a static "
+       "case is an answer, status 6)",
+    6: "static: the friction is at or below mu_s everywhere, so the material does not flow (g = 0 and v = 0 "
+       "exactly)",
+    7: "failed the post-solve self-check, so no answer is returned",
 }
 
 

@@ -31,7 +31,8 @@ import math
 import numpy as np
 
 from .. import rheology as rh
-from ..errors import MESSAGES, InputError, check_real
+from ..defaults import MAXITER, POINTS, RTOL, WALL_SPACING, YIELD_SPACING
+from ..errors import MESSAGES, InputError, check_int, check_real
 from ..cases.base import FlowCase
 from ..results import SteadyResult
 from ..numerics import _kernels
@@ -39,18 +40,37 @@ from ..numerics.compact import SteadyOperator, solve_fluidity
 from ..numerics.mesh import clustered_mesh
 from ..numerics.quadrature import cumulative_integral
 
-__all__ = ["solve_steady", "solve_fluidity", "SteadyOperator", "DEFAULT_POINTS"]
+__all__ = ["solve_steady", "solve_fluidity", "SteadyOperator", "DEFAULT_POINTS", "MAX_POINTS",
+           "WALL_SPACING_RANGE"]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_POINTS = 2000
+DEFAULT_POINTS = POINTS
 
+#: Most mesh nodes a solve accepts. The discretisation error of the scalars is below 1e-12 by N ~ 16000;
+#: beyond that rounding grows with N (faster than N**2 in the chute's plug, where the rows of the
+#: tridiagonal system nearly sum to zero: 5e-9 at N = 256000, 2.5e-6 at 2e6), so more nodes only hurt.
+MAX_POINTS = 100_000
+#: Clustering lengths at the walls accepted by the solver, in grain diameters.
+WALL_SPACING_RANGE = (1e-4, 10.0)
 
 _COARSE_MIN = 200
 _COARSE_RATIO = 8
 #: The coarse level need only be as good as its own discretisation error (a few 1e-6 at N/8 >= 250):
 #: one fine Newton step then squares that residual.
 _COARSE_RTOL = 1e-6
+#: Statuses of a result that is an answer (``success = True``).
+_ANSWERS = (0, 1, 6)
+#: Largest relative residual of a discrete equation (row of the tridiagonal system) the self-check
+#: accepts, against the row's own rounding scale (sum of the magnitudes of its terms); a correct solve
+#: leaves ~1e-15, a broken one O(1).
+_ROW_RESIDUAL_LIMIT = 1e-8
+#: Absolute floor of the row scale in that test: values near 1e-300 carry absolute rounding (subnormals).
+_SUBNORMAL_FLOOR = 1e-280
+#: Largest mismatch between the profile's drive-end speed (cumulative quadrature) and the speed the
+#: drive iteration matched (quadrature weights): they are the same integral unless a cell fell back to
+#: the trapezoid rule where the mesh under-resolves the shear rate.
+_PROFILE_SPEED_LIMIT = 1e-8
 
 
 @functools.lru_cache(maxsize=64)
@@ -64,7 +84,7 @@ def _cached_operator(a, b, n, spacing, polar, dirichlet, interior=()) -> SteadyO
 
 #: Clustering length (grain diameters) of the mesh where mu crosses mu_s: there 1/xi^2 ~ |mu - mu_s|^(2 alpha)
 #: is not smooth, and refining it lifts the accuracy of the scalars from ~1e-7 to ~1e-10 at N = 2000.
-_YIELD_SPACING = 0.05
+_YIELD_SPACING = YIELD_SPACING
 
 
 _PROBE, _REFINE = np.linspace(0.0, 1.0, 257), np.linspace(0.0, 1.0, 129)
@@ -72,19 +92,43 @@ _PROBE, _REFINE = np.linspace(0.0, 1.0, 257), np.linspace(0.0, 1.0, 129)
 
 def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) -> tuple:
     """Interior points where ``s * friction_shape(x) = mu_s``, rounded (for the mesh cache) to 1/64 of the
-    clustering length: brackets from a 257-point probe, one 129-point refinement, then interpolation."""
+    clustering length: brackets from a 257-point probe, one 129-point refinement, then a few vectorised
+    Illinois (regula falsi) steps, so that the point is exact to far below the clustering length even on
+    1e5 d intervals (linear interpolation in the 129-point bracket was off by ~0.05 d there).
+
+    A probe value exactly at yield counts as a root (a strict sign test missed the chute's yield point when
+    it fell on a probe node, leaving it unclustered).
+    """
     mu_s = case.material.mu_s
+
+    def excess(x):
+        return s * np.asarray(case.friction_shape(x), dtype=float) - mu_s
+
     probe = a + (b - a) * _PROBE
-    fp = s * np.asarray(case.friction_shape(probe), dtype=float) - mu_s
-    idx = np.nonzero(fp[:-1] * fp[1:] < 0.0)[0][:limit]
+    above = excess(probe) > 0.0
+    idx = np.nonzero(above[:-1] != above[1:])[0][:limit]
     if idx.size == 0:
         return ()
     xs = probe[idx, None] + (probe[1] - probe[0]) * _REFINE[None, :]
-    fs = s * np.asarray(case.friction_shape(xs), dtype=float) - mu_s
-    j = np.argmax(fs[:, :-1] * fs[:, 1:] <= 0.0, axis=1)
+    above = excess(xs) > 0.0
+    j = np.argmax(above[:, :-1] != above[:, 1:], axis=1)
     rows = np.arange(idx.size)
-    lo, hi, flo, fhi = xs[rows, j], xs[rows, j + 1], fs[rows, j], fs[rows, j + 1]
-    root = lo - flo * (hi - lo) / np.where(fhi != flo, fhi - flo, 1.0)
+    lo, hi = xs[rows, j], xs[rows, j + 1]
+    flo, fhi = excess(lo), excess(hi)
+    previous = np.zeros(idx.size, dtype=np.int8)     # +1: hi was replaced last time, -1: lo was
+    for _ in range(8):
+        denom = np.where(fhi != flo, fhi - flo, 1.0)
+        mid = np.clip(lo - flo * (hi - lo) / denom, lo, hi)
+        fm = excess(mid)
+        left = (fm > 0.0) == (fhi > 0.0)      # the root lies in [lo, mid]: mid replaces hi
+        side = np.where(left, 1, -1).astype(np.int8)
+        again = side == previous              # Illinois: halve the end kept twice, for superlinear steps
+        hi, fhi = np.where(left, mid, hi), np.where(left, fm, fhi)
+        lo, flo = np.where(left, lo, mid), np.where(left, flo, fm)
+        flo = np.where(left & again, 0.5 * flo, flo)
+        fhi = np.where(~left & again, 0.5 * fhi, fhi)
+        previous = side
+    root = np.where(np.abs(flo) < np.abs(fhi), lo, hi)
     grid = _YIELD_SPACING / 64
     return tuple(float(round(r / grid) * grid) for r in root)
 
@@ -164,9 +208,9 @@ class _Evaluator:
         return u, speed, (dspeed if derivative else None)
 
 
-def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 1e-10, maxiter: int = 60,
-                 wall_spacing: float = 0.05, initial_stress: float | None = None, mesh: np.ndarray | None = None
-                 ) -> SteadyResult:
+def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, maxiter: int = MAXITER,
+                 wall_spacing: float = WALL_SPACING, initial_stress: float | None = None,
+                 mesh: np.ndarray | None = None) -> SteadyResult:
     """Solve a steady 1D flow case of the nonlocal fluidity model.
 
     Parameters
@@ -174,23 +218,28 @@ def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 
     case : FlowCase
         Geometry, material, boundary conditions and drive (e.g. :class:`~ngflow.AnnularShear`).
     points : int
-        Number of mesh nodes on the solved interval (>= 5); ignored if ``mesh`` is given.
+        Number of mesh nodes on the solved interval, in [5, :data:`MAX_POINTS`]; ignored if ``mesh`` is given.
     rtol : float
         Relative tolerance on the drive speed, in (0, 1e-2].
     maxiter : int
         Iteration limit of the drive stress iteration (>= 1).
     wall_spacing : float
-        Clustering length of the mesh at the walls, in grain diameters (> 0).
+        Clustering length of the mesh at the walls, in grain diameters, in :data:`WALL_SPACING_RANGE`.
     initial_stress : float, optional
-        Starting guess for the drive stress ``S`` (e.g. from a neighbouring case in a sweep).
+        Starting guess for the drive stress ``S`` (e.g. from a neighbouring case in a sweep); it never
+        changes the mesh, so results are the same with or without it.
     mesh : ndarray, optional
         Nodes to use instead of the clustered mesh (increasing, spanning the case's interval).
 
     Returns
     -------
     SteadyResult
-        Coordinate, fields, scalars and convergence information. ``success`` is False, with a message
-        from :data:`ngflow.errors.MESSAGES`, when the drive iteration does not converge.
+        Coordinate, fields, scalars and convergence information. A case whose friction is at or below
+        ``mu_s`` everywhere (and whose walls impose no fluidity) is static: the exact solution ``g = 0``,
+        ``v = 0`` is returned with ``success = True`` and status 6. ``success`` is False, with a message
+        from :data:`ngflow.errors.MESSAGES`, when the drive iteration does not converge or the solution
+        fails the post-solve self-check (status 7: sorted finite nodes, finite fields, ``g >= 0``, the
+        discrete equations satisfied, the speed monotone between its wall values and matching the drive).
     """
     if not isinstance(case, FlowCase):
         raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear), got {type(case).__name__}")
@@ -204,67 +253,86 @@ def solve_steady(case: FlowCase, points: int = DEFAULT_POINTS, *, rtol: float = 
     coarse = None
     drive = case.drive()
     if mesh is None:
-        wall_spacing = check_real("wall_spacing", wall_spacing, low=0.0)
+        points = check_int("points", points, low=5, high=MAX_POINTS)
+        wall_spacing = check_real("wall_spacing", wall_spacing, low=WALL_SPACING_RANGE[0],
+                                  high=WALL_SPACING_RANGE[1], low_open=False, high_open=False)
         spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in bcs)
 
         def fine_for(s_guess):
             interior = () if s_guess is None else _yield_points(case, s_guess, a, b)
             return _Evaluator(case, _cached_operator(a, b, points, spacing, polar, dirichlet, interior))
 
-        if drive.kind == "speed" and points >= _COARSE_RATIO * _COARSE_MIN:
-            coarse = _Evaluator(case, _cached_operator(a, b, points // _COARSE_RATIO, spacing, polar, dirichlet))
+        if drive.kind == "speed":
+            # a coarse pass at every N places the fine mesh's yield-point clustering (issue 8: with it only
+            # for N >= 1600 the error jumped by 1000x between N = 1599 and 1600); no clustering of its own
+            n_coarse = min(points, max(_COARSE_MIN, points // _COARSE_RATIO))
+            coarse = _Evaluator(case, _cached_operator(a, b, n_coarse, spacing, polar, dirichlet))
     else:
         x = np.asarray(mesh, dtype=float)
-        if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0):
-            raise InputError("mesh must be a strictly increasing 1D array of at least 5 nodes")
+        if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0) or not np.all(np.isfinite(x)):
+            raise InputError("mesh must be a strictly increasing finite 1D array of at least 5 nodes")
+        if x.size > MAX_POINTS:
+            raise InputError(f"mesh must have at most {MAX_POINTS} nodes (more add rounding, not accuracy), "
+                             f"got {x.size}")
         if abs(x[0] - a) > 1e-12 * max(1.0, abs(a)) or abs(x[-1] - b) > 1e-12 * max(1.0, abs(b)):
             raise InputError(f"mesh must span the case's interval [{a:g}, {b:g}]")
         x = x.copy()
         x[0], x[-1] = a, b
         fixed = _Evaluator(case, SteadyOperator(x, polar, dirichlet))
-        fine_for = lambda s_guess: fixed
+        fine_for = lambda s_guess: fixed   # noqa: E731
     if drive.kind == "speed":
         s, out, niter, status, residual, eps, ev = _match_speed(fine_for, case, drive.value, rtol, maxiter,
                                                                 initial_stress, coarse)
     else:
         ev = fine_for(drive.value)
         s, eps = drive.value, None
+        if _is_static(ev, s):
+            u = np.zeros_like(ev.op.x)
+            return _build_result(case, ev, ev.op.x, s, eps, u, 6, 0, 0.0, speed=0.0)
         out = ev.solve(s, derivative=False)
         niter, residual = 1, 0.0
         status = 1 if out is not None else 3
-        if out is not None and out[1] <= 0.0:
-            status = 5
     x = ev.op.x
     if out is None:
         return SteadyResult.failed(case, x, status, MESSAGES[status], niter)
-    u = out[0]
-    return _build_result(case, ev, x, s, eps, u, status, niter, residual)
+    return _build_result(case, ev, x, s, eps, out[0], status, niter, residual, speed=out[1])
+
+
+def _is_static(ev: "_Evaluator", s: float) -> bool:
+    """True when ``g = 0`` is the exact solution: the friction is at or below ``mu_s`` at every node (so
+    ``g_loc = 0``) and no wall imposes a positive fluidity (a wall with ``g = value > 0`` drives creep)."""
+    _, excess = ev.stress(s)
+    if np.any(excess > 0.0):
+        return False
+    return all(bc.kind != "value" or bc.value == 0.0 for bc in ev.bcs)
 
 
 def _match_speed(fine_for, case: FlowCase, target: float, rtol: float, maxiter: int,
                  initial_stress: float | None, coarse: "_Evaluator | None"):
     """Find S with V(S) = target; returns ``(S, solution, iterations, status, residual, eps, evaluator)``.
 
-    With a coarse evaluator, Newton runs there first; its stress places the fine mesh's yield-point
-    clustering (``fine_for(S)``), and one or two fine Newton steps finish, since the coarse residual is
-    already at the coarse mesh's O(h**4) error.
+    With a coarse evaluator, Newton runs there first, from the local law's stress (never from
+    ``initial_stress``, so that the mesh depends on the case and N alone: fits difference results); its
+    stress places the fine mesh's yield-point clustering (``fine_for(S)``), and one or two fine Newton steps
+    finish, since the coarse residual is already at the coarse mesh's O(h**4) error.
     """
     s_y = case.yield_stress()
     log_target = math.log(target)
+    t_start = None
     if initial_stress is not None:
         s0 = check_real("initial_stress", initial_stress, low=s_y)
-        t0 = math.log(s0 / s_y - 1.0)
-    else:
-        t0 = _local_law_guess(coarse if coarse is not None else fine_for(None), s_y, log_target)
+        t_start = math.log(s0 / s_y - 1.0)
     used = 0
     if coarse is not None:
-        t_c, _, it_c, status_c, _, _ = _newton(coarse, s_y, log_target, t0, _COARSE_RTOL, maxiter)
+        t_local = _local_law_guess(coarse, s_y, log_target)
+        t_c, _, it_c, status_c, _, _ = _newton(coarse, s_y, log_target, t_local, _COARSE_RTOL, maxiter)
         used += it_c
-        if status_c == 0:
-            t0 = t_c
-        ev = fine_for(s_y * (1.0 + math.exp(t0)))
+        t_mesh = t_c if status_c == 0 else t_local
+        ev = fine_for(s_y * (1.0 + math.exp(t_mesh)))
+        t0 = t_mesh if t_start is None else t_start
     else:
-        ev = fine_for(None)   # the mesh must not depend on a warm start (fits difference results)
+        ev = fine_for(None)   # a given mesh
+        t0 = _local_law_guess(ev, s_y, log_target) if t_start is None else t_start
     t, out, it, status, residual, _ = _newton(ev, s_y, log_target, t0, rtol, max(1, maxiter - used))
     return s_y * (1.0 + math.exp(t)), out, used + it, status, residual, math.exp(t), ev
 
@@ -340,7 +408,7 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
     return best[0], best[1], maxiter, 2, best[2], best[3]
 
 
-def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -> SteadyResult:
+def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, speed) -> SteadyResult:
     op = ev.op
     mu, excess = ev.stress(s, eps)
     p = ev.pressure
@@ -355,14 +423,18 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -
     integrand = kin.weight(x) * gdot
     # integrate from the fixed wall, so that slow creep keeps its relative precision
     v = kin.factor(x) * cumulative_integral(x, integrand, op.deriv, from_end=kin.fixed_end == "b", positive=True)
+    fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
+                  inertial_number=inertial, velocity=v)
+    problem = _self_check(case, ev, s, eps, u, fields, speed, status)
+    if problem is not None:
+        log.warning("%s: self-check failed: %s", case.name, problem)
+        return SteadyResult.failed(case, x, 7, f"{MESSAGES[7]}: {problem}", niter)
     i_wall = 0 if case.wall_end == "a" else -1
     i_drive = 0 if case.drive_end == "a" else -1
     mu_wall = float(mu[i_wall])
     wall_stress = float(mu[i_wall] * p[i_wall])
     center = float(v[i_drive]) if case.mirrored else None
     coord = np.asarray(case.output_coordinate(x), dtype=float)
-    fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
-                  inertial_number=inertial, velocity=v)
     if case.mirrored:
         centre = coord[0]
         coord = np.concatenate([2 * centre - coord[:0:-1], coord])
@@ -370,11 +442,93 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual) -
     msg = MESSAGES[status]
     if ev.blended:
         msg += f" ({ev.blended} rows blended to second order where the mesh under-resolves xi)"
-    if status in (0, 1):
+    if status in _ANSWERS:
         log.debug("%s solved: S=%.12g, niter=%d", case.name, s, niter)
     return SteadyResult(
-        case=case, x=coord, success=status in (0, 1), status=status, message=msg, niter=niter,
+        case=case, x=coord, success=status in _ANSWERS, status=status, message=msg, niter=niter,
         residual=residual,
         scalars={"mu_wall": mu_wall, "wall_shear_stress": wall_stress, "center_velocity": center},
         **fields,
     )
+
+
+def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str | None:
+    """What, if anything, is wrong with a solution: the properties every exact solution has.
+
+    Sorted finite nodes; finite fields; ``g >= 0``; every row of the discrete equations satisfied to
+    rounding; the angular (polar) or plain speed ``v / factor`` zero at the fixed wall and monotone from
+    the driven end to it (so between its wall values); the profile's drive-end speed equal to the one the
+    solve computed and, for a wall-speed drive, to the target. Returns None when all hold.
+    """
+    x = ev.op.x
+    if not (np.all(np.isfinite(x)) and np.all(np.diff(x) > 0.0)):
+        return "the mesh nodes are not strictly increasing"
+    if not np.all(np.isfinite(u)):
+        return "the fluidity is not finite"
+    for name, f in fields.items():
+        if not np.all(np.isfinite(f)):
+            return f"the {name.replace('_', ' ')} is not finite"
+    g = fields["fluidity"]
+    if np.any(g < 0.0):
+        return f"the fluidity is negative (min {g.min():.3g})"
+    worst = _row_residual(ev, s, eps, u)
+    if not worst <= _ROW_RESIDUAL_LIMIT:
+        return f"the discrete equations are not satisfied (largest relative row residual {worst:.3g})"
+    kin = case.kinematics
+    w = fields["velocity"] / kin.factor(x)
+    i_fixed = -1 if kin.fixed_end == "b" else 0
+    i_drive = 0 if case.drive_end == "a" else -1
+    if w[i_fixed] != 0.0:
+        return "the velocity at the fixed wall is not zero"
+    steps = np.diff(w) if kin.fixed_end == "b" else -np.diff(w)
+    if np.any(steps > 0.0) or np.any(w < 0.0):
+        return "the velocity is not monotone between its wall values"
+    v_drive = float(fields["velocity"][i_drive])
+    if abs(v_drive - speed) > _PROFILE_SPEED_LIMIT * abs(speed):
+        return f"the profile's drive speed {v_drive:.12g} differs from the solved one {speed:.12g}"
+    drive = case.drive()
+    if drive.kind == "speed" and status == 0 and abs(v_drive / drive.value - 1.0) > _PROFILE_SPEED_LIMIT:
+        return f"the profile's drive speed {v_drive:.12g} differs from the wall speed {drive.value:.12g}"
+    if status != 6 and not speed > 0.0:
+        return "no flow although the friction exceeds mu_s somewhere"
+    return None
+
+
+def _row_residual(ev: _Evaluator, s, eps, u) -> float:
+    """Largest residual of the discrete equations at ``u``, each row against its own rounding scale.
+
+    The rows are formed in difference form, ``(u_{i+1} - u_i)/h+ - (u_i - u_{i-1})/h-``, whose row sum is
+    exactly zero, so the check itself adds no cancellation.
+    """
+    op = ev.op
+    x = op.x
+    _, k, _, gl, dgl = ev.fields(s, eps)
+    q = k - op.liouville
+    big = k * gl * op.sqrtJ
+    f = q * u - big                       # u'' from the equation
+    fa = np.abs(q * u) + np.abs(big)      # its rounding scale
+    wl, wd, wu, _ = op.weights(k)
+    dl0, du0 = op.dl0, op.du0
+    lhs = dl0 * (u[:-2] - u[1:-1]) + du0 * (u[2:] - u[1:-1])
+    res = np.abs(lhs - (wl * f[:-2] + wd * f[1:-1] + wu * f[2:]))
+    scale = (dl0 * np.abs(u[:-2]) + du0 * np.abs(u[2:]) + (dl0 + du0) * np.abs(u[1:-1])
+             + np.abs(wl) * fa[:-2] + np.abs(wd) * fa[1:-1] + np.abs(wu) * fa[2:])
+    # rows whose terms are near underflow (creep tails of 1e-300 and below) carry absolute rounding of the
+    # subnormal numbers, O(1) relatively: measure them against that floor, not against themselves
+    rows = [res / (scale + _SUBNORMAL_FLOOR)]
+    values = ev._bc_values(gl, dgl)[0]
+    for j, (bc, i, near, nxt, weights) in enumerate(((ev.bcs[0], 0, 1, 2, op.neu_left),
+                                                     (ev.bcs[1], -1, -2, -3, op.neu_right))):
+        if bc.is_dirichlet:
+            err = abs(u[i] - values[j])
+            rows.append(np.array([err / (abs(values[j]) + _SUBNORMAL_FLOOR)]))
+            continue
+        h = abs(x[near] - x[i])
+        sign = -1.0 if i == 0 else 1.0   # zero flux: u' = beta u, read from each end inwards
+        wa, wb, wc = weights
+        lhs = (u[near] - u[i]) + sign * h * op.beta[i] * u[i]
+        r = abs(lhs - (wa * f[i] + wb * f[near] + wc * f[nxt]))
+        sc = (abs(u[near]) + abs(u[i]) + abs(h * op.beta[i] * u[i]) + abs(wa) * fa[i] + abs(wb) * fa[near]
+              + abs(wc) * fa[nxt])
+        rows.append(np.array([r / (sc + _SUBNORMAL_FLOOR)]))
+    return float(max(np.max(r) if r.size else 0.0 for r in rows))
