@@ -58,13 +58,13 @@ def test_summary_and_csv(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["solve", "annular", "--radius", "-1", "--wall-speed", "1"], "radius must be > 0"),
+    (["solve", "annular", "--radius", "-1", "--wall-speed", "1"], "radius must be in [1, 100000]"),
     (["solve", "annular", "--radius", "nan", "--wall-speed", "1"], "radius must be a finite"),
     (["solve", "annular", "--radius", "50"], "one of the arguments --wall-speed --wall-stress is required"),
     (["solve", "annular", "--radius", "50", "--wall-speed", "1", "--wall-stress", "1"], "not allowed with"),
-    (["solve", "annular", "--radius", "50", "--wall-stress", "0.1"], "wall_stress must exceed"),
-    (["solve", "planar", "--height", "40", "--weight", "-1", "--wall-speed", "1"], "weight must be >= 0"),
-    (["solve", "chute", "--width", "40", "--weight", "0.001"], "weight must exceed"),
+    (["solve", "annular", "--radius", "50", "--wall-stress", "-0.1"], "wall_stress must be in [0, 10000]"),
+    (["solve", "planar", "--height", "40", "--weight", "-1", "--wall-speed", "1"], "weight must be in [0, 10]"),
+    (["solve", "chute", "--width", "40", "--weight", "0"], "weight must be in (0, 10]"),
     (["solve", "chute", "--width", "40", "--weight", "abc"], "invalid float value"),
     (["solve", "annular", "--radius", "50", "--wall-speed", "1", "--material", "sand"], "invalid choice"),
     (["solve", "annular", "--radius", "50", "--wall-speed", "1", "--points", "2"], "points must be"),
@@ -83,7 +83,7 @@ def test_console_script_exits_2_without_traceback():
     proc = subprocess.run([sys.executable, "-m", "ngflow", "solve", "annular", "--radius", "0", "--wall-speed", "1"],
                           capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "ngflow: error: radius must be > 0, got 0"
+    assert proc.stderr.strip() == "ngflow: error: radius must be in [1, 100000], got 0"
 
 
 def test_every_command_has_help(capsys):

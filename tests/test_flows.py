@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -147,21 +148,28 @@ def test_fluidity_is_positive_and_velocity_monotone(kind, size, log_speed, weigh
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda: ngflow.AnnularShear(radius=0, wall_speed=1), "radius must be > 0"),
-    (lambda: ngflow.AnnularShear(radius=-5, wall_speed=1), "radius must be > 0"),
+    (lambda: ngflow.AnnularShear(radius=0, wall_speed=1), "radius must be in [1, 100000]"),
+    (lambda: ngflow.AnnularShear(radius=-5, wall_speed=1), "radius must be in [1, 100000]"),
+    (lambda: ngflow.AnnularShear(radius=1e300, wall_speed=1), "radius must be in [1, 100000]"),
+    (lambda: ngflow.AnnularShear(radius=1e-300, wall_speed=1), "radius must be in [1, 100000]"),
     (lambda: ngflow.AnnularShear(radius=float("nan"), wall_speed=1), "radius must be a finite"),
     (lambda: ngflow.AnnularShear(radius=50), "exactly one of wall_speed"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, wall_stress=0.5), "exactly one of wall_speed"),
-    (lambda: ngflow.AnnularShear(radius=50, wall_speed=0), "wall_speed must be > 0"),
-    (lambda: ngflow.AnnularShear(radius=50, wall_speed=-1), "wall_speed must be > 0"),
-    (lambda: ngflow.AnnularShear(radius=50, wall_stress=0.2), "wall_stress must exceed the yield stress 0.26"),
+    (lambda: ngflow.AnnularShear(radius=50, wall_speed=0), "wall_speed must be in [1e-12, 10000]"),
+    (lambda: ngflow.AnnularShear(radius=50, wall_speed=-1), "wall_speed must be in [1e-12, 10000]"),
+    (lambda: ngflow.AnnularShear(radius=50, wall_stress=-0.2), "wall_stress must be in [0, 10000]"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, material="sand"), "material must be"),
-    (lambda: ngflow.PlanarShear(height=0, weight=0.1, wall_speed=1), "height must be > 0"),
-    (lambda: ngflow.PlanarShear(height=40, weight=-0.1, wall_speed=1), "weight must be >= 0"),
+    (lambda: ngflow.PlanarShear(height=0, weight=0.1, wall_speed=1), "height must be in [1, 100000]"),
+    (lambda: ngflow.PlanarShear(height=1e300, weight=0.1, wall_speed=1), "height must be in [1, 100000]"),
+    (lambda: ngflow.PlanarShear(height=40, weight=-0.1, wall_speed=1), "weight must be in [0, 10]"),
     (lambda: ngflow.PlanarShear(height=40, weight=float("inf"), wall_speed=1), "weight must be a finite"),
-    (lambda: ngflow.VerticalChute(width=0, weight=0.02), "width must be > 0"),
-    (lambda: ngflow.VerticalChute(width=40, weight=0.0), "weight must be > 0"),
-    (lambda: ngflow.VerticalChute(width=40, weight=0.01), "weight must exceed 2 mu_s / width = 0.013"),
+    (lambda: ngflow.VerticalChute(width=0, weight=0.02), "width must be in [1, 100000]"),
+    (lambda: ngflow.VerticalChute(width=1e300, weight=0.02), "width must be in [1, 100000]"),
+    (lambda: ngflow.VerticalChute(width=40, weight=0.0), "weight must be in (0, 10]"),
+    (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), wall_spacing=1e-300),
+     "wall_spacing must be in [0.0001, 10]"),
+    (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), points=10 ** 6),
+     "points must be an integer in [5, 100000]"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, inner_wall="rough"), "boundary condition kind"),
     (lambda: ngflow.AnnularShear(radius=50, wall_speed=1, inner_wall=-1.0), "boundary fluidity value"),
     (lambda: ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=1), points=3), "points must be an integer in"),
@@ -172,7 +180,7 @@ def test_fluidity_is_positive_and_velocity_monotone(kind, size, log_speed, weigh
     (lambda: ngflow.StressField(a=0, b=1, mu=lambda x: x - 1), "mu must be finite and >= 0"),
 ])
 def test_bad_input_is_refused_with_a_named_range(make, words):
-    with pytest.raises(ValueError, match=words.replace("(", r"\(")):
+    with pytest.raises(ValueError, match=re.escape(words)):
         make()
 
 

@@ -7,9 +7,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import check_real
 from ..rheology import Material
-from .base import (FlowCase, FluidityBC, _check_drive, _parse_bcs, _resolve_material,
+from .base import (FlowCase, FluidityBC, _check_drive, _check_size, _parse_bcs, _resolve_material,
                    _sheared_drive, register_geometry)
 
 __all__ = ["AnnularShear"]
@@ -23,10 +22,10 @@ class AnnularShear(FlowCase):
     Parameters
     ----------
     radius : float
-        Inner radius ``R/d`` (> 0).
+        Inner radius ``R/d``, in [1, 1e5] (:data:`~ngflow.cases.base.SIZE_RANGE`).
     wall_speed, wall_stress : float
-        Exactly one: inner-wall speed ``V_wall / (d sqrt(P_wall/m))`` (> 0), or inner-wall shear stress
-        ``S / P_wall`` (> mu_s).
+        Exactly one: inner-wall speed ``V_wall / (d sqrt(P_wall/m))`` in [1e-12, 1e4], or inner-wall shear
+        stress ``S / P_wall`` in [0, 1e4] (at or below mu_s the material is static: ``g = v = 0``).
     material : str or Material
         Preset name or material (default ``"kk2012-disks"``).
     inner_wall, outer_wall : FluidityBC or str or float
@@ -53,7 +52,7 @@ class AnnularShear(FlowCase):
     velocity_label: ClassVar[str] = "v_theta"
 
     def __post_init__(self):
-        object.__setattr__(self, "radius", check_real("radius", self.radius, low=0.0))
+        object.__setattr__(self, "radius", _check_size("radius", self.radius))
         _resolve_material(self)
         _parse_bcs(self, "inner_wall", "outer_wall")
         _check_drive(self, self.material.mu_s)

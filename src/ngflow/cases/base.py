@@ -196,17 +196,39 @@ def register_geometry(cls):
     return cls
 
 
+#: Cell sizes (grain diameters) a case accepts: the solver's scalars are verified to 1e-8 against an
+#: independent discretisation over this range (tests/test_accuracy_ranges.py); beyond it, refused by name.
+SIZE_RANGE = (1.0, 1e5)
+#: Wall speeds a case accepts (model units), verified likewise.
+SPEED_RANGE = (1e-12, 1e4)
+#: Largest wall shear stress (units of P_wall) and weight density a case accepts.
+STRESS_MAX = 1e4
+WEIGHT_MAX = 10.0
+#: Largest |x| of a StressField interval: node rounding (ulp of |x|) stays far below the wall spacing.
+POSITION_MAX = 1e6
+
+
+def _check_size(name: str, value) -> float:
+    """A cell size in :data:`SIZE_RANGE` (a 1e300 or 1e-300 d cell is refused, not divided by)."""
+    return check_real(name, value, low=SIZE_RANGE[0], high=SIZE_RANGE[1], low_open=False, high_open=False)
+
+
+def _check_weight(value, *, name: str = "weight") -> float:
+    return check_real(name, value, low=0.0, high=WEIGHT_MAX, low_open=False, high_open=False)
+
+
 def _check_drive(case, yield_stress: float) -> None:
+    """Exactly one drive, in range. A wall stress at or below ``yield_stress`` is valid: the material is
+    static, an answer the solver returns exactly (issue 7), not an input error."""
     speed, stress = case.wall_speed, case.wall_stress
     if (speed is None) == (stress is None):
-        raise InputError("give exactly one of wall_speed (> 0) or wall_stress (> the yield stress)")
+        raise InputError(f"give exactly one of wall_speed (in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}]) or "
+                         f"wall_stress (in [0, {STRESS_MAX:g}]; at or below the yield stress the material is static)")
     if speed is not None:
-        object.__setattr__(case, "wall_speed", check_real("wall_speed", speed, low=0.0))
+        object.__setattr__(case, "wall_speed", check_real("wall_speed", speed, low=SPEED_RANGE[0],
+                                                          high=SPEED_RANGE[1], low_open=False, high_open=False))
     else:
-        s = check_real("wall_stress", stress, low=0.0)
-        if s <= yield_stress:
-            raise InputError(f"wall_stress must exceed the yield stress {yield_stress:.6g} (mu_s * P_wall) "
-                             f"for the material to flow; got {s:g}")
+        s = check_real("wall_stress", stress, low=0.0, high=STRESS_MAX, low_open=False, high_open=False)
         object.__setattr__(case, "wall_stress", s)
 
 

@@ -7,9 +7,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import InputError, check_real
+from ..errors import check_real
 from ..rheology import Material
-from .base import (Drive, FlowCase, FluidityBC, _parse_bcs, _resolve_material,
+from .base import (WEIGHT_MAX, Drive, FlowCase, FluidityBC, _check_size, _parse_bcs, _resolve_material,
                    register_geometry)
 
 __all__ = ["VerticalChute"]
@@ -25,10 +25,10 @@ class VerticalChute(FlowCase):
     Parameters
     ----------
     width : float
-        Chute width ``W/d`` (> 0).
+        Chute width ``W/d``, in [1, 1e5].
     weight : float
-        Normalised weight density ``w_g`` (> 0, and ``w_g W / 2 > mu_s`` so that the wall friction exceeds
-        yield; otherwise the material is static).
+        Normalised weight density ``w_g``, in (0, 10]; with ``w_g W / 2 <= mu_s`` the wall friction does not
+        exceed yield and the chute is static (solved exactly: ``g = v = 0``).
     material, wall
         As for :class:`AnnularShear` (``wall`` applies to both walls).
     """
@@ -55,16 +55,13 @@ class VerticalChute(FlowCase):
     velocity_label: ClassVar[str] = "v_down"
 
     def __post_init__(self):
-        object.__setattr__(self, "width", check_real("width", self.width, low=0.0))
-        object.__setattr__(self, "weight", check_real("weight", self.weight, low=0.0))
+        object.__setattr__(self, "width", _check_size("width", self.width))
+        # weight 0 would leave no drive at all (and no yield stress): refused; any positive one is valid
+        object.__setattr__(self, "weight", check_real("weight", self.weight, low=0.0, high=WEIGHT_MAX,
+                                                      high_open=False))
         _resolve_material(self)
         _parse_bcs(self, "wall")
-        mu_wall = self.weight * self.width / 2.0
-        if mu_wall <= self.material.mu_s:
-            need = 2.0 * self.material.mu_s / self.width
-            raise InputError(f"weight must exceed 2 mu_s / width = {need:.6g} so that the wall friction "
-                             f"weight*width/2 exceeds mu_s = {self.material.mu_s:g}; got weight {self.weight:g} "
-                             f"(wall friction {mu_wall:.6g}: the chute would not flow)")
+        # w_g W / 2 <= mu_s is valid: the chute is static, an answer the solver returns (issue 7)
 
     @classmethod
     def _from_origin(cls, x, origin, parameters):

@@ -7,10 +7,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import check_real
 from ..rheology import Material
-from .base import (FlowCase, FluidityBC, _check_drive, _parse_bcs, _resolve_material,
-                   _sheared_drive, register_geometry)
+from .base import (FlowCase, FluidityBC, _check_drive, _check_size, _check_weight, _parse_bcs,
+                   _resolve_material, _sheared_drive, register_geometry)
 
 __all__ = ["PlanarShear"]
 
@@ -26,11 +25,12 @@ class PlanarShear(FlowCase):
     Parameters
     ----------
     height : float
-        Cell height ``H/d`` (> 0).
+        Cell height ``H/d``, in [1, 1e5].
     weight : float
-        Normalised weight density ``w_g = 4 m G nu / (P_wall pi d)`` (>= 0).
+        Normalised weight density ``w_g = 4 m G nu / (P_wall pi d)``, in [0, 10].
     wall_speed, wall_stress : float
-        Exactly one: top-wall speed (> 0) or top-wall shear stress ``S / P_wall`` (> mu_s).
+        Exactly one: top-wall speed in [1e-12, 1e4] or top-wall shear stress ``S / P_wall`` in [0, 1e4]
+        (at or below mu_s the material is static).
     material, top_wall, bottom_wall
         As for :class:`AnnularShear`.
     """
@@ -57,8 +57,8 @@ class PlanarShear(FlowCase):
     velocity_label: ClassVar[str] = "v_x"
 
     def __post_init__(self):
-        object.__setattr__(self, "height", check_real("height", self.height, low=0.0))
-        object.__setattr__(self, "weight", check_real("weight", self.weight, low=0.0, low_open=False))
+        object.__setattr__(self, "height", _check_size("height", self.height))
+        object.__setattr__(self, "weight", _check_weight(self.weight))
         _resolve_material(self)
         _parse_bcs(self, "top_wall", "bottom_wall")
         _check_drive(self, self.material.mu_s)

@@ -9,8 +9,8 @@ import numpy as np
 
 from ..errors import InputError, check_choice, check_real
 from ..rheology import Material
-from .base import (Drive, FlowCase, FluidityBC, Kinematics, _parse_bcs, _resolve_material,
-                   register_geometry)
+from .base import (POSITION_MAX, SPEED_RANGE, Drive, FlowCase, FluidityBC, Kinematics, _check_size, _parse_bcs,
+                   _resolve_material, register_geometry)
 
 __all__ = ["StressField"]
 
@@ -67,7 +67,8 @@ class StressField(FlowCase):
     Parameters
     ----------
     a, b : float
-        The interval in grain diameters (``a < b``; ``a > 0`` for the polar metric).
+        The interval in grain diameters (``a < b``, ``b - a`` in [1, 1e5], ``|a|, |b| <= 1e6``; ``a > 0`` for
+        the polar metric).
     mu : callable or float or (x, values)
         Friction ``mu(x) >= 0``: a function, a constant, or samples (interpolated by a cubic spline).
     pressure : callable or float or (x, values)
@@ -103,10 +104,11 @@ class StressField(FlowCase):
     wall_end = property(lambda self: self.drive_end)
 
     def __post_init__(self):
-        a = check_real("a", self.a)
-        b = check_real("b", self.b)
+        a = check_real("a", self.a, low=-POSITION_MAX, high=POSITION_MAX, low_open=False, high_open=False)
+        b = check_real("b", self.b, low=-POSITION_MAX, high=POSITION_MAX, low_open=False, high_open=False)
         if not b > a:
             raise InputError(f"the interval needs b > a, got a = {a:g}, b = {b:g}")
+        _check_size("the interval length b - a", b - a)
         check_choice("geometry_metric", self.geometry_metric, ("cartesian", "polar"))
         if self.geometry_metric == "polar" and a <= 0.0:
             raise InputError(f"a polar interval needs a > 0 (r/d of the inner wall), got a = {a:g}")
@@ -125,7 +127,8 @@ class StressField(FlowCase):
             raise InputError("pressure_field must be finite and > 0 on [a, b]")
         scale = 1.0
         if self.wall_speed is not None:
-            object.__setattr__(self, "wall_speed", check_real("wall_speed", self.wall_speed, low=0.0))
+            object.__setattr__(self, "wall_speed", check_real("wall_speed", self.wall_speed, low=SPEED_RANGE[0],
+                                                              high=SPEED_RANGE[1], low_open=False, high_open=False))
             scale = float(self._mu(np.array([a if self.drive_end == "a" else b]))[0])
             if not scale > 0:
                 raise InputError("with a wall_speed drive, mu must be > 0 at the driving end")

@@ -11,16 +11,17 @@ import math
 import numpy as np
 
 from .. import rheology as rh
-from ..errors import MESSAGES, InputError
+from ..defaults import POINTS, WALL_SPACING
+from ..errors import MESSAGES, InputError, check_int, check_real
 from ..cases import FlowCase
 from ..results import SteadyResult
 from ..numerics.mesh import clustered_mesh
-from .steady import DEFAULT_POINTS
+from .steady import MAX_POINTS, WALL_SPACING_RANGE
 
 __all__ = ["solve_local"]
 
 
-def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: float = 0.05) -> SteadyResult:
+def solve_local(case: FlowCase, points: int = POINTS, *, wall_spacing: float = WALL_SPACING) -> SteadyResult:
     """The local mu(I) law alone (eq. 1) for a flow case: ``gamma_dot = I(mu)/t_i(P)``, zero where ``mu <= mu_s``.
 
     ``v(x) = factor(x) * integral_x^{x_fixed} weight * gamma_dot`` as for the nonlocal solver; a wall-speed
@@ -32,9 +33,9 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
     case : FlowCase
         Any flow case (its stress field, kinematics and drive are used; its fluidity conditions are not).
     points : int
-        Mesh nodes (>= 5).
+        Mesh nodes, in [5, :data:`~ngflow.solvers.steady.MAX_POINTS`].
     wall_spacing : float
-        Clustering length of the mesh at the walls (> 0).
+        Clustering length of the mesh at the walls, in :data:`~ngflow.solvers.steady.WALL_SPACING_RANGE`.
 
     Returns
     -------
@@ -42,6 +43,9 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
     """
     if not isinstance(case, FlowCase):
         raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear), got {type(case).__name__}")
+    points = check_int("points", points, low=5, high=MAX_POINTS)
+    wall_spacing = check_real("wall_spacing", wall_spacing, low=WALL_SPACING_RANGE[0], high=WALL_SPACING_RANGE[1],
+                              low_open=False, high_open=False)
     a, b = case.interval()
     spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in case.boundary_conditions())
     x = clustered_mesh(a, b, points, spacing[0], spacing[1])
@@ -106,6 +110,8 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
     else:
         s = drive.value
     mu, gdot, v = fields(s)
+    if drive.kind != "speed" and not np.any(mu > mat.mu_s):
+        status = 6   # static everywhere: the same answer, and message, as the nonlocal solver's
     if drive.kind == "speed":
         residual = abs(v[i_drive] / drive.value - 1.0)
     g_loc = rh.local_fluidity(mu, p, mat)
@@ -117,7 +123,7 @@ def solve_local(case: FlowCase, points: int = DEFAULT_POINTS, *, wall_spacing: f
     if case.mirrored:
         coord = np.concatenate([2 * coord[0] - coord[:0:-1], coord])
         out = {k: np.concatenate([f[:0:-1], f]) for k, f in out.items()}
-    return SteadyResult(case=case, x=coord, success=status in (0, 1), status=status,
+    return SteadyResult(case=case, x=coord, success=status in (0, 1, 6), status=status,
                         message=MESSAGES[status] + " (local law, eq. 1)", niter=niter, residual=residual,
                         scalars={"mu_wall": float(mu[i_wall]), "wall_shear_stress": float(mu[i_wall] * p[i_wall]),
                                  "center_velocity": center}, **out)

@@ -133,6 +133,11 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
     return tuple(float(round(r / grid) * grid) for r in root)
 
 
+def _drive_free(case: FlowCase) -> bool:
+    """True for a case whose stress level is given (no drive stress to find, no yield stress needed)."""
+    return case.drive().kind != "speed"
+
+
 class _Evaluator:
     """Solves the linear fluidity problem at a given drive stress S, with dV/dS on request."""
 
@@ -157,9 +162,11 @@ class _Evaluator:
         self.cu = self.speed_weights * self.op.phi * self.shape   # V = S * cu @ u
         self.local_weights = self.speed_weights * self.shape      # V_loc = S * local_weights @ g_loc
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
-        m_max = case.material.mu_s / case.yield_stress()
-        self.shape_rel = self.shape / m_max
-        self.shape_dev = (self.shape - m_max) / m_max
+        # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
+        m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.shape_rel = self.shape / m_max
+            self.shape_dev = (self.shape - m_max) / m_max
         self.blended = 0
 
     def stress(self, s: float, eps: float | None = None):
