@@ -1,0 +1,935 @@
+/* Compiled kernels of ngflow's steady solver and quadrature (CPython API and the buffer protocol only).
+ *
+ * Built by setuptools at install time (setup.py), so that no process pays a JIT's import, cache-load or
+ * compilation cost. The Python-level API lives in ngflow/numerics/_kernels.py and quadrature.py, which
+ * allocate the outputs with NumPy and pass them here; every array argument must be a C-contiguous float64
+ * vector (the wrappers convert anything else). Each loop runs with the GIL released and the module holds
+ * no state, so threads may call any kernel concurrently.
+ *
+ * The floating-point operations follow the former numba kernels in the same order, and setup.py turns off
+ * FMA contraction, so results are bit-for-bit those of the reference formulas on every platform.
+ */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* layout of the boundary-data vector ``bc`` of iterate(); exported to Python as module constants */
+enum {
+    BC_DIRICHLET_A = 0, BC_DIRICHLET_B = 1,
+    BC_VALUE_A = 2, BC_VALUE_B = 3,     /* u at a Dirichlet end */
+    BC_DVALUE_A = 4, BC_DVALUE_B = 5,   /* du/dS at a Dirichlet end */
+    BC_NEUMANN_A = 6,                   /* 6, 7, 8: compact zero-flux weights at a */
+    BC_NEUMANN_B = 9,                   /* 9, 10, 11: at b */
+    BC_H_A = 12, BC_H_B = 13,           /* first and last cell */
+    BC_BETA_A = 14, BC_BETA_B = 15,     /* J'/(2J) at the ends */
+    BC_SIZE = 16
+};
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* argument handling                                                                                      */
+
+#define MAX_BUFFERS 24
+
+/* Buffers acquired by one call, released together whatever the outcome. */
+typedef struct {
+    Py_buffer views[MAX_BUFFERS];
+    int count;
+} Buffers;
+
+static void
+release_all(Buffers *b)
+{
+    for (int i = 0; i < b->count; i++) {
+        PyBuffer_Release(&b->views[i]);
+    }
+    b->count = 0;
+}
+
+static int
+is_float64_format(const char *f)
+{
+    /* native-order double: NumPy reports "d"; "@d" and "=d" mean the same here */
+    if (f == NULL) {
+        return 0;
+    }
+    if (f[0] == '@' || f[0] == '=') {
+        f++;
+    }
+    return f[0] == 'd' && f[1] == '\0';
+}
+
+/* The data of a 1-D C-contiguous float64 buffer of length *n (any length if *n < 0, which is then set).
+ * A wrong kind of object raises TypeError (the wrappers convert and retry); a wrong length ValueError. */
+static double *
+vector(Buffers *b, PyObject *obj, Py_ssize_t *n, int writable, const char *name)
+{
+    if (b->count >= MAX_BUFFERS) {
+        PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
+        return NULL;
+    }
+    Py_buffer *v = &b->views[b->count];
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, v, flags) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "%s must be a %sC-contiguous float64 vector, got %.100s", name,
+                     writable ? "writable " : "", Py_TYPE(obj)->tp_name);
+        return NULL;
+    }
+    b->count++;
+    if (v->ndim != 1 || v->itemsize != (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+        PyErr_Format(PyExc_TypeError, "%s must be a C-contiguous float64 vector", name);
+        return NULL;
+    }
+    if (*n >= 0 && v->shape[0] != *n) {
+        PyErr_Format(PyExc_ValueError, "%s has length %zd, expected %zd", name, v->shape[0], *n);
+        return NULL;
+    }
+    *n = v->shape[0];
+    return (double *)v->buf;
+}
+
+static const double *
+input(Buffers *b, PyObject *obj, Py_ssize_t n, const char *name)
+{
+    return vector(b, obj, &n, 0, name);
+}
+
+static double *
+output(Buffers *b, PyObject *obj, Py_ssize_t n, const char *name)
+{
+    return vector(b, obj, &n, 1, name);
+}
+
+static int
+check_nargs(const char *fname, Py_ssize_t nargs, Py_ssize_t expected)
+{
+    if (nargs != expected) {
+        PyErr_Format(PyExc_TypeError, "%s() takes %zd arguments (%zd given)", fname, expected, nargs);
+        return -1;
+    }
+    return 0;
+}
+
+static int
+check_nodes(Py_ssize_t n)
+{
+    if (n < 3) {
+        PyErr_Format(PyExc_ValueError, "at least 3 nodes are needed, got %zd", n);
+        return -1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* tridiagonal solves                                                                                     */
+
+/* Rows dl[i] u[i-1] + d[i] u[i] + du[i] u[i+1] = r[i], diagonally dominant, so no pivoting is needed.
+ *
+ * Thomas's algorithm is one sequential chain of divisions, which bounds it at ~30 cycles a row whatever the
+ * flop count. Here the elimination runs from both ends at once ("twisted" or burn-at-both-ends
+ * factorisation: rows 0..k-1 downward, rows n-1..k+1 upward, row k = (n-1)/2 last), two independent chains
+ * the processor overlaps, and the pivots come from the division-free continuant recurrence
+ *     theta_i = d_i theta_{i-1} - dl_i du_{i-1} theta_{i-2},   pivot_i = theta_i / theta_{i-1},
+ * whose chain is one multiply and one subtract; the divisions leave the chain. theta grows like the product
+ * of the pivots, so it is rescaled by exact powers of two whenever it leaves [2**-400, 2**400]; should one
+ * step leave [2**-1000, 2**1000] (a pivot beyond 2**+-600) the factorisation is redone with the plain
+ * division recurrence (twisted_division), same layout. Together 3x faster than Thomas at N = 2000.
+ *
+ * Layout on return, which resolve() reads: d[i] = 1/pivot_i for every row; every row but k is divided by
+ * its pivot (dl[i], du[i] scaled); row k keeps dl[k], du[k]. Needs n >= 3. */
+
+#define THETA_LO 0x1p-400
+#define THETA_HI 0x1p400
+#define THETA_MIN 0x1p-1000
+#define THETA_MAX 0x1p1000
+
+/* 2**-e for |t| in [2**e, 2**(e+1)), t normal: an exact rescaling factor */
+static inline double
+pow2_inverse(double t)
+{
+    uint64_t bits;
+    memcpy(&bits, &t, sizeof bits);
+    uint64_t e = (bits >> 52) & 0x7ff;
+    bits = (2046 - e) << 52;
+    double s;
+    memcpy(&s, &bits, sizeof s);
+    return s;
+}
+
+#define RESCALE(t, tm)                                                                                 \
+    do {                                                                                               \
+        double at_ = fabs(t);                                                                          \
+        if (!(at_ > THETA_LO && at_ < THETA_HI)) {                                                     \
+            bad |= !(at_ > THETA_MIN && at_ < THETA_MAX);                                              \
+            double s_ = pow2_inverse(t);                                                               \
+            t *= s_;                                                                                   \
+            tm *= s_;                                                                                  \
+        }                                                                                              \
+    } while (0)
+
+/* Forward sweeps and row k, shared by the two pivot recurrences (``continuant`` is a constant at each call
+ * site, so the compiler specialises). y and w are the forward-substituted values from the top and bottom;
+ * returns -1 if the continuant left its range (nothing usable then), else 0. */
+static inline int
+twisted(Py_ssize_t n, double *dl, double *d, double *du, const double *r, double *u, const int continuant)
+{
+    const Py_ssize_t k = (n - 1) / 2;
+    int bad = 0;
+    /* top: theta_{-1} = 1, theta_0 = d_0 (continuant), or the normalised super-diagonal cpm (division) */
+    double ta_m = 1.0, ta = d[0], inv = 1.0 / d[0];
+    double duo = du[0], cpm = du[0] * inv;
+    d[0] = inv;
+    du[0] = cpm;
+    double y = r[0] * inv;
+    u[0] = y;
+    /* bottom, mirrored */
+    double tb_m = 1.0, tb = d[n - 1], invb = 1.0 / d[n - 1];
+    double dlo = dl[n - 1], cqm = dl[n - 1] * invb;
+    d[n - 1] = invb;
+    dl[n - 1] = cqm;
+    double w = r[n - 1] * invb;
+    u[n - 1] = w;
+    if (continuant) {   /* theta_0 itself must lie in range (a subnormal d[0] would lose digits unseen) */
+        RESCALE(ta, ta_m);
+        RESCALE(tb, tb_m);
+    }
+
+#define TOP_STEP(i)                                                                                    \
+    do {                                                                                               \
+        double dli = dl[i], dui = du[i];                                                               \
+        if (continuant) {                                                                              \
+            double tn = d[i] * ta - (dli * duo) * ta_m;                                                \
+            inv = ta / tn;                                                                             \
+            ta_m = ta;                                                                                 \
+            ta = tn;                                                                                   \
+            RESCALE(ta, ta_m);                                                                         \
+            duo = dui;                                                                                 \
+        }                                                                                              \
+        else {                                                                                         \
+            inv = 1.0 / (d[i] - dli * cpm);                                                            \
+        }                                                                                              \
+        double b = dli * inv;                                                                          \
+        cpm = dui * inv;                                                                               \
+        d[i] = inv;                                                                                    \
+        dl[i] = b;                                                                                     \
+        du[i] = cpm;                                                                                   \
+        y = r[i] * inv - b * y;                                                                        \
+        u[i] = y;                                                                                      \
+    } while (0)
+#define BOTTOM_STEP(j)                                                                                 \
+    do {                                                                                               \
+        double dlj = dl[j], duj = du[j];                                                               \
+        if (continuant) {                                                                              \
+            double tn = d[j] * tb - (duj * dlo) * tb_m;                                                \
+            invb = tb / tn;                                                                            \
+            tb_m = tb;                                                                                 \
+            tb = tn;                                                                                   \
+            RESCALE(tb, tb_m);                                                                         \
+            dlo = dlj;                                                                                 \
+        }                                                                                              \
+        else {                                                                                         \
+            invb = 1.0 / (d[j] - duj * cqm);                                                           \
+        }                                                                                              \
+        double b = duj * invb;                                                                         \
+        cqm = dlj * invb;                                                                              \
+        d[j] = invb;                                                                                   \
+        du[j] = b;                                                                                     \
+        dl[j] = cqm;                                                                                   \
+        w = r[j] * invb - b * w;                                                                       \
+        u[j] = w;                                                                                      \
+    } while (0)
+
+    /* top rows 1..k-1 and bottom rows n-2..k+1 in lockstep; for even n the bottom has one row more */
+    Py_ssize_t i = 1, j = n - 2;
+    for (; i < k; i++, j--) {
+        TOP_STEP(i);
+        BOTTOM_STEP(j);
+    }
+    for (; j > k; j--) {
+        BOTTOM_STEP(j);
+    }
+#undef TOP_STEP
+#undef BOTTOM_STEP
+    if (bad) {
+        return -1;
+    }
+    /* row k, with u[k-1] = y - cp u[k] from above and u[k+1] = w - cq u[k] from below */
+    double ig = 1.0 / (d[k] - dl[k] * du[k - 1] - du[k] * dl[k + 1]);
+    d[k] = ig;
+    u[k] = (r[k] - dl[k] * y - du[k] * w) * ig;
+    return 0;
+}
+
+/* Back substitution outward from row k; returns cu @ u when cu is given (summed along the two sweeps,
+ * where the additions overlap the substitution chains). */
+static inline double
+back_substitute(Py_ssize_t n, const double *dl, const double *du, double *u, const double *cu)
+{
+    const Py_ssize_t k = (n - 1) / 2;
+    double ua = u[k], ub = u[k], sa = 0.0, sb = 0.0;
+    Py_ssize_t i = k - 1, j = k + 1;
+    for (; i >= 0; i--, j++) {   /* k rows above, n - 1 - k >= k below */
+        ua = u[i] - du[i] * ua;
+        ub = u[j] - dl[j] * ub;
+        u[i] = ua;
+        u[j] = ub;
+        if (cu != NULL) {
+            sa += cu[i] * ua;
+            sb += cu[j] * ub;
+        }
+    }
+    for (; j < n; j++) {
+        ub = u[j] - dl[j] * ub;
+        u[j] = ub;
+        if (cu != NULL) {
+            sb += cu[j] * ub;
+        }
+    }
+    return cu != NULL ? (sa + cu[k] * u[k]) + sb : 0.0;
+}
+
+/* Factor and solve in place (layout above); returns cu @ u if cu is given. ``restore`` is called to
+ * rebuild dl, d, du, r before the division fallback, which the continuant's failure needs (rare: pivots
+ * beyond 2**+-600). Returns -1 if restore fails (no memory). */
+typedef int (*Restore)(void *ctx);
+
+static int
+factor_solve(Py_ssize_t n, double *dl, double *d, double *du, double *r, double *u, const double *cu,
+             Restore restore, void *ctx, double *dot)
+{
+    if (twisted(n, dl, d, du, r, u, 1) < 0) {
+        if (restore(ctx) < 0) {
+            return -1;
+        }
+        twisted(n, dl, d, du, r, u, 0);
+    }
+    *dot = back_substitute(n, dl, du, u, cu);
+    return 0;
+}
+
+/* A further right-hand side with the factors left by factor_solve(); ``u`` may be ``r``. */
+static double
+resolve(Py_ssize_t n, const double *dl, const double *d, const double *du, const double *r, double *u,
+        const double *cu)
+{
+    const Py_ssize_t k = (n - 1) / 2;
+    double y = r[0] * d[0], w = r[n - 1] * d[n - 1];
+    u[0] = y;
+    u[n - 1] = w;
+    Py_ssize_t i = 1, j = n - 2;
+    for (; i < k; i++, j--) {
+        y = r[i] * d[i] - dl[i] * y;
+        w = r[j] * d[j] - du[j] * w;
+        u[i] = y;
+        u[j] = w;
+    }
+    for (; j > k; j--) {
+        w = r[j] * d[j] - du[j] * w;
+        u[j] = w;
+    }
+    u[k] = (r[k] - dl[k] * y - du[k] * w) * d[k];
+    return back_substitute(n, dl, du, u, cu);
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* one drive iterate                                                                                      */
+
+typedef struct {
+    Py_ssize_t n;
+    const double *k, *dk, *gl, *dgl, *shape, *sqrt_j, *liouville;
+    const double *wl, *wd, *wu, *dl0, *d0, *du0, *bc, *cu;
+    double s;
+    int derivative;
+    double *u;
+    double speed, dspeed;
+} Iterate;
+
+/* Q = k - c and G = k g_loc sqrt J at node i (locals named as the fields, restrict-qualified) */
+#define Q(i) (k[i] - lv[i])
+#define G(i) (k[i] * gl[i] * sj[i])
+/* the sensitivity source Q_S u - G_S at node i */
+#define FS(i) (dk[i] * shape[i] * u[i] - (dk[i] * gl[i] + k[i] * dgl[i]) * shape[i] * sj[i])
+
+/* Rows of the compact scheme for u'' = Q u - G into dl, d, du, r; returns the zero-flux eliminations. */
+static void
+assemble(const Iterate *a, double *restrict dl, double *restrict d, double *restrict du, double *restrict r,
+         double *lam)
+{
+    /* restrict: the outputs are scratch, so the compiler may keep the loads in registers and vectorise */
+    const Py_ssize_t n = a->n, m = n - 1;
+    const double *restrict k = a->k, *restrict lv = a->liouville, *restrict gl = a->gl;
+    const double *restrict sj = a->sqrt_j, *restrict bc = a->bc;
+    const double *restrict wl = a->wl, *restrict wd = a->wd, *restrict wu = a->wu;
+    const double *restrict dl0 = a->dl0, *restrict d0 = a->d0, *restrict du0 = a->du0;
+    for (Py_ssize_t i = 1; i < m; i++) {
+        Py_ssize_t j = i - 1;
+        dl[i] = dl0[j] - wl[j] * Q(i - 1);
+        d[i] = d0[j] - wd[j] * Q(i);
+        du[i] = du0[j] - wu[j] * Q(i + 1);
+        r[i] = -(wl[j] * G(i - 1) + wd[j] * G(i) + wu[j] * G(i + 1));
+    }
+    /* the ends; a zero-flux end's closure couples three nodes, and the third is eliminated with the
+     * neighbouring row (lam[0], lam[1]), which the sensitivity right-hand side repeats */
+    lam[0] = lam[1] = 0.0;
+    dl[0] = 0.0;
+    if (bc[BC_DIRICHLET_A] > 0.5) {
+        d[0] = 1.0;
+        du[0] = 0.0;
+        r[0] = bc[BC_VALUE_A];
+    }
+    else {
+        double wa = bc[BC_NEUMANN_A], wb = bc[BC_NEUMANN_A + 1], wc = bc[BC_NEUMANN_A + 2];
+        double c0 = -1.0 - bc[BC_H_A] * bc[BC_BETA_A] - wa * Q(0);   /* zero flux: u' = beta u */
+        double c1 = 1.0 - wb * Q(1);
+        double c2 = -wc * Q(2);
+        double r0 = -(wa * G(0) + wb * G(1) + wc * G(2));
+        double lam_a = c2 / du[1];
+        d[0] = c0 - lam_a * dl[1];
+        du[0] = c1 - lam_a * d[1];
+        r[0] = r0 - lam_a * r[1];
+        lam[0] = lam_a;
+    }
+    du[m] = 0.0;   /* not part of the matrix */
+    if (bc[BC_DIRICHLET_B] > 0.5) {
+        d[m] = 1.0;
+        dl[m] = 0.0;
+        r[m] = bc[BC_VALUE_B];
+    }
+    else {
+        double wa = bc[BC_NEUMANN_B], wb = bc[BC_NEUMANN_B + 1], wc = bc[BC_NEUMANN_B + 2];
+        double c0 = -1.0 + bc[BC_H_B] * bc[BC_BETA_B] - wa * Q(m);
+        double c1 = 1.0 - wb * Q(m - 1);
+        double c2 = -wc * Q(m - 2);
+        double r0 = -(wa * G(m) + wb * G(m - 1) + wc * G(m - 2));
+        double lam_b = c2 / dl[m - 1];
+        d[m] = c0 - lam_b * du[m - 1];
+        dl[m] = c1 - lam_b * d[m - 1];
+        r[m] = r0 - lam_b * r[m - 1];
+        lam[1] = lam_b;
+    }
+}
+
+typedef struct {
+    const Iterate *a;
+    double *work, *lam;
+} Rows;
+
+static int
+reassemble(void *ctx)
+{
+    Rows *rows = ctx;
+    Py_ssize_t n = rows->a->n;
+    assemble(rows->a, rows->work, rows->work + n, rows->work + 2 * n, rows->work + 3 * n, rows->lam);
+    return 0;
+}
+
+/* Returns 0, or -1 if scratch memory could not be had. Runs without the GIL. */
+static int
+iterate_core(Iterate *a)
+{
+    const Py_ssize_t n = a->n, m = n - 1;
+    const double *restrict bc = a->bc, *restrict wl = a->wl, *restrict wd = a->wd, *restrict wu = a->wu;
+    const double *restrict k = a->k, *restrict dk = a->dk, *restrict gl = a->gl, *restrict dgl = a->dgl;
+    const double *restrict shape = a->shape, *restrict sj = a->sqrt_j;
+    double *u = a->u;
+    double *work = malloc(4 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        return -1;
+    }
+    double *dl = work, *d = work + n, *du = work + 2 * n, *r = work + 3 * n;
+    double lam[2], dot;
+    Rows rows = {a, work, lam};
+    assemble(a, dl, d, du, r, lam);
+    factor_solve(n, dl, d, du, r, u, a->cu, reassemble, &rows, &dot);   /* dl, d, du: the factors now */
+    double speed = dot * a->s;
+    a->speed = speed;
+    if (!a->derivative) {
+        a->dspeed = NAN;
+        free(work);
+        return 0;
+    }
+
+    /* sensitivity: A u_S = W (Q_S u - G_S), the same weights and eliminations as the rows */
+    double fm = FS(0), f0 = FS(1), fp;
+    for (Py_ssize_t i = 1; i < m; i++) {
+        Py_ssize_t j = i - 1;
+        fp = FS(i + 1);
+        r[i] = wl[j] * fm + wd[j] * f0 + wu[j] * fp;
+        fm = f0;
+        f0 = fp;
+    }
+    if (bc[BC_DIRICHLET_A] > 0.5) {
+        r[0] = bc[BC_DVALUE_A];
+    }
+    else {
+        r[0] = (bc[BC_NEUMANN_A] * FS(0) + bc[BC_NEUMANN_A + 1] * FS(1) + bc[BC_NEUMANN_A + 2] * FS(2)
+                - lam[0] * r[1]);
+    }
+    if (bc[BC_DIRICHLET_B] > 0.5) {
+        r[m] = bc[BC_DVALUE_B];
+    }
+    else {
+        r[m] = (bc[BC_NEUMANN_B] * FS(m) + bc[BC_NEUMANN_B + 1] * FS(m - 1) + bc[BC_NEUMANN_B + 2] * FS(m - 2)
+                - lam[1] * r[m - 1]);
+    }
+    dot = resolve(n, dl, d, du, r, r, a->cu);
+    a->dspeed = speed / a->s + a->s * dot;
+    free(work);
+    return 0;
+}
+
+#undef Q
+#undef G
+#undef FS
+
+static PyObject *
+py_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *names[] = {"k", "dk", "gl", "dgl", "shape", "sqrt_j", "liouville", "wl", "wd", "wu",
+                                  "dl0", "d0", "du0", "bc", "cu"};
+    if (check_nargs("iterate", nargs, 18) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    Iterate a;
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    a.k = vector(&b, args[0], &n, 0, names[0]);
+    if (a.k == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    a.n = n;
+    const double **full[] = {&a.dk, &a.gl, &a.dgl, &a.shape, &a.sqrt_j, &a.liouville};
+    for (int i = 0; i < 6; i++) {
+        if ((*full[i] = input(&b, args[1 + i], n, names[1 + i])) == NULL) {
+            goto done;
+        }
+    }
+    const double **inner[] = {&a.wl, &a.wd, &a.wu, &a.dl0, &a.d0, &a.du0};
+    for (int i = 0; i < 6; i++) {
+        if ((*inner[i] = input(&b, args[7 + i], n - 2, names[7 + i])) == NULL) {
+            goto done;
+        }
+    }
+    if ((a.bc = input(&b, args[13], BC_SIZE, names[13])) == NULL ||
+        (a.cu = input(&b, args[14], n, names[14])) == NULL) {
+        goto done;
+    }
+    a.s = PyFloat_AsDouble(args[15]);
+    if (a.s == -1.0 && PyErr_Occurred()) {
+        goto done;
+    }
+    if ((a.derivative = PyObject_IsTrue(args[16])) < 0) {
+        goto done;
+    }
+    if ((a.u = output(&b, args[17], n, "out")) == NULL) {
+        goto done;
+    }
+    int status;
+    Py_BEGIN_ALLOW_THREADS
+    status = iterate_core(&a);
+    Py_END_ALLOW_THREADS
+    if (status < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_BuildValue("(Odd)", args[17], a.speed, a.dspeed);
+done:
+    release_all(&b);
+    return result;
+}
+
+typedef struct {
+    Py_ssize_t n;
+    const double *src[4];
+    double *work;
+} System;
+
+static int
+copy_system(void *ctx)
+{
+    System *sys = ctx;
+    for (int i = 0; i < 4; i++) {
+        memcpy(sys->work + i * sys->n, sys->src[i], (size_t)sys->n * sizeof(double));
+    }
+    return 0;
+}
+
+/* solve_tridiagonal(dl, d, du, r, out): the tridiagonal solve of iterate(), on its own (tests, benchmarks) */
+static PyObject *
+py_solve_tridiagonal(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("solve_tridiagonal", nargs, 5) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *dl, *d, *du, *r;
+    double *u;
+    if ((d = vector(&b, args[1], &n, 0, "d")) == NULL) {
+        goto done;
+    }
+    if (n < 3) {
+        PyErr_Format(PyExc_ValueError, "the system must have at least 3 rows, got %zd", n);
+        goto done;
+    }
+    if ((dl = input(&b, args[0], n, "dl")) == NULL || (du = input(&b, args[2], n, "du")) == NULL ||
+        (r = input(&b, args[3], n, "r")) == NULL || (u = output(&b, args[4], n, "out")) == NULL) {
+        goto done;
+    }
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    /* the factorisation works in place: on copies */
+    double *work = malloc(4 * (size_t)n * sizeof(double));
+    ok = work != NULL;
+    if (ok) {
+        System sys = {n, {dl, d, du, r}, work};
+        copy_system(&sys);
+        double unused;
+        factor_solve(n, work, work + n, work + 2 * n, work + 3 * n, u, NULL, copy_system, &sys, &unused);
+        free(work);
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_NewRef(args[4]);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* mesh-dependent weights                                                                                 */
+
+/* compact_weights(x, wl, wd, wu, dl0, d0, du0) -> guard; the outputs have length n - 2 */
+static PyObject *
+py_compact_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *names[] = {"wl", "wd", "wu", "dl0", "d0", "du0"};
+    if (check_nargs("compact_weights", nargs, 7) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    double *w[6];
+    if (x == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    for (int i = 0; i < 6; i++) {
+        if ((w[i] = output(&b, args[1 + i], n - 2, names[i])) == NULL) {
+            goto done;
+        }
+    }
+    double guard = 0.0;
+    Py_BEGIN_ALLOW_THREADS
+    double *wl = w[0], *wd = w[1], *wu = w[2], *dl0 = w[3], *d0 = w[4], *du0 = w[5];
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
+        wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
+        wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
+        wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j];
+        dl0[j] = 1.0 / hm;
+        du0[j] = 1.0 / hp;
+        d0[j] = -(dl0[j] + du0[j]);
+        double up = wu[j] * hp, low = wl[j] * hm;
+        if (up > guard) {
+            guard = up;
+        }
+        if (low > guard) {
+            guard = low;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = PyFloat_FromDouble(guard);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* Three-point one-sided first-derivative weights at an end (cells h1 then h2 away from it). */
+static void
+one_sided(double h1, double h2, double sign, double *out)
+{
+    out[0] = sign * (-(2.0 * h1 + h2) / (h1 * (h1 + h2)));
+    out[1] = sign * ((h1 + h2) / (h1 * h2));
+    out[2] = sign * (-h1 / (h2 * (h1 + h2)));
+}
+
+/* The five vectors of a derivative operator (wm, w0, wp of length n, ends, ends_r of length 3) */
+typedef struct {
+    const double *wm, *w0, *wp, *ends, *ends_r;
+} Derivative;
+
+static int
+derivative_args(Buffers *b, PyObject *const *args, Py_ssize_t n, Derivative *D)
+{
+    return ((D->wm = input(b, args[0], n, "wm")) == NULL || (D->w0 = input(b, args[1], n, "w0")) == NULL ||
+            (D->wp = input(b, args[2], n, "wp")) == NULL || (D->ends = input(b, args[3], 3, "ends")) == NULL ||
+            (D->ends_r = input(b, args[4], 3, "ends_r")) == NULL) ? -1 : 0;
+}
+
+/* derivative_diagonals(x, wm, w0, wp, ends, ends_r): fills the outputs */
+static PyObject *
+py_derivative_diagonals(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("derivative_diagonals", nargs, 6) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    double *wm, *w0, *wp, *ends, *ends_r;
+    if (x == NULL || check_nodes(n) < 0 || (wm = output(&b, args[1], n, "wm")) == NULL ||
+        (w0 = output(&b, args[2], n, "w0")) == NULL || (wp = output(&b, args[3], n, "wp")) == NULL ||
+        (ends = output(&b, args[4], 3, "ends")) == NULL || (ends_r = output(&b, args[5], 3, "ends_r")) == NULL) {
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    wm[0] = w0[0] = wp[0] = 0.0;
+    wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        double hm = x[i] - x[i - 1], hp = x[i + 1] - x[i];
+        wm[i] = -hp / (hm * (hm + hp));
+        w0[i] = (hp - hm) / (hm * hp);
+        wp[i] = hm / (hp * (hm + hp));
+    }
+    one_sided(x[1] - x[0], x[2] - x[1], 1.0, ends);
+    one_sided(x[n - 1] - x[n - 2], x[n - 2] - x[n - 3], -1.0, ends_r);   /* mirrored: the sign flips */
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
+static void
+derivative_core(Py_ssize_t n, const Derivative *D, const double *f, double *df)
+{
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        df[i] = D->wm[i] * f[i - 1] + D->w0[i] * f[i] + D->wp[i] * f[i + 1];
+    }
+    df[0] = D->ends[0] * f[0] + D->ends[1] * f[1] + D->ends[2] * f[2];
+    df[n - 1] = D->ends_r[0] * f[n - 1] + D->ends_r[1] * f[n - 2] + D->ends_r[2] * f[n - 3];
+}
+
+/* apply_derivative(wm, w0, wp, ends, ends_r, f, out) */
+static PyObject *
+py_apply_derivative(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("apply_derivative", nargs, 7) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *f = vector(&b, args[5], &n, 0, "f");
+    double *df;
+    Derivative D;
+    if (f == NULL || check_nodes(n) < 0 || derivative_args(&b, args, n, &D) < 0 ||
+        (df = output(&b, args[6], n, "out")) == NULL) {
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    derivative_core(n, &D, f, df);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(args[6]);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* cumulative_integral(x, f, wm, w0, wp, ends, ends_r, from_end, positive, out) */
+static PyObject *
+py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("cumulative_integral", nargs, 10) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x"), *f;
+    double *out;
+    Derivative D;
+    int from_end, positive;
+    if (x == NULL || check_nodes(n) < 0 || (f = input(&b, args[1], n, "f")) == NULL ||
+        derivative_args(&b, args + 2, n, &D) < 0 || (from_end = PyObject_IsTrue(args[7])) < 0 ||
+        (positive = PyObject_IsTrue(args[8])) < 0 || (out = output(&b, args[9], n, "out")) == NULL) {
+        goto done;
+    }
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    double *df = malloc((size_t)n * sizeof(double));
+    ok = df != NULL;
+    if (ok) {
+        derivative_core(n, &D, f, df);
+        /* the cell integrals are formed in the order of summation, so cell i is final when it is added */
+#define CELL(i, cell)                                                          \
+        do {                                                                   \
+            double h = x[(i) + 1] - x[(i)];                                    \
+            double trapezoid = 0.5 * h * (f[(i)] + f[(i) + 1]);               \
+            cell = trapezoid - h * h / 12.0 * (df[(i) + 1] - df[(i)]);         \
+            if (positive && cell < 0.0) {                                      \
+                cell = trapezoid;                                              \
+            }                                                                  \
+        } while (0)
+        double cell;
+        if (from_end) {
+            out[n - 1] = 0.0;
+            for (Py_ssize_t i = n - 2; i >= 0; i--) {
+                CELL(i, cell);
+                out[i] = out[i + 1] + cell;
+            }
+        }
+        else {
+            out[0] = 0.0;
+            for (Py_ssize_t i = 1; i < n; i++) {
+                CELL(i - 1, cell);
+                out[i] = out[i - 1] + cell;
+            }
+        }
+#undef CELL
+        free(df);
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_NewRef(args[9]);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* integral_weights(x, wm, w0, wp, ends, ends_r, out) */
+static PyObject *
+py_integral_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("integral_weights", nargs, 7) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    double *w;
+    Derivative D;
+    if (x == NULL || check_nodes(n) < 0 || derivative_args(&b, args + 1, n, &D) < 0 ||
+        (w = output(&b, args[6], n, "out")) == NULL) {
+        goto done;
+    }
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    double *e = calloc((size_t)n, sizeof(double));
+    ok = e != NULL;
+    if (ok) {
+        /* trapezoid weights, and the end correction -sum_j e_j f'_j with e_j = (h_{j-1}**2 - h_j**2)/12 */
+        memset(w, 0, (size_t)n * sizeof(double));
+        for (Py_ssize_t i = 0; i < n - 1; i++) {
+            double h = x[i + 1] - x[i];
+            w[i] += 0.5 * h;
+            w[i + 1] += 0.5 * h;
+            e[i + 1] += h * h / 12.0;
+            e[i] -= h * h / 12.0;
+        }
+        for (Py_ssize_t i = 1; i < n - 1; i++) {   /* transpose of the derivative operator applied to e */
+            w[i - 1] -= e[i] * D.wm[i];
+            w[i] -= e[i] * D.w0[i];
+            w[i + 1] -= e[i] * D.wp[i];
+        }
+        for (int j = 0; j < 3; j++) {
+            w[j] -= e[0] * D.ends[j];
+            w[n - 1 - j] -= e[n - 1] * D.ends_r[j];
+        }
+        free(e);
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_NewRef(args[6]);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* module                                                                                                 */
+
+static PyMethodDef methods[] = {
+    {"iterate", (PyCFunction)(void (*)(void))py_iterate, METH_FASTCALL,
+     "iterate(k, dk, gl, dgl, shape, sqrt_j, liouville, wl, wd, wu, dl0, d0, du0, bc, cu, s, derivative, out)"
+     " -> (out, V, dV/dS)\n\nOne drive iterate; see ngflow.numerics._kernels.iterate."},
+    {"solve_tridiagonal", (PyCFunction)(void (*)(void))py_solve_tridiagonal, METH_FASTCALL,
+     "solve_tridiagonal(dl, d, du, r, out) -> out\n\nSolve of the rows dl[i] u[i-1] + d[i] u[i] + du[i] u[i+1]"
+     " = r[i] (dl[0], du[-1] unused; at least 3 rows), without pivoting, as iterate() does."},
+    {"compact_weights", (PyCFunction)(void (*)(void))py_compact_weights, METH_FASTCALL,
+     "compact_weights(x, wl, wd, wu, dl0, d0, du0) -> guard\n\nSee ngflow.numerics._kernels.compact_weights."},
+    {"derivative_diagonals", (PyCFunction)(void (*)(void))py_derivative_diagonals, METH_FASTCALL,
+     "derivative_diagonals(x, wm, w0, wp, ends, ends_r)\n\nSee ngflow.numerics.quadrature."},
+    {"apply_derivative", (PyCFunction)(void (*)(void))py_apply_derivative, METH_FASTCALL,
+     "apply_derivative(wm, w0, wp, ends, ends_r, f, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"cumulative_integral", (PyCFunction)(void (*)(void))py_cumulative_integral, METH_FASTCALL,
+     "cumulative_integral(x, f, wm, w0, wp, ends, ends_r, from_end, positive, out) -> out\n\n"
+     "See ngflow.numerics.quadrature."},
+    {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
+     "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {NULL, NULL, 0, NULL},
+};
+
+static int
+exec_module(PyObject *m)
+{
+    static const struct {
+        const char *name;
+        int value;
+    } constants[] = {
+        {"BC_DIRICHLET_A", BC_DIRICHLET_A}, {"BC_DIRICHLET_B", BC_DIRICHLET_B},
+        {"BC_VALUE_A", BC_VALUE_A}, {"BC_VALUE_B", BC_VALUE_B},
+        {"BC_DVALUE_A", BC_DVALUE_A}, {"BC_DVALUE_B", BC_DVALUE_B},
+        {"BC_NEUMANN_A", BC_NEUMANN_A}, {"BC_NEUMANN_B", BC_NEUMANN_B},
+        {"BC_H_A", BC_H_A}, {"BC_H_B", BC_H_B},
+        {"BC_BETA_A", BC_BETA_A}, {"BC_BETA_B", BC_BETA_B},
+        {"BC_SIZE", BC_SIZE},
+    };
+    for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {
+        if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyModuleDef_Slot slots[] = {
+    {Py_mod_exec, exec_module},
+    {0, NULL},
+};
+
+static struct PyModuleDef moduledef = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "ngflow.numerics._ckernels",
+    .m_doc = "Compiled kernels of ngflow (C, built at install time); use ngflow.numerics._kernels and "
+             "ngflow.numerics.quadrature, which wrap them.",
+    .m_size = 0,   /* no module state */
+    .m_methods = methods,
+    .m_slots = slots,
+};
+
+PyMODINIT_FUNC
+PyInit__ckernels(void)
+{
+    return PyModuleDef_Init(&moduledef);
+}
