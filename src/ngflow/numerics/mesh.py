@@ -37,7 +37,8 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
         Share of the map given to the uniform part, in (0, 1].
     interior : tuple of float
         Interior points to cluster at (density ``1/sqrt(delta**2 + (x - x_k)**2)``, smooth), e.g. where
-        ``mu = mu_s``; points within ``interior_spacing`` of an end are ignored.
+        ``mu = mu_s``; points within ``interior_spacing`` of a clustered end are ignored (that end's
+        clustering refines them already).
     interior_spacing : float
         Clustering length at the interior points (> 0).
     """
@@ -58,7 +59,12 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
     la = np.log1p(1.0 / da) if da is not None else 0.0
     lb = np.log1p(1.0 / db) if db is not None else 0.0
     di = check_real("interior_spacing", interior_spacing, low=smallest, low_open=False) / length
-    centres = [(xk - a) / length for xk in interior if di < (xk - a) / length < 1.0 - di]
+    # an interior point within its clustering length of a clustered end is already refined by that end's
+    # clustering; next to an end without one (a symmetry plane, e.g. a chute's yield point 0.05 d off its
+    # centre line) it still needs its own
+    lo_limit = di if da is not None else 0.0
+    hi_limit = 1.0 - di if db is not None else 1.0
+    centres = [(xk - a) / length for xk in interior if lo_limit < (xk - a) / length < hi_limit]
     li = [np.arcsinh((1.0 - zk) / di) + np.arcsinh(zk / di) for zk in centres]
     logs = la + lb + sum(li)
     if logs == 0.0 or uniform_fraction == 1.0:

@@ -78,8 +78,20 @@ def _cached_operator(a, b, n, spacing, polar, dirichlet, interior=()) -> SteadyO
     """Mesh and operator for a case's interval; cached because sweeps and fits reuse them."""
     if polar and a <= 0.0:
         raise InputError("a polar interval must lie at r > 0 (the axis is not supported by the 1D solver)")
-    x = clustered_mesh(a, b, n, spacing[0], spacing[1], interior=interior, interior_spacing=_YIELD_SPACING)
+    x = clustered_mesh(a, b, n, spacing[0], spacing[1], uniform_fraction=_uniform_fraction(b - a),
+                       interior=interior, interior_spacing=_YIELD_SPACING)
     return SteadyOperator(x, polar, dirichlet)
+
+
+#: Intervals longer than this (grain diameters) give less of the mesh to its uniform part.
+_UNIFORM_LENGTH = 1000.0
+
+
+def _uniform_fraction(length: float) -> float:
+    """Share of the mesh map given to uniform spacing: half up to 1000 d; beyond, shrinking like
+    ``sqrt(1000 d / L)``, since on long intervals the flow lives within the wall and yield-point clusters
+    (a 1e5 d planar cell with gravity had 3.7e-8 in S at N = 2000 with half of its nodes spread uniformly)."""
+    return 0.5 * min(1.0, math.sqrt(_UNIFORM_LENGTH / length))
 
 
 #: Clustering length (grain diameters) of the mesh where mu crosses mu_s: there 1/xi^2 ~ |mu - mu_s|^(2 alpha)
