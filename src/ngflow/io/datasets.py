@@ -16,7 +16,6 @@ the driving wall, not the wall's own.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any, ClassVar

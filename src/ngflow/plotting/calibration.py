@@ -12,9 +12,18 @@ import numpy as np
 
 __all__ = ["plot_profile_fit", "plot_profiles", "plot_mu_i_fit"]
 
-_LABELS = {"annular": "r/d", "planar": "depth y/d below the moving wall", "chute": "x/d from the centre line",
-           "stress_field": "x/d"}
 _VUNIT = {"model": "v (model units)", "wall": "v / V_wall", "centre": "v / v(0)"}
+
+
+def _axis_label(geometry: str) -> str:
+    """The coordinate's long name, from the geometry's case class (``"x/d"`` for an unknown one)."""
+    from ..errors import InputError
+    from ..io.datasets import geometry_class
+
+    try:
+        return geometry_class(geometry).axis_label
+    except InputError:
+        return "x/d"
 
 
 def _figure(n, size=(4.6, 3.6)):
@@ -73,7 +82,7 @@ def plot_profile_fit(result, name: str, ax=None, geometry: str | None = None, ve
     lo = np.min(v[pos]) if np.any(pos) else 1e-6
     hi = np.max(v[pos]) if np.any(pos) else 1.0
     ax.set_ylim(lo / 5.0, hi * 3.0)
-    ax.set_xlabel(_LABELS.get(geometry or d.summary.get("geometry", ""), "x/d"))
+    ax.set_xlabel(_axis_label(geometry or d.summary.get("geometry", "")))
     ax.set_ylabel(_VUNIT.get(velocity_unit or d.summary.get("velocity_unit", ""), "v"))
     ax.set_title(f"{d.name}: rms residual {d.rms:.3g}"
                  + (f" (local {result.local._dataset(name).rms:.3g})" if result.local is not None else ""),

@@ -31,6 +31,11 @@ local-law comparison, a failed ``local`` result); one that fails at the optimum 
 ``success = False`` with the reason in ``message`` (``raise_for_status`` raises
 :class:`~ngflow.errors.ConvergenceError`).
 
+Modules: :mod:`~.options` (what may be fitted, :class:`FitOptions`, bounds), :mod:`~.model` (a dataset's flow
+solved and predicted at its rows, the residuals), :mod:`~.problem` (the residual vector as plain, picklable
+data; Jacobian and covariance), :mod:`~.fitting` (:func:`fit`), :mod:`~.result` (:class:`CalibrationResult`)
+and :mod:`~.config` (:func:`load_fit_config`). Everything public is importable from this package.
+
 Reference: Kamrin & Koval, PRL 108, 178301 (2012): one parameter set, fitted to DEM data, for all geometries.
 """
 
@@ -42,6 +47,6 @@ from .model import STATIC, failure_reason, fit_mesh, predict_profile
 from .options import BOUNDARY_VELOCITY_BOUNDS, DEFAULT_BOUNDS, PARAMETERS, FitOptions
 from .result import CalibrationResult, DatasetFit, ParameterEstimate
 
-__all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "FitOptions", "ParameterEstimate", "DatasetFit",
+__all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "BOUNDARY_VELOCITY_BOUNDS", "FitOptions", "ParameterEstimate", "DatasetFit",
            "CalibrationResult", "fit", "predict_profile", "fit_mesh", "load_fit_config", "merge_local",
            "failure_reason", "STATIC"]

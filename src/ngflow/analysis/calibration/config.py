@@ -22,8 +22,9 @@ def load_fit_config(path) -> dict:
 
     Keys: ``material`` (a preset name, or a table with ``preset`` and any of mu_s, b, A, alpha, dimension,
     xi_form), ``parameters`` (list), ``[initial]``, ``[bounds]`` (``name = [low, high]``), ``[options]``
-    (fields of :class:`~ngflow.analysis.calibration.FitOptions`; booleans are TOML booleans, counts integers) and one ``[[dataset]]`` table
-    per dataset: ``path`` to a sidecar and/or the sidecar's own keys inline (see :mod:`ngflow.io.spec`).
+    (fields of :class:`~ngflow.analysis.calibration.FitOptions`; booleans are TOML booleans, counts
+    integers) and one ``[[dataset]]`` table per dataset: ``path`` to a sidecar and/or the sidecar's own keys
+    inline (see :mod:`ngflow.io.spec`).
     Relative paths are taken from the config's folder.
 
     Raises
