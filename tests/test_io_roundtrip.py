@@ -88,6 +88,18 @@ def test_chute_and_stress_field_round_trip(tmp_path):
     _same(back.mu, field.mu)
 
 
+def test_provenance_dates_become_text_for_the_json_report(tmp_path):
+    (tmp_path / "p.csv").write_text("x,v\n26,1\n30,0.1\n")
+    (tmp_path / "p.toml").write_text('file = "p.csv"\n[geometry]\ntype = "annular"\nradius = 25\n'
+                                     'wall_speed = 1\n[provenance]\ndate = 2024-05-01\n'
+                                     'runs = [{ id = 1, at = 2024-05-01T10:00:00 }]\n')
+    ds = read_dataset(tmp_path / "p.toml")
+    assert ds.provenance == {"date": "2024-05-01", "runs": [{"id": 1, "at": "2024-05-01T10:00:00"}]}
+    import json
+
+    assert json.loads(json.dumps(ds.to_dict()))["provenance"]["date"] == "2024-05-01"
+
+
 def test_mu_i_dataset_round_trip(tmp_path):
     i = np.linspace(0.01, 0.3, 12)
     ds = MuIDataset("mui", i, 0.26 + 1.05 * i, sigma=np.full(i.size, 0.005), included=i < 0.25,

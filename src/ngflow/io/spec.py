@@ -167,7 +167,7 @@ def dataset_from_spec(spec: dict, base_dir: str = ".", dimension: int | None = N
     for key, column in columns.items():
         if not isinstance(column, str):
             raise InputError(f"columns.{key} must be the name of a CSV column (a string), got {column!r}")
-    provenance = subtable(spec, "provenance")
+    provenance = _plain(subtable(spec, "provenance"))
     table = read_table(file)
     fit_weight = spec.get("fit_weight", 1.0)
     if kind == "mu_I":
@@ -175,6 +175,15 @@ def dataset_from_spec(spec: dict, base_dir: str = ".", dimension: int | None = N
     else:
         ds = _profile_dataset(spec, table, columns, name, file, fit_weight, dimension)
     return dataclasses.replace(ds, provenance=provenance) if provenance else ds
+
+
+def _plain(value):
+    """TOML values as JSON-ready data: dates and times as ISO 8601 text (for reports), the rest unchanged."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value.isoformat() if hasattr(value, "isoformat") else value
 
 
 def _file_name(spec: dict, key: str) -> str:
