@@ -65,45 +65,81 @@ def dataset_for(spec: dict, hd: float, **changes):
     return dataset_from_spec(spec, base_dir=HERE, dimension=3)
 
 
-def main(out_dir: str = "guillard2016-fit") -> dict:
+def scan(hd_scan=HD_SCAN, points: int | None = None, variants: bool = True) -> dict:
+    """Fit the profile at every H/d of ``hd_scan``, the local law beside it, and A with alpha at the best H/d.
+
+    Parameters
+    ----------
+    hd_scan : sequence of int
+        The H/d values tried (default :data:`HD_SCAN`, the full scan).
+    points : int, optional
+        Mesh nodes per model evaluation (default the configuration's, 400).
+    variants : bool
+        Also fit, at the best H/d, a zero-flux bottom plate, the slowest bins excluded and a prescribed
+        (no-slip) boundary speed.
+
+    Returns
+    -------
+    dict
+        ``best_hd``; ``scan`` (H/d -> the nonlocal :class:`~ngflow.CalibrationResult`, its ``local`` the local
+        law's); ``datasets`` (H/d -> the dataset fitted); ``rms`` (H/d -> (nonlocal rms, local-law rms), in
+        units of the assumed 5 % error); ``two`` (A and alpha free at the best H/d, rough walls) and ``correlation`` (its A-alpha
+        correlation); with ``variants`` also ``flux``, ``slow`` and ``noslip``.
+    """
     import dataclasses
 
     from ngflow.analysis.calibration import fit
-    from ngflow.commands.fit import write_outputs
 
     cfg, spec = load()
-    options = dataclasses.replace(cfg["options"], progress=False)
+    options = dataclasses.replace(cfg["options"], progress=False,
+                                  **({} if points is None else {"points": int(points)}))
     common = dict(material=cfg["material"], bounds=cfg["bounds"], options=options)
-    start = time.perf_counter()
+    datasets = {hd: dataset_for(spec, hd) for hd in hd_scan}
+    fits = {hd: fit(ds, ["A"], **common) for hd, ds in datasets.items()}
+    best_hd = min(fits, key=lambda h: fits[h].cost)
+    out = {"best_hd": best_hd, "scan": fits, "datasets": datasets,
+           "rms": {hd: (r.datasets[0].rms, r.local.datasets[0].rms) for hd, r in fits.items()}}
+    # what the profile cannot pin down: free alpha too, at the best H/d, with the paper's rough walls
+    out["two"] = two = fit(dataset_for(spec, best_hd), ["A", "alpha"], **common)
+    out["correlation"] = float(two.correlation[0, 1])
+    if variants:
+        # a zero-flux bottom plate (a modelling choice the data cannot confirm either)
+        out["flux"] = fit(dataset_for(spec, best_hd, walls={"fixed": "zero_flux"}), ["A", "alpha"], **common)
+        # the slowest creep is the least steady in DEM: leave out bins below 0.005 U and see what moves
+        out["slow"] = fit(dataset_for(spec, best_hd, exclude={"min_velocity": 0.005}), ["A"], **common)
+        # and a prescribed (not fitted) boundary speed: the plate's own (no slip)
+        out["noslip"] = fit(dataset_for(spec, best_hd, velocity={"boundary_velocity": "wall"}), ["A"], **common)
+    return out
 
+
+def main(out_dir: str | None = "guillard2016-fit", hd_scan=HD_SCAN, points: int | None = None,
+         variants: bool = True) -> dict:
+    """Run :func:`scan`, print the table and the verdict, write the best fit's files; return :func:`scan`'s dict.
+
+    ``python examples/fit_guillard2016.py`` runs the full scan with the variants (about 10 s). The arguments
+    are :func:`scan`'s, for a cheaper run (tests/test_examples.py: two H/d values, 200 points, no variants):
+    without ``variants`` the verdict is not printed, only the table, the best H/d and the A-alpha
+    correlation. ``out_dir=None`` writes nothing.
+    """
+    from ngflow.commands.fit import write_outputs
+
+    start = time.perf_counter()
+    out = scan(hd_scan, points, variants)
+    fits, best_hd, two = out["scan"], out["best_hd"], out["two"]
+    best = fits[best_hd]
     print("H/d  w_g      U/sqrt(P/rho)  | nonlocal: A (+-)        u_b/U   rms  | local: mu_s   u_b/U   rms"
           "   (? = not determined)")
-    scan = {}
-    for hd in HD_SCAN:
-        ds = dataset_for(spec, hd)
-        res = fit(ds, ["A"], **common)
+    flag = lambda p: " " if p.determined else "?"  # noqa: E731 - ? marks "not determined"
+    for hd, res in fits.items():
         a, ub = res.parameters["A"], res.nuisance["guillard2016:boundary_velocity"]
         loc = res.local
         lmu, lub = loc.parameters["mu_s"], loc.nuisance["guillard2016:boundary_velocity"]
-        scan[hd] = res
-        flag = lambda p: " " if p.determined else "?"  # noqa: E731 - ? marks "not determined"
-        print(f"{hd:4d} {ds.parameters['weight']:.5f}  {ds.parameters['wall_speed']:.4f}         | "
+        params = out["datasets"][hd].parameters
+        print(f"{hd:4d} {params['weight']:.5f}  {params['wall_speed']:.4f}         | "
               f"{a.value:6.3f} (+-{a.stderr:.3f}){flag(a)}  {ub.value:5.3f}{flag(ub)} "
               f"{res.datasets[0].rms:5.2f} | {lmu.value:6.4f}{flag(lmu)} {lub.value:5.3f}{flag(lub)} "
               f"{loc.datasets[0].rms:5.2f}")
-    best_hd = min(scan, key=lambda h: scan[h].cost)
-    best = scan[best_hd]
-
-    # what the profile cannot pin down: free alpha too, at the best H/d, with the paper's rough walls and with
-    # a zero-flux bottom plate (a modelling choice the data cannot confirm either)
-    two = fit(dataset_for(spec, best_hd), ["A", "alpha"], **common)
-    flux = fit(dataset_for(spec, best_hd, walls={"fixed": "zero_flux"}), ["A", "alpha"], **common)
-    # the slowest creep is the least steady in DEM: leave out bins below 0.005 U and see what moves
-    slow = fit(dataset_for(spec, best_hd, exclude={"min_velocity": 0.005}), ["A"], **common)
-    # and a prescribed (not fitted) boundary speed: the plate's own (no slip)
-    noslip = fit(dataset_for(spec, best_hd, velocity={"boundary_velocity": "wall"}), ["A"], **common)
-    files = write_outputs(best, out_dir, force=True)
-    elapsed = time.perf_counter() - start
+    files = write_outputs(best, out_dir, force=True) if out_dir is not None else []
 
     def line(r):
         return ", ".join(f"{k.split(':')[-1]} = {p.value:.3g} +- {p.stderr:.2g}"
@@ -113,18 +149,31 @@ def main(out_dir: str = "guillard2016-fit") -> dict:
     print(f"\nbest H/d in the scan: {best_hd} (rms residual {best.datasets[0].rms:.2f} in units of the assumed 5 % "
           f"error; local law {best.local.datasets[0].rms:.2f})")
     print(f"A and alpha free, rough walls:      {line(two)}; rms {two.datasets[0].rms:.2f}")
+    print(f"A-alpha correlation (rough walls): {out['correlation']:.3f}")
+    if variants:
+        _verdict(out, line)
+    wrote = f"wrote {', '.join(files)} to {out_dir}/; " if files else ""
+    print(f"\n{wrote}{time.perf_counter() - start:.1f} s in all")
+    return out
+
+
+def _verdict(out: dict, line) -> None:
+    """Print the variants and what the profile determines (the scan's ranges, the variants' numbers)."""
+    fits, best_hd, two = out["scan"], out["best_hd"], out["two"]
+    flux, slow, noslip = out["flux"], out["slow"], out["noslip"]
+    best = fits[best_hd]
+    hds = list(fits)
     print(f"A and alpha free, zero-flux bottom: {line(flux)}; rms {flux.datasets[0].rms:.2f}")
-    print(f"A-alpha correlation (rough walls): {two.correlation[0, 1]:.3f}")
     print(f"bins below 0.005 U excluded ({slow.datasets[0].summary['excluded_rows']} rows): {line(slow)}; "
           f"rms {slow.datasets[0].rms:.2f}")
     print(f"boundary speed prescribed = U (no slip): {line(noslip)}; rms {noslip.datasets[0].rms:.2f}")
-    rel = [scan[h].parameters["A"].relative_stderr for h in HD_SCAN]
-    rms = [scan[h].datasets[0].rms for h in HD_SCAN]
-    amp = [scan[h].parameters["A"].value for h in HD_SCAN]
-    local_rms = [scan[h].local.datasets[0].rms for h in HD_SCAN]
-    local_mu = [scan[h].local.parameters["mu_s"].value for h in HD_SCAN]
-    near = [h for h, r in zip(HD_SCAN, rms) if r <= 1.1 * min(rms)]
-    near_a = [scan[h].parameters["A"].value for h in near]
+    rel = [fits[h].parameters["A"].relative_stderr for h in hds]
+    rms = [fits[h].datasets[0].rms for h in hds]
+    amp = [fits[h].parameters["A"].value for h in hds]
+    local_rms = [fits[h].local.datasets[0].rms for h in hds]
+    local_mu = [fits[h].local.parameters["mu_s"].value for h in hds]
+    near = [h for h, r in zip(hds, rms) if r <= 1.1 * min(rms)]
+    near_a = [fits[h].parameters["A"].value for h in near]
     print(f"""
 What this profile determines, and what it does not:
   * It can: with mu_s, b, alpha fixed at the glass-bead values and H/d given, the nonlocal amplitude A (relative
@@ -135,7 +184,7 @@ What this profile determines, and what it does not:
   * It cannot: H/d (not given). A and H/d trade off: A grows {amp[0]:.2f} -> {amp[-1]:.2f} across the scan, and
     the rms stays within 10 % of its minimum ({min(rms):.2f}, at H/d = {best_hd}) for H/d in {near}, where A
     ranges over {min(near_a):.2f}-{max(near_a):.2f}: A is known only *given* H/d.
-    alpha: with alpha free, rough walls give A and alpha undetermined (correlation {two.correlation[0, 1]:.3f}).
+    alpha: with alpha free, rough walls give A and alpha undetermined (correlation {out['correlation']:.3f}).
     mu_s and b: no stress was measured (mu(z), P(z) are the ideal formula with rho g H / P_c = 0.35) and a u/U
     profile fixes one combination of them; the local law's fitted mu_s ({min(local_mu):.3f}-{max(local_mu):.3f},
     scaling as d/H) is far from any glass-bead value, so it is a curve fit, not a material property.
@@ -149,8 +198,6 @@ What this profile determines, and what it does not:
   * The systematic S-shaped residual is larger than the assumed 5 % digitisation error: with these fixed values
     the model does not reproduce this profile exactly. Calibrating a material needs more than one profile
     (other H, U, P_c), measured stresses and the grain size.""")
-    print(f"\nwrote {', '.join(files)} to {out_dir}/; {elapsed:.1f} s in all")
-    return {"best_hd": best_hd, "scan": scan, "two": two, "flux": flux, "slow": slow, "noslip": noslip}
 
 
 if __name__ == "__main__":

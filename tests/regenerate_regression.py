@@ -294,7 +294,7 @@ def planar_bvp(height: float, weight: float, speed: float, tol: float = BVP_TOL)
 
 
 def chute_bvp(width: float, weight: float, tol: float = BVP_TOL):
-    """Vertical chute, half width: state ``(g, g', v)``; returns ``(v(0), v(x), None, nodes)``."""
+    """Vertical chute, half width: state ``(g, g', v)``; returns ``(v(0), v(x), state(x), nodes)``."""
     half, w = width / 2.0, weight
     x_y = MU_S / w
 
@@ -317,7 +317,7 @@ def chute_bvp(width: float, weight: float, tol: float = BVP_TOL):
         return np.vstack([g, g / 3.0, 0.5 * (1.0 - x / half)])
 
     evaluate, _, nodes = _Piecewise(breaks, rhs, left, right, 3).solve(guess, None, tol)
-    return float(evaluate(0.0)[2, 0]), lambda x: evaluate(x)[2], None, nodes
+    return float(evaluate(0.0)[2, 0]), lambda x: evaluate(x)[2], evaluate, nodes
 
 
 def independent_values(tol: float = BVP_TOL) -> dict:
