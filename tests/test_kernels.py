@@ -1,0 +1,341 @@
+"""The compiled kernels (ngflow.numerics._ckernels) against independent NumPy computations.
+
+The tridiagonal solve and the drive iterate are checked against dense solves of the same rows assembled
+here from the scheme's formulas (the zero-flux closures kept as three-term rows, not eliminated), the
+sensitivity output against a finite difference, the quadrature against closed-form integrals, and the
+kernels in threads against serial calls.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from ngflow.numerics import _ckernels, _kernels as K
+from ngflow.numerics.quadrature import (apply_derivative, cumulative_integral, derivative_diagonals,
+                                        integral_weights)
+
+SIZES = [3, 4, 5, 6, 7, 50, 51, 400, 801]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# tridiagonal solve
+
+def random_system(n, rng, scale_rows=0.0):
+    """A random diagonally dominant tridiagonal system and its dense matrix; rows optionally scaled by
+    10**U(-scale_rows, scale_rows) (the solution is unchanged, the pivots span hundreds of decades)."""
+    dl = rng.uniform(-1.0, 1.0, n)
+    du = rng.uniform(-1.0, 1.0, n)
+    dl[0] = du[-1] = 0.0
+    d = (np.abs(dl) + np.abs(du) + rng.uniform(0.05, 2.0, n)) * rng.choice([-1.0, 1.0], n)
+    r = rng.normal(size=n)
+    dense = np.diag(d) + np.diag(dl[1:], -1) + np.diag(du[:-1], 1)
+    if scale_rows:
+        s = 10.0 ** rng.uniform(-scale_rows, scale_rows, n)
+        dl, d, du, r = dl * s, d * s, du * s, r * s
+    return (dl, d, du, r), dense, np.linalg.solve(dense, r if not scale_rows else r / s)
+
+
+@pytest.mark.parametrize("n", SIZES + [1000])
+def test_tridiagonal_solve_matches_dense_solve(n):
+    rng = np.random.default_rng(n)
+    for _ in range(5 if n < 100 else 2):
+        system, dense, ref = random_system(n, rng)
+        u = K.solve_tridiagonal(*system)
+        np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
+        # and the residual of the rows themselves
+        assert np.abs(dense @ u - system[3]).max() <= 1e-13 * np.abs(system[3]).max()
+
+
+@pytest.mark.parametrize("scale", [100.0, 250.0, 300.0])
+def test_tridiagonal_solve_with_pivots_over_hundreds_of_decades(scale):
+    """Row scalings of 1e+-250 push the division-free pivot recurrence out of range (its division fallback
+    must take over); 1e+-100 exercises its power-of-two rescaling. The solution is that of the unscaled rows."""
+    rng = np.random.default_rng(int(scale))
+    for n in (5, 64, 501, 1000):
+        system, _, ref = random_system(n, rng, scale_rows=scale)
+        u = K.solve_tridiagonal(*system)
+        np.testing.assert_allclose(u, ref, rtol=1e-11, atol=1e-12 * np.abs(ref).max())
+
+
+def test_tridiagonal_solve_does_not_touch_its_inputs_and_rejects_bad_shapes():
+    rng = np.random.default_rng(0)
+    system, _, _ = random_system(20, rng)
+    copies = [a.copy() for a in system]
+    K.solve_tridiagonal(*system)
+    assert all(np.array_equal(a, b) for a, b in zip(system, copies))
+    with pytest.raises(ValueError, match="length"):
+        K.solve_tridiagonal(system[0][:-1], *system[1:])
+    with pytest.raises(ValueError, match="at least 3"):
+        K.solve_tridiagonal(*(a[:2] for a in system))
+    # non-contiguous and integer inputs are converted, not misread
+    strided = [np.repeat(a, 2)[::2] for a in system]
+    assert np.array_equal(K.solve_tridiagonal(*strided), K.solve_tridiagonal(*system))
+    ints = [np.zeros(5, dtype=np.int64), np.full(5, 2, dtype=np.int64), np.zeros(5, dtype=np.int64),
+            np.arange(5)]
+    assert np.array_equal(K.solve_tridiagonal(*ints), np.arange(5) / 2.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# one drive iterate
+
+def smooth_mesh(n, a=2.0, b=12.0):
+    t = np.linspace(0.0, 1.0, n)
+    return a + (b - a) * (t + 0.08 * np.sin(np.pi * t))   # non-uniform, strictly increasing
+
+
+def material(s, shape):
+    """Smooth stand-ins for k(mu), g_loc(mu) and their mu-derivatives, at mu = s * shape."""
+    mu = s * shape
+    k = 0.5 + 3.0 * (mu - 0.3) ** 2
+    gl = mu ** 2 + 0.1 * mu
+    return k, 6.0 * (mu - 0.3), gl, 2.0 * mu + 0.1
+
+
+def problem(n, dirichlet, polar, s=0.7, seed=0):
+    """Arguments of iterate() for a smooth case; Dirichlet ends take the 'local' value u = sqrt(J) g_loc."""
+    rng = np.random.default_rng(seed)
+    x = smooth_mesh(n)
+    shape = 1.0 / x ** 2 if polar else 0.5 + 0.2 * np.cos(x)
+    sqrt_j = np.sqrt(x) if polar else np.ones(n)
+    liouville = 0.25 / x ** 2 if polar else np.zeros(n)
+    beta = 0.5 / x if polar else np.zeros(n)
+    wl, wd, wu, dl0, d0, du0, _ = K.compact_weights(x)
+    h = np.diff(x)
+    bc = np.zeros(K.BC_SIZE)
+    bc[K.BC_DIRICHLET_A], bc[K.BC_DIRICHLET_B] = dirichlet
+    bc[K.BC_NEUMANN_A:K.BC_NEUMANN_A + 3] = rng.uniform(0.1, 1.0, 3) * h[0] ** 2
+    bc[K.BC_NEUMANN_B:K.BC_NEUMANN_B + 3] = rng.uniform(0.1, 1.0, 3) * h[-1] ** 2
+    bc[K.BC_H_A], bc[K.BC_H_B] = h[0], h[-1]
+    bc[K.BC_BETA_A], bc[K.BC_BETA_B] = beta[0], beta[-1]
+    cu = rng.uniform(0.5, 1.5, n) * np.gradient(x)
+
+    def args(s, derivative=True):
+        k, dk, gl, dgl = material(s, shape)
+        b = bc.copy()
+        for value, dvalue, i in ((K.BC_VALUE_A, K.BC_DVALUE_A, 0), (K.BC_VALUE_B, K.BC_DVALUE_B, -1)):
+            b[value] = sqrt_j[i] * gl[i]
+            b[dvalue] = sqrt_j[i] * dgl[i] * shape[i]
+        return [k, dk, gl, dgl, shape, sqrt_j, liouville, wl, wd, wu, dl0, d0, du0, b, cu, s, derivative]
+
+    return args
+
+
+def dense_iterate(k, dk, gl, dgl, shape, sqrt_j, liouville, wl, wd, wu, dl0, d0, du0, bc, cu, s, derivative):
+    """The same rows as a dense matrix, the zero-flux closures as three-term rows, solved by LAPACK."""
+    n = k.size
+    m = n - 1
+    q, g = k - liouville, k * gl * sqrt_j
+    fs_weights = np.zeros((n, n))   # rows of W, the map from nodal sources to right-hand sides
+    a = np.zeros((n, n))
+    for i in range(1, m):
+        j = i - 1
+        a[i, i - 1:i + 2] = [dl0[j], d0[j], du0[j]]
+        fs_weights[i, i - 1:i + 2] = [wl[j], wd[j], wu[j]]
+    for end, row, cols, sign in (("a", 0, [0, 1, 2], -1.0), ("b", m, [m, m - 1, m - 2], 1.0)):
+        if bc[K.BC_DIRICHLET_A if end == "a" else K.BC_DIRICHLET_B] > 0.5:
+            continue
+        w0 = K.BC_NEUMANN_A if end == "a" else K.BC_NEUMANN_B
+        hb = bc[K.BC_H_A] * bc[K.BC_BETA_A] if end == "a" else bc[K.BC_H_B] * bc[K.BC_BETA_B]
+        a[row, cols[0]] = -1.0 + sign * hb
+        a[row, cols[1]] = 1.0
+        fs_weights[row, cols] = bc[w0:w0 + 3]
+    matrix = a - fs_weights * q[None, :]
+    rhs = -(fs_weights @ g)
+    for flag, value, row in ((K.BC_DIRICHLET_A, K.BC_VALUE_A, 0), (K.BC_DIRICHLET_B, K.BC_VALUE_B, m)):
+        if bc[flag] > 0.5:
+            matrix[row] = 0.0
+            matrix[row, row] = 1.0
+            rhs[row] = bc[value]
+    u = np.linalg.solve(matrix, rhs)
+    speed = s * cu @ u
+    fs = dk * shape * u - (dk * gl + k * dgl) * shape * sqrt_j
+    rhs_s = fs_weights @ fs
+    for flag, dvalue, row in ((K.BC_DIRICHLET_A, K.BC_DVALUE_A, 0), (K.BC_DIRICHLET_B, K.BC_DVALUE_B, m)):
+        if bc[flag] > 0.5:
+            rhs_s[row] = bc[dvalue]
+    us = np.linalg.solve(matrix, rhs_s)
+    return u, speed, cu @ u + s * cu @ us
+
+
+ENDS = [(True, True), (True, False), (False, True), (False, False)]
+
+
+@pytest.mark.parametrize("n", SIZES)
+@pytest.mark.parametrize("dirichlet", ENDS)
+@pytest.mark.parametrize("polar", [False, True])
+def test_iterate_matches_dense_solve_of_the_same_rows(n, dirichlet, polar):
+    args = problem(n, dirichlet, polar, seed=n)(0.7)
+    u, speed, dspeed = K.iterate(*args)
+    u_ref, speed_ref, dspeed_ref = dense_iterate(*args)
+    np.testing.assert_allclose(u, u_ref, rtol=1e-10, atol=1e-12 * np.abs(u_ref).max())
+    assert speed == pytest.approx(speed_ref, rel=1e-11)
+    assert dspeed == pytest.approx(dspeed_ref, rel=1e-10)
+    # without the sensitivity: the same u and speed, and no slope
+    u2, speed2, dspeed2 = K.iterate(*args[:-1], False)
+    assert np.array_equal(u, u2) and speed == speed2 and np.isnan(dspeed2)
+
+
+@pytest.mark.parametrize("dirichlet", ENDS)
+@pytest.mark.parametrize("polar", [False, True])
+def test_iterate_sensitivity_matches_finite_difference(dirichlet, polar):
+    args = problem(801, dirichlet, polar)
+    s, h = 0.7, 1e-5
+    _, _, slope = K.iterate(*args(s))
+    plus, minus = K.iterate(*args(s + h, False))[1], K.iterate(*args(s - h, False))[1]
+    assert slope == pytest.approx((plus - minus) / (2 * h), rel=1e-7)
+
+
+def test_iterate_converts_strided_arrays_and_checks_lengths():
+    args = problem(60, (True, False), True)(0.7)
+    ref = K.iterate(*args)
+    strided = [np.repeat(a, 2)[::2] if isinstance(a, np.ndarray) else a for a in args]
+    assert not strided[0].flags.c_contiguous
+    got = K.iterate(*strided)
+    assert np.array_equal(got[0], ref[0]) and got[1:] == ref[1:]
+    listed = [a.tolist() if isinstance(a, np.ndarray) else a for a in args]
+    assert np.array_equal(K.iterate(*listed)[0], ref[0])
+    bad = list(args)
+    bad[7] = bad[7][:-1]   # wl one short
+    with pytest.raises(ValueError, match="wl has length"):
+        K.iterate(*bad)
+    bad = list(args)
+    bad[13] = bad[13][:-1]
+    with pytest.raises(ValueError, match="bc has length"):
+        K.iterate(*bad)
+
+
+def test_boundary_layout_constants():
+    names = ["BC_DIRICHLET_A", "BC_DIRICHLET_B", "BC_VALUE_A", "BC_VALUE_B", "BC_DVALUE_A", "BC_DVALUE_B",
+             "BC_NEUMANN_A", "BC_NEUMANN_B", "BC_H_A", "BC_H_B", "BC_BETA_A", "BC_BETA_B"]
+    slots = [getattr(K, name) for name in names]
+    slots += [K.BC_NEUMANN_A + 1, K.BC_NEUMANN_A + 2, K.BC_NEUMANN_B + 1, K.BC_NEUMANN_B + 2]
+    assert sorted(slots) == list(range(K.BC_SIZE))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# mesh weights and quadrature
+
+def test_compact_weights_are_exact_for_quartics_on_any_mesh():
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.uniform(0.2, 1.0, 40))
+    wl, wd, wu, dl0, d0, du0, guard = K.compact_weights(x)
+    hm, hp = np.diff(x)[:-1], np.diff(x)[1:]
+    np.testing.assert_array_equal(dl0, 1 / hm)
+    np.testing.assert_array_equal(du0, 1 / hp)
+    assert guard == np.max(np.maximum(wu * hp, wl * hm))
+    for p in range(5):
+        u, upp = x ** p, p * (p - 1) * x ** max(p - 2, 0)
+        lhs = dl0 * u[:-2] + d0 * u[1:-1] + du0 * u[2:]
+        rhs = wl * upp[:-2] + wd * upp[1:-1] + wu * upp[2:]
+        np.testing.assert_allclose(lhs, rhs, rtol=1e-9, atol=1e-9 * np.abs(u).max())
+
+
+def graded_mesh(n, a=0.0, b=2.0):
+    t = np.linspace(0.0, 1.0, n)
+    return a + (b - a) * t ** 2 * (3 - 2 * t) * 0.6 + (b - a) * 0.4 * t   # smooth, clustered at both ends
+
+
+def test_derivative_weights_are_exact_for_quadratics_and_second_order():
+    x = graded_mesh(30)
+    diag = derivative_diagonals(x)
+    np.testing.assert_allclose(apply_derivative(diag, 3 * x ** 2 - x + 2), 6 * x - 1, rtol=1e-11, atol=1e-11)
+    errors = []
+    for n in (101, 201):
+        x = graded_mesh(n)
+        errors.append(np.abs(apply_derivative(derivative_diagonals(x), np.sin(3 * x)) - 3 * np.cos(3 * x)).max())
+    assert 1.8 < np.log2(errors[0] / errors[1]) < 2.3
+
+
+@pytest.mark.parametrize("f, F", [(np.exp, np.exp), (lambda x: np.cos(3 * x), lambda x: np.sin(3 * x) / 3),
+                                  (lambda x: 1 / (1 + x), lambda x: np.log1p(x))])
+def test_quadrature_matches_closed_form_to_fourth_order(f, F):
+    errors = []
+    for n in (41, 81, 161):
+        x = graded_mesh(n)
+        forward = cumulative_integral(x, f(x))
+        backward = cumulative_integral(x, f(x), from_end=True)
+        assert forward[0] == 0.0 and backward[-1] == 0.0
+        exact = F(x) - F(x[0])
+        err = max(np.abs(forward - exact).max(), np.abs(backward - (exact[-1] - exact)).max())
+        assert integral_weights(x) @ f(x) == pytest.approx(forward[-1], rel=1e-13)
+        errors.append(err)
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders > 3.6) & (orders < 4.4)), orders
+
+
+def test_positive_cumulative_integral_is_monotone_on_an_underresolved_spike():
+    x = np.linspace(0.0, 1.0, 25)
+    f = np.exp(-((x - 0.5) / 0.01) ** 2)   # far narrower than the cells
+    assert np.all(np.diff(cumulative_integral(x, f, positive=True)) >= 0.0)
+    assert np.any(np.diff(cumulative_integral(x, f)) < 0.0)   # what the flag prevents
+
+
+def test_quadrature_rejects_too_few_nodes():
+    with pytest.raises(ValueError, match="at least 3"):
+        derivative_diagonals([0.0, 1.0])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# threads
+
+def test_kernels_in_threads_match_serial_results():
+    cases = [problem(n, ends, polar, seed=n)(0.5 + 0.1 * j)
+             for j, (n, ends, polar) in enumerate([(301, (True, True), True), (2000, (True, False), True),
+                                                    (401, (False, True), False), (999, (False, False), True)])]
+    serial = [K.iterate(*c) for c in cases]
+    x = graded_mesh(3001)
+    f = np.sin(7 * x) + 2.0
+    quad = cumulative_integral(x, f, from_end=True)
+
+    def work(i):
+        for _ in range(60):
+            u, speed, dspeed = K.iterate(*cases[i % len(cases)])
+            ref = serial[i % len(cases)]
+            if not (np.array_equal(u, ref[0]) and speed == ref[1] and dspeed == ref[2]):
+                return False
+            if not np.array_equal(cumulative_integral(x, f, from_end=True), quad):
+                return False
+        return True
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        assert all(pool.map(work, range(8)))
+
+
+def test_tridiagonal_solve_releases_the_gil():
+    """While the main thread is inside a long solve, another thread runs Python code. With a switch interval
+    of minutes the main thread is never preempted, so the other thread can run only where the main thread
+    releases the GIL: during the compiled call, or nowhere if it held the GIL."""
+    n = 1_000_000
+    rng = np.random.default_rng(1)
+    off = rng.uniform(-1.0, 1.0, (2, n))
+    system = (off[0], 2.5 + rng.uniform(0.0, 1.0, n), off[1], rng.normal(size=n))
+    out = np.empty(n)
+    done = threading.Event()
+    counter = [0]
+
+    def spin():
+        while not done.is_set():
+            counter[0] += 1
+            time.sleep(2e-4)   # sleeping releases the GIL, so the main thread gets it back after its call
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(60.0)
+    spinner = threading.Thread(target=spin)
+    try:
+        spinner.start()
+        counts = []
+        for _ in range(3):
+            before = counter[0]
+            _ckernels.solve_tridiagonal(*system, out)
+            counts.append(counter[0] - before)
+    finally:
+        done.set()
+        spinner.join()
+        sys.setswitchinterval(interval)
+    assert max(counts) > 0, counts
