@@ -203,7 +203,7 @@ SIZE_RANGE = (1.0, 1e5)
 SPEED_RANGE = (1e-12, 1e4)
 #: Largest wall shear stress (units of P_wall) and weight density a case accepts.
 STRESS_MAX = 1e4
-WEIGHT_MAX = 10.0
+WEIGHT_MAX = 1.0
 #: Largest |x| of a StressField interval: node rounding (ulp of |x|) stays far below the wall spacing.
 POSITION_MAX = 1e6
 

@@ -27,7 +27,7 @@ class VerticalChute(FlowCase):
     width : float
         Chute width ``W/d``, in [1, 1e5].
     weight : float
-        Normalised weight density ``w_g``, in (0, 10]; with ``w_g W / 2 <= mu_s`` the wall friction does not
+        Normalised weight density ``w_g``, in (0, 1]; with ``w_g W / 2 <= mu_s`` the wall friction does not
         exceed yield and the chute is static (solved exactly: ``g = v = 0``).
     material, wall
         As for :class:`AnnularShear` (``wall`` applies to both walls).

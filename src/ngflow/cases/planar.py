@@ -27,7 +27,7 @@ class PlanarShear(FlowCase):
     height : float
         Cell height ``H/d``, in [1, 1e5].
     weight : float
-        Normalised weight density ``w_g = 4 m G nu / (P_wall pi d)``, in [0, 10].
+        Normalised weight density ``w_g = 4 m G nu / (P_wall pi d)``, in [0, 1].
     wall_speed, wall_stress : float
         Exactly one: top-wall speed in [1e-12, 1e4] or top-wall shear stress ``S / P_wall`` in [0, 1e4]
         (at or below mu_s the material is static).
