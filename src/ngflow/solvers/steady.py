@@ -15,8 +15,8 @@ weights are blended toward the second-order scheme, keeping the matrix an M-matr
 
 The mesh is a smooth analytic map clustered at the walls and where ``mu`` crosses ``mu_s`` (``k`` is not
 smooth there). A wall-speed drive is met by Newton's method on ``t = log(S/S_y - 1)`` for
-``log V(S) = log V_wall``, started from the local law's stress (quadratures only), run first on a max(200, N/8) mesh (which places the yield-point clustering at every N)
-and finished on the full one, with ``dV/dS`` from the sensitivity equation (same factorisation, a second
+``log V(S) = log V_wall``, started from the local law's stress (quadratures only), run first on a
+max(200, N/8) mesh (which places the yield-point clustering, at every N) and finished on the full one, with ``dV/dS`` from the sensitivity equation (same factorisation, a second
 right-hand side) and a bracket safeguard; ``mu - mu_s`` is formed without cancellation, so that slow drives
 (``mu_wall -> mu_s``) converge as well as fast ones. The velocity follows from fourth-order quadrature of the
 geometry's kinematics, summed from the fixed wall.
