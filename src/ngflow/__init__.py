@@ -22,6 +22,7 @@ _EXPORTS = {
     **dict.fromkeys(("FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField",
                      "GEOMETRIES", "register_geometry"), ".cases"),
     **dict.fromkeys(("solve", "solve_steady", "solve_local", "METHODS"), ".solvers"),
+    "solve_many": ".sweep.batch",
     "solve_fluidity": ".numerics",
     "SteadyResult": ".results",
     **dict.fromkeys(("infer_locus", "locus_from_result", "fit_log_profile", "LocusResult"), ".analysis.locus"),

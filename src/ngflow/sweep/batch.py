@@ -1,0 +1,355 @@
+"""Batched solves: many flow cases through one engine, as a list of results or one xarray Dataset.
+
+:func:`solve_many` splits the cases into chunks (tasks of at least ~50 ms, :func:`~ngflow.sweep.engines.chunk_size`),
+runs each chunk with :func:`ngflow.solve` on the chosen engine and puts the chunks back in order: the
+output is the same, bit for bit, whichever engine ran it. With ``as_dataset=True`` each worker reduces its
+results to *records* (the scalars, the status and, optionally, the profiles on a common normalised grid)
+before sending them back, so a sweep ships a few hundred bytes per case instead of the full profiles.
+
+Status codes are those of :data:`ngflow.errors.MESSAGES` (0 converged, 1 prescribed stress, 2-5 not
+converged or no flow), plus two of a batch: :data:`STATUS_INVALID` (the case could not be built: its
+parameters are outside the allowed range) and :data:`STATUS_RAISED` (the solver raised; with
+``on_error="record"``). A failed case keeps ``success = False``, its status and message; its scalars and
+profiles are NaN, never a number that could be mistaken for a solution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import defaults
+from ..errors import InputError, check_choice, check_int
+
+__all__ = ["solve_many", "records_to_dataset", "case_inputs", "STATUS_INVALID", "STATUS_RAISED",
+           "STATUS_MEANINGS", "PROFILE_FIELDS"]
+
+#: Status of a case whose parameters were refused when the case was built (a design point outside the
+#: allowed range, e.g. a chute too light to flow).
+STATUS_INVALID = -1
+#: Status of a case whose solve raised an exception (recorded only with ``on_error="record"``).
+STATUS_RAISED = -2
+#: The fields of a profile, in the order of :data:`ngflow.results.steady.PROFILE_FIELDS` (x first).
+PROFILE_FIELDS = ("x", "velocity", "mu", "pressure", "fluidity", "local_fluidity", "shear_rate",
+                  "inertial_number")
+
+
+def _status_meanings() -> dict:
+    from ..errors import MESSAGES
+
+    return {STATUS_INVALID: "invalid case: its parameters were refused when it was built",
+            STATUS_RAISED: "the solver raised an exception (recorded with on_error='record')", **MESSAGES}
+
+
+#: status code -> meaning, for the ``status`` variable of a dataset
+STATUS_MEANINGS = _status_meanings()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the task a worker runs
+# ---------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ChunkTask:
+    """One task: solve ``cases`` (None stands for an invalid case, with its reason in ``invalid``)."""
+
+    cases: tuple
+    options: dict
+    reduce: bool = True
+    profiles: int = 0
+    on_error: str = "raise"
+    invalid: tuple = ()
+
+
+@dataclass(frozen=True)
+class ChunkOutput:
+    """What a task returns: results or records, the seconds it took and the worker that ran it."""
+
+    value: object
+    seconds: float
+    pid: int
+    started: float    # time.time() at the task's start, for time-to-first-result in the benchmark
+
+
+def run_chunk(task: ChunkTask) -> ChunkOutput:
+    """Solve every case of a task in order (the function each engine runs)."""
+    from ..solvers import solve
+
+    wall0, t0 = time.time(), time.perf_counter()
+    results = []
+    for k, case in enumerate(task.cases):
+        if case is None:
+            results.append(("invalid", task.invalid[k]))
+            continue
+        try:
+            results.append(solve(case, **task.options))
+        except Exception as exc:    # noqa: BLE001 - recorded only when asked for
+            if task.on_error == "raise":
+                raise
+            results.append(("raised", f"{type(exc).__name__}: {_one_line(exc)}"))
+    if task.reduce:
+        value = _records(results, task.profiles)
+    else:
+        value = [_failed_result(task.cases[k], r) if isinstance(r, tuple) else r for k, r in enumerate(results)]
+    return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0)
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
+def _failed_result(case, failure):
+    from ..results import SteadyResult
+
+    kind, text = failure
+    status = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
+    return SteadyResult.failed(case, np.empty(0), status, _failure_message(kind, text), 0)
+
+
+def _failure_message(kind: str, text: str) -> str:
+    return f"invalid case: {text}" if kind == "invalid" else f"the solver raised {text}"
+
+
+def _records(results, profiles: int) -> dict:
+    """Reduce results (or ``(kind, reason)`` failures) to columns: scalars, status, optional profiles."""
+    m = len(results)
+    scalars: dict[str, np.ndarray] = {}
+    applicable: set = set()
+    success = np.zeros(m, dtype=bool)
+    status = np.zeros(m, dtype=np.int32)
+    niter = np.zeros(m, dtype=np.int32)
+    residual = np.full(m, np.nan)
+    message = []
+    grid = np.linspace(0.0, 1.0, profiles) if profiles else None
+    prof = {f: np.full((m, profiles), np.nan) for f in PROFILE_FIELDS} if profiles else {}
+    for i, r in enumerate(results):
+        if isinstance(r, tuple):
+            kind, text = r
+            status[i] = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
+            message.append(_failure_message(kind, text))
+            continue
+        success[i] = bool(r.success)
+        status[i] = int(r.status)
+        niter[i] = int(r.niter)
+        residual[i] = float(r.residual)
+        message.append(str(r.message))
+        for name, value in r.scalars.items():
+            col = scalars.setdefault(name, np.full(m, np.nan))
+            if value is not None and r.success:
+                col[i] = float(value)
+                applicable.add(name)
+        if profiles and r.success and len(r.x) >= 2:
+            x = np.asarray(r.x, dtype=float)
+            s = (x - x[0]) / (x[-1] - x[0])
+            for f in PROFILE_FIELDS:
+                prof[f][i] = np.interp(grid, s, np.asarray(getattr(r, f), dtype=float))
+    return {"success": success, "status": status, "message": np.array(message, dtype=str), "niter": niter,
+            "residual": residual, "scalars": scalars, "applicable": sorted(applicable), "profiles": prof}
+
+
+def concat_records(parts: list) -> dict:
+    """Join the records of consecutive chunks (in row order)."""
+    if not parts:
+        raise InputError("no records to join")
+    names = []
+    for p in parts:
+        for name in p["scalars"]:
+            if name not in names:
+                names.append(name)
+    out = {k: np.concatenate([p[k] for p in parts]) for k in ("success", "status", "niter", "residual")}
+    out["message"] = np.concatenate([np.asarray(p["message"], dtype=str) for p in parts])
+    out["scalars"] = {n: np.concatenate([p["scalars"].get(n, np.full(len(p["status"]), np.nan)) for p in parts])
+                      for n in names}
+    out["applicable"] = sorted(set().union(*(p["applicable"] for p in parts)))
+    fields = parts[0]["profiles"].keys()
+    out["profiles"] = {f: np.concatenate([p["profiles"][f] for p in parts]) for f in fields}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the dataset
+# ---------------------------------------------------------------------------------------------------------
+def case_inputs(cases) -> dict:
+    """The inputs of ``cases`` as columns (name -> array, one entry per case): ``geometry``, every scalar
+    case parameter (a drive not given is NaN; a wall condition its kind or value, as text when they mix) and
+    the material's fields as ``material.<field>`` (its preset name as ``material``)."""
+    columns: dict[str, list] = {}
+    n = len(cases)
+
+    def put(name, i, value):
+        columns.setdefault(name, [None] * n)[i] = value
+
+    for i, case in enumerate(cases):
+        if case is None:
+            continue
+        put("geometry", i, case.name)
+        for name, value in case.parameters().items():
+            if value is None or isinstance(value, (bool, int, float, str, np.integer, np.floating)):
+                put(name, i, value)
+        mat = case.material
+        put("material", i, mat.name)
+        for f in dataclasses.fields(mat):
+            if f.name != "name":
+                put(f"material.{f.name}", i, getattr(mat, f.name))
+    return {name: _column(values) for name, values in columns.items() if any(v is not None for v in values)}
+
+
+def _column(values: list) -> np.ndarray:
+    present = [v for v in values if v is not None]
+    if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in present):
+        return np.array([np.nan if v is None else float(v) for v in values])
+    return np.array(["" if v is None else str(v) for v in values], dtype=str)
+
+
+def records_to_dataset(records: dict, inputs: dict, attrs: dict | None = None):
+    """One :class:`xarray.Dataset` on the dimension ``case``: the inputs as coordinates, the scalars, the
+    status (``success``, ``status``, ``message``, ``niter``, ``residual``) and, when the records hold
+    profiles, each profile field on the normalised coordinate ``s = (x - x_a)/(x_b - x_a)`` in ``[0, 1]``
+    (``x`` itself is a variable of ``(case, s)``). Scalars a geometry does not define (the chute's centre
+    velocity elsewhere) are left out; failed cases are NaN in every scalar and profile."""
+    import xarray as xr
+
+    from ..results.steady import PROFILE_FIELDS as UNITS
+
+    n = len(records["status"])
+    coords = {"case": ("case", np.arange(n, dtype=np.int32))}
+    for name, values in inputs.items():
+        values = np.asarray(values)
+        if values.shape != (n,):
+            raise InputError(f"input {name!r} has {values.shape[0] if values.ndim else 0} values for {n} cases")
+        coords[name] = ("case", values)
+    data = {}
+    keep = records["applicable"] if np.any(records["success"]) else list(records["scalars"])
+    for name in records["scalars"]:
+        if name in keep:
+            data[name] = ("case", records["scalars"][name], {"long_name": name, "note": "NaN where not success"})
+    data["success"] = ("case", records["success"])
+    meanings = "; ".join(f"{k}: {v}" for k, v in sorted(STATUS_MEANINGS.items()))
+    data["status"] = ("case", records["status"], {"meanings": meanings})
+    data["message"] = ("case", records["message"].astype(object))
+    data["niter"] = ("case", records["niter"])
+    data["residual"] = ("case", records["residual"], {"long_name": "relative mismatch of the driven speed"})
+    profiles = records["profiles"]
+    if profiles:
+        p = next(iter(profiles.values())).shape[1]
+        coords["s"] = ("s", np.linspace(0.0, 1.0, p), {"long_name": "(x - x_a) / (x_b - x_a)"})
+        for f, values in profiles.items():
+            data[f] = (("case", "s"), values, {"units": UNITS.get(f, "")})
+    clash = set(coords) & set(data)
+    if clash:
+        raise InputError(f"input names clash with result variables: {sorted(clash)}")
+    from .. import __version__
+
+    all_attrs = {"ngflow_version": __version__, "cases": n, "failed": int(n - np.count_nonzero(records["success"]))}
+    all_attrs.update(attrs or {})
+    return xr.Dataset(data, coords=coords, attrs=all_attrs)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the entry point
+# ---------------------------------------------------------------------------------------------------------
+def solve_many(cases, *, points: int = defaults.POINTS, engine="serial", workers: int | None = None,
+               chunk_size: int | None = None, scheduler=None, as_dataset: bool = False, profiles: int = 0,
+               on_error: str = "raise", progress: bool = False, **options):
+    """Solve many flow cases, on this process, a process pool or a Dask cluster.
+
+    Each case is solved by :func:`ngflow.solve` (``points`` and ``options`` passed on), exactly as one by
+    one: the output is the same, bit for bit, for every engine, worker count and chunk size.
+
+    Parameters
+    ----------
+    cases : sequence of FlowCase
+        The cases, in output order.
+    points : int
+        Mesh nodes per solve.
+    engine : {"serial", "process", "dask"} or engine object
+        Where the chunks run (:mod:`ngflow.sweep.engines`); ``"dask"`` needs the ``dask`` extra.
+    workers : int, optional
+        Processes of the pool or workers of a local Dask cluster (default: the CPUs available).
+    chunk_size : int, optional
+        Cases per task (default: :func:`~ngflow.sweep.engines.chunk_size`, tasks of at least ~50 ms).
+    scheduler : str or dask.distributed.Client, optional
+        A Dask scheduler (implies ``engine="dask"``; default a local cluster).
+    as_dataset : bool
+        Return one :class:`xarray.Dataset` (:func:`records_to_dataset`) instead of the results.
+    profiles : int
+        With ``as_dataset``, nodes of the common normalised grid the profiles are interpolated on (linear
+        interpolation of the solver's nodes; 0: scalars only).
+    on_error : {"raise", "record"}
+        An exception in a solve propagates (default), or is recorded as a failed case
+        (status :data:`STATUS_RAISED`, the exception in ``message``).
+    progress : bool
+        A tqdm progress bar on stderr, shown only when stderr is a terminal.
+
+    Returns
+    -------
+    list of SteadyResult, or xarray.Dataset
+        One entry per case, in the order of ``cases``.
+    """
+    from .engines import estimated_solve_seconds, get_engine
+    from .engines import chunk_size as auto_chunk
+
+    cases = list(cases)
+    points = check_int("points", points, low=5)
+    profiles = check_int("profiles", profiles, low=0, high=100_000)
+    check_choice("on_error", on_error, ("raise", "record"))
+    if profiles and not as_dataset:
+        raise InputError("profiles applies with as_dataset=True (results carry their full profiles)")
+    from ..cases.base import FlowCase
+
+    for i, c in enumerate(cases):
+        if not isinstance(c, FlowCase):
+            raise InputError(f"cases[{i}] must be a FlowCase (e.g. ngflow.AnnularShear), got {type(c).__name__}")
+    eng = get_engine(engine, workers, scheduler)
+    with eng:
+        size = (auto_chunk(len(cases), eng.workers, estimated_solve_seconds(points)) if chunk_size is None
+                else check_int("chunk_size", chunk_size, low=1))
+        bounds = [(i, min(len(cases), i + size)) for i in range(0, len(cases), size)]
+        tasks = [ChunkTask(tuple(cases[a:b]), {"points": points, **options}, as_dataset, profiles, on_error)
+                 for a, b in bounds]
+        parts = run_tasks(eng, tasks, progress=progress, sizes=[b - a for a, b in bounds])
+    if not as_dataset:
+        return [r for part in parts for r in part.value]
+    if not cases:
+        raise InputError("as_dataset needs at least one case")
+    records = concat_records([p.value for p in parts])
+    return records_to_dataset(records, case_inputs(cases), {"points": points})
+
+
+def run_tasks(engine, tasks, *, progress=False, sizes=None, on_done=None) -> list:
+    """Run ``tasks`` on an entered engine; return their :class:`ChunkOutput` in task order.
+
+    ``on_done(index, output)`` is called as each task finishes (e.g. to keep it on disk); ``sizes`` (cases
+    per task) drive the progress bar.
+    """
+    out = [None] * len(tasks)
+    bar = _progress_bar(sum(sizes) if sizes else len(tasks), progress)
+    try:
+        for i, output in engine.map_unordered(run_chunk, tasks):
+            out[i] = output
+            if on_done is not None:
+                on_done(i, output)
+            if bar is not None:
+                bar.update(sizes[i] if sizes else 1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def _progress_bar(total: int, progress: bool):
+    if not progress:
+        return None
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="case", file=sys.stderr, smoothing=0.1, dynamic_ncols=True)

@@ -1,0 +1,114 @@
+"""The Dask distributed engine: the tasks of a sweep on a cluster (needs ``pip install 'ngflow[dask]'``).
+
+Imported only when ``engine="dask"`` (or ``--scheduler``) is asked for; nothing else in ngflow imports dask.
+Every worker must be able to import ngflow (the same version: the results are compared bit for bit with a
+serial run in the tests). A task is a chunk of cases (:func:`ngflow.sweep.engines.chunk_size`), at least
+~50 ms of work, because the scheduler spends ~2 ms per task.
+"""
+
+from __future__ import annotations
+
+from ..errors import InputError, check_int, check_real
+
+__all__ = ["DaskEngine"]
+
+
+class DaskEngine:
+    """Run tasks through a :class:`dask.distributed.Client`.
+
+    Parameters
+    ----------
+    scheduler : str or Client, optional
+        A scheduler address (``"tcp://host:8786"``) or an existing client (left open on exit). Without one a
+        :class:`dask.distributed.LocalCluster` is started on entry and closed on exit.
+    workers : int, optional
+        Workers of the local cluster (default: the CPUs of this process), one thread each.
+    processes : bool
+        Local cluster workers as processes (default) or as threads of this process (starts in a fraction of
+        a second; the solves then share the GIL).
+    timeout : float
+        Seconds to wait for a scheduler given by address (> 0).
+    """
+
+    name = "dask"
+
+    def __init__(self, scheduler=None, workers: int | None = None, processes: bool = True, timeout: float = 10.0):
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise InputError("the 'dask' engine needs dask distributed: pip install 'ngflow[dask]'") from None
+        from .engines import default_workers
+
+        if scheduler is not None and workers is not None:
+            raise InputError("workers applies to a local Dask cluster; with a scheduler the cluster decides")
+        self.scheduler = scheduler
+        self._local_workers = default_workers() if workers is None else check_int("workers", workers, low=1)
+        self.processes = bool(processes)
+        self.timeout = check_real("timeout", timeout, low=0.0)
+        self._client = None
+        self._cluster = None
+        self._own_client = False
+        self._depth = 0
+
+    @property
+    def workers(self) -> int:
+        """Workers known to the scheduler (the local cluster's count before start-up)."""
+        if self._client is not None:
+            n = len(self._client.scheduler_info().get("workers", {}))
+            if n:
+                return n
+        return self._local_workers
+
+    @property
+    def client(self):
+        return self._client
+
+    def __enter__(self):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self._depth += 1
+        if self._client is not None:
+            return self
+        if self.scheduler is None:
+            self._cluster = LocalCluster(n_workers=self._local_workers, threads_per_worker=1,
+                                         processes=self.processes, dashboard_address=":0",
+                                         silence_logs=logging.ERROR)
+            self._client = Client(self._cluster)
+            self._own_client = True
+        elif isinstance(self.scheduler, str):
+            try:
+                self._client = Client(self.scheduler, timeout=f"{self.timeout}s")
+            except (OSError, TimeoutError) as exc:
+                raise InputError(f"scheduler {self.scheduler}: cannot connect ({exc})") from None
+            self._own_client = True
+        else:
+            self._client = self.scheduler
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self._depth -= 1
+        if self._depth > 0:    # re-entered: the outermost exit closes
+            return False
+        self._depth = 0
+        client, cluster = self._client, self._cluster
+        self._client = self._cluster = None
+        if self._own_client and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        return False
+
+    def map_unordered(self, fn, tasks):
+        from distributed import as_completed
+
+        if self._client is None:
+            raise RuntimeError("DaskEngine.map_unordered must be called inside 'with engine:'")
+        futures = [self._client.submit(fn, task, pure=False) for task in tasks]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for fut in as_completed(futures):
+                yield index[fut.key], fut.result()
+        finally:
+            self._client.cancel([f for f in futures if not f.done()])

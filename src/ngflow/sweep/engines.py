@@ -1,0 +1,216 @@
+"""Where the tasks of a sweep run: in this process, in a pool of worker processes, or on a Dask cluster.
+
+An engine runs ``fn(task)`` for every task of a list and yields ``(index, value)`` pairs as tasks finish
+(any order); the caller puts them back in order, so the result of a sweep never depends on the engine, the
+number of workers or the order in which chunks complete. ``fn`` and the tasks must pickle (cases, materials
+and datasets do). Engines are context managers: workers are started on entry (or on first use) and stopped
+on exit, also on an error or an interrupt, when tasks not yet started are cancelled. Entering an engine
+that is already open (``with engine: solve_many(..., engine=engine)``) reuses its workers; the outermost
+exit stops them.
+
+* :class:`SerialEngine` (``"serial"``): a plain loop here; no start-up, nothing pickled.
+* :class:`ProcessEngine` (``"process"``): :class:`concurrent.futures.ProcessPoolExecutor` with the
+  ``forkserver`` start method where the platform has it, else ``spawn`` (never ``fork``: a forked child of a
+  threaded parent can deadlock). Each worker ignores SIGINT (Ctrl-C is the parent's to handle: it cancels
+  what has not started and keeps what has finished) and runs BLAS single-threaded (its own process, so this
+  is not the caller's state; several workers on few cores must not oversubscribe them).
+* :class:`~ngflow.sweep.dask_engine.DaskEngine` (``"dask"``): a Dask distributed client, to a scheduler at an
+  address or on a :class:`dask.distributed.LocalCluster`; in its own module, imported only when asked for,
+  so that nothing else imports dask.
+
+A worker's first task pays its start-up (interpreter, imports, loading the compiled kernels): a few tenths
+of a second, measured by ``benchmarks/sweep.py``. Tasks are therefore chunks of many solves
+(:func:`chunk_size`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from ..errors import InputError, check_choice, check_int
+
+__all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "default_workers", "chunk_size",
+           "chunk_bounds", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS"]
+
+#: Engine names accepted by :func:`get_engine` (and ``--engine``).
+ENGINES = ("serial", "process", "dask")
+#: No task shorter than this, by the cost estimate: Dask spends ~2 ms per task, a process pool ~0.1-0.5 ms.
+MIN_TASK_SECONDS = 0.05
+#: Tasks about this long when there are enough cases (a few per worker otherwise, for load balance).
+TARGET_TASK_SECONDS = 0.25
+#: Tasks per worker aimed at when a sweep is too small for :data:`TARGET_TASK_SECONDS` tasks.
+TASKS_PER_WORKER = 4
+
+
+def default_workers() -> int:
+    """The CPUs this process may use (its affinity mask where the platform reports one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def estimated_solve_seconds(points: int) -> float:
+    """A conservative estimate of one driven steady solve at ``points`` nodes with a fresh mesh (distinct
+    yield points defeat the mesh cache): 1 ms + 2 us per node, measured on the 2-core reference machine
+    (4.7 ms at 2000 nodes, 2.2 ms at 400, numba kernels). Only chunk sizes depend on it, never results."""
+    return 1e-3 + 2e-6 * points
+
+
+def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
+    """Cases per task: at least :data:`MIN_TASK_SECONDS` of work each; about :data:`TARGET_TASK_SECONDS`
+    when there are enough cases, fewer (down to the minimum) so that each worker gets
+    :data:`TASKS_PER_WORKER` tasks.
+
+    ``max(ceil(0.05 / c), min(ceil(0.25 / c), ceil(n / (4 workers))))``, with ``c`` the estimated seconds per
+    case, capped at ``n``.
+    """
+    n = check_int("number of cases", n, low=0)
+    workers = check_int("workers", workers, low=1)
+    if n == 0:
+        return 1
+    c = max(float(seconds_per_case), 1e-9)
+    floor = math.ceil(MIN_TASK_SECONDS / c)
+    target = math.ceil(TARGET_TASK_SECONDS / c)
+    balanced = math.ceil(n / (TASKS_PER_WORKER * workers))
+    return max(1, min(n, max(floor, min(target, balanced))))
+
+
+def chunk_bounds(rows, size: int) -> list[tuple[int, int]]:
+    """Split the sorted row indices ``rows`` into runs of consecutive rows of at most ``size``: a list of
+    half-open ``(start, stop)`` ranges (a resumed sweep's remaining rows may have gaps)."""
+    size = check_int("chunk_size", size, low=1)
+    out = []
+    rows = list(rows)
+    i = 0
+    while i < len(rows):
+        start = rows[i]
+        j = i
+        while j + 1 < len(rows) and rows[j + 1] == rows[j] + 1 and j + 1 - i < size:
+            j += 1
+        out.append((start, rows[j] + 1))
+        i = j + 1
+    return out
+
+
+class SerialEngine:
+    """Run the tasks one after the other in this process."""
+
+    name = "serial"
+    workers = 1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def map_unordered(self, fn, tasks):
+        for i, task in enumerate(tasks):
+            yield i, fn(task)
+
+
+def _worker_init() -> None:
+    """Initializer of a pool worker (a process of ours): Ctrl-C is the parent's, BLAS runs single-threaded."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except Exception:   # pragma: no cover - threadpoolctl is a dependency; a missing BLAS is not an error
+        pass
+
+
+class ProcessEngine:
+    """A pool of ``workers`` worker processes (:class:`concurrent.futures.ProcessPoolExecutor`).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes (>= 1; default :func:`default_workers`).
+    start_method : {"forkserver", "spawn"}, optional
+        Default ``"forkserver"`` where available, else ``"spawn"``.
+    """
+
+    name = "process"
+
+    def __init__(self, workers: int | None = None, start_method: str | None = None):
+        import multiprocessing
+
+        self.workers = default_workers() if workers is None else check_int("workers", workers, low=1)
+        methods = multiprocessing.get_all_start_methods()
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in methods else "spawn"
+        check_choice("start_method", start_method, tuple(m for m in ("forkserver", "spawn") if m in methods))
+        self.start_method = start_method
+        self._pool = None
+        self._depth = 0
+
+    def __enter__(self):
+        import concurrent.futures
+        import multiprocessing
+
+        if self._pool is None:
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context(self.start_method),
+                initializer=_worker_init)
+        self._depth += 1
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        # re-entrant: a pool the caller holds open (``with engine: solve_many(..., engine=engine)``) is
+        # closed only by the outermost exit
+        self._depth -= 1
+        if self._depth > 0:
+            return False
+        self._depth = 0
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            # on an error or Ctrl-C: tasks not started are dropped; running ones (one chunk per worker,
+            # a fraction of a second) finish, so no worker is killed mid-write
+            pool.shutdown(wait=True, cancel_futures=exc_type is not None)
+        return False
+
+    def map_unordered(self, fn, tasks):
+        import concurrent.futures
+
+        if self._pool is None:
+            raise RuntimeError("ProcessEngine.map_unordered must be called inside 'with engine:'")
+        futures = {self._pool.submit(fn, task): i for i, task in enumerate(tasks)}
+        try:
+            for fut in concurrent.futures.as_completed(futures):
+                yield futures[fut], fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
+def get_engine(engine="serial", workers: int | None = None, scheduler=None, processes: bool = True):
+    """An engine from its name (``"serial"``, ``"process"``, ``"dask"``) or an engine object (returned as is).
+
+    ``workers`` is the pool's or the local Dask cluster's worker count; ``scheduler`` a Dask scheduler
+    address or :class:`dask.distributed.Client` (implies ``"dask"``; without one a local cluster of
+    ``workers`` workers is started, ``processes`` saying whether they are processes or threads).
+    """
+    if engine is None:
+        engine = "dask" if scheduler is not None else "serial"
+    if not isinstance(engine, str):
+        if not hasattr(engine, "map_unordered"):
+            raise InputError(f"engine must be one of {', '.join(map(repr, ENGINES))} or an engine object, "
+                             f"got {engine!r}")
+        return engine
+    check_choice("engine", engine, ENGINES)
+    if scheduler is not None and engine != "dask":
+        raise InputError(f"scheduler is for the 'dask' engine, not {engine!r}")
+    if engine == "serial":
+        if workers not in (None, 1):
+            raise InputError(f"workers must be 1 (or not given) for the 'serial' engine, got {workers!r}")
+        return SerialEngine()
+    if engine == "process":
+        return ProcessEngine(workers)
+    from .dask_engine import DaskEngine
+
+    return DaskEngine(scheduler=scheduler, workers=workers, processes=processes)
