@@ -76,5 +76,9 @@ class AnnularShear(FlowCase):
     def boundary_conditions(self):
         return (self.inner_wall, self.outer_wall)
 
+    def yield_positions(self, s):
+        # S (R/r)**2 = mu_s
+        return (self.radius * (s / self.material.mu_s) ** 0.5,)
+
     def yield_stress(self):
         return self.material.mu_s

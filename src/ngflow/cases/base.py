@@ -177,6 +177,11 @@ class FlowCase(abc.ABC):
                 out[f.name] = value
         return out
 
+    def yield_positions(self, s: float):
+        """Positions where ``s * friction_shape(x) = mu_s`` in closed form, or None if the case has none
+        (the solver then finds them numerically)."""
+        return None
+
     def yield_stress(self) -> float:
         """Drive stress ``S`` at which ``mu`` first reaches ``mu_s`` somewhere: ``mu_s / max friction_shape``."""
         a, b = self.interval()

@@ -82,5 +82,9 @@ class VerticalChute(FlowCase):
     def boundary_conditions(self):
         return (FluidityBC("symmetry"), self.wall)
 
+    def yield_positions(self, s):
+        # S w |x| = mu_s
+        return (self.material.mu_s / (s * self.weight),)
+
     def yield_stress(self):
         return self.material.mu_s / (self.weight * self.width / 2.0)

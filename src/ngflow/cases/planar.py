@@ -82,5 +82,9 @@ class PlanarShear(FlowCase):
     def boundary_conditions(self):
         return (self.top_wall, self.bottom_wall)
 
+    def yield_positions(self, s):
+        # S / (1 + w y) = mu_s; uniform friction without gravity crosses nowhere
+        return ((s / self.material.mu_s - 1.0) / self.weight,) if self.weight > 0.0 else ()
+
     def yield_stress(self):
         return self.material.mu_s

@@ -111,6 +111,11 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
     A probe value exactly at yield counts as a root (a strict sign test missed the chute's yield point when
     it fell on a probe node, leaving it unclustered).
     """
+    grid = _YIELD_SPACING / 64
+    exact = case.yield_positions(s)
+    if exact is not None:
+        inside = sorted(r for r in exact if a < r < b)[:limit]
+        return tuple(float(round(r / grid) * grid) for r in inside)
     mu_s = case.material.mu_s
 
     def excess(x):
@@ -141,7 +146,6 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
         fhi = np.where(~left & again, 0.5 * fhi, fhi)
         previous = side
     root = np.where(np.abs(flo) < np.abs(fhi), lo, hi)
-    grid = _YIELD_SPACING / 64
     return tuple(float(round(r / grid) * grid) for r in root)
 
 
@@ -217,6 +221,8 @@ class _Evaluator:
         mu, k, dk, gl, dgl = self.fields(s, eps)
         wl, wd, wu, self.blended = op.weights(k)
         self.last_local = (s, gl)
+        # kept for the self-check of the accepted iterate, which needs the same coefficients and weights
+        self.last_rows = (s, eps, k, gl, dgl, (wl, wd, wu))
         bc = op.bc_template.copy()
         (bc[_kernels.BC_VALUE_A], bc[_kernels.BC_VALUE_B]), (bc[_kernels.BC_DVALUE_A], bc[_kernels.BC_DVALUE_B]) = \
             self._bc_values(gl, dgl)
@@ -521,12 +527,16 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     """
     op = ev.op
     x = op.x
-    _, k, _, gl, dgl = ev.fields(s, eps)
+    last = getattr(ev, "last_rows", None)
+    if last is not None and last[0] == s and last[1] == eps:
+        k, gl, dgl, (wl, wd, wu) = last[2:]
+    else:
+        _, k, _, gl, dgl = ev.fields(s, eps)
+        wl, wd, wu, _ = op.weights(k)
     q = k - op.liouville
     big = k * gl * op.sqrtJ
     f = q * u - big                       # u'' from the equation
     fa = np.abs(q * u) + np.abs(big)      # its rounding scale
-    wl, wd, wu, _ = op.weights(k)
     dl0, du0 = op.dl0, op.du0
     lhs = dl0 * (u[:-2] - u[1:-1]) + du0 * (u[2:] - u[1:-1])
     res = np.abs(lhs - (wl * f[:-2] + wd * f[1:-1] + wu * f[2:]))
