@@ -18,6 +18,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#if defined(_MSC_VER) && !defined(__clang__)
+#define restrict __restrict   /* MSVC spells C99's restrict this way */
+#endif
+
 /* layout of the boundary-data vector ``bc`` of iterate(); exported to Python as module constants */
 enum {
     BC_DIRICHLET_A = 0, BC_DIRICHLET_B = 1,
