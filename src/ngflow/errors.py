@@ -33,6 +33,16 @@ MESSAGES = {
     6: "static: the friction is at or below mu_s everywhere, so the material does not flow (g = 0 and v = 0 "
        "exactly)",
     7: "failed the post-solve self-check, so no answer is returned",
+    # the dynamic form and transients (issue 10)
+    20: "at rest: below the size-dependent flow threshold of the dynamic form, g = 0 is the only stable steady "
+        "state (g = 0 and v = 0 exactly)",
+    21: "no convergence: Newton's method and its pseudo-transient continuation failed on the fluidity equation",
+    22: "solved: the stress field is prescribed; Newton's method converged on the fluidity equation",
+    23: "integrated to the final time",
+    24: "stopped: steady state reached (every rate below the requested tolerance)",
+    25: "no convergence: the time step fell below its minimum (Newton failed or the error could not be controlled)",
+    26: "stopped: the step limit was reached before the final time",
+    27: "stopped by an observer",
 }
 
 

@@ -8,9 +8,16 @@ from typing import Literal
 
 from ..errors import InputError, check_choice, check_real
 
-__all__ = ["Material", "MATERIALS", "get_material", "XiForm"]
+__all__ = ["Material", "MATERIALS", "get_material", "XiForm", "ModelForm"]
 
 XiForm = Literal["kk2012", "hk2013"]
+#: ``"kk2012"``: the paper's steady law relaxing in time; ``"dynamic"``: Henann & Kamrin (2014) (see
+#: :mod:`ngflow.rheology.dynamic`).
+ModelForm = Literal["kk2012", "dynamic"]
+
+#: Fields of the time-dependent extension (issue 10) and their defaults; :meth:`Material.to_dict` leaves them
+#: out at these values, so steady outputs of existing materials are unchanged.
+_DYNAMIC_DEFAULTS = {"t0": 1.0, "model": "kk2012"}
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,16 @@ class Material:
         factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013).
     name : str
         A label; the preset's key for presets.
+    t0 : float
+        Fluidity relaxation time, > 0, in the inertial-time units of the flow (default 1): the factor of
+        ``dg/dt`` in either model form.
+    model : {"kk2012", "dynamic"}
+        Which fluidity equation the material obeys (see :mod:`ngflow.rheology.dynamic`):
+        ``"kk2012"`` (default), the paper's law relaxing, ``t0 dg/dt = xi**2 lap g - (g - g_loc)``, whose
+        steady state is eq. (5); ``"dynamic"``, Henann & Kamrin (2014),
+        ``t0 dg/dt = A**2 d**2 lap g - (mu_s - mu) g - b t_i(P) mu g**2``, for which ``g = 0`` is always a
+        solution and flow needs a size-dependent threshold (``alpha`` and ``xi_form`` play no part in it:
+        its cooperativity length is ``A d / sqrt|mu - mu_s|``).
     """
 
     mu_s: float
@@ -52,6 +69,8 @@ class Material:
     density: float | None = None
     xi_form: XiForm = "kk2012"
     name: str = ""
+    t0: float = 1.0
+    model: ModelForm = "kk2012"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -62,6 +81,8 @@ class Material:
         set_(self, "d", check_real("d", self.d, low=0.0))
         check_choice("dimension", self.dimension, (2, 3))
         check_choice("xi_form", self.xi_form, ("kk2012", "hk2013"))
+        set_(self, "t0", check_real("t0", self.t0, low=0.0))
+        check_choice("model", self.model, ("kk2012", "dynamic"))
         if self.dimension == 2:
             if self.density is not None:
                 raise InputError("density applies to 3D materials only (dimension=3); give mass for 2D disks")
@@ -85,8 +106,13 @@ class Material:
         return dataclasses.replace(self, d=1.0, density=1.0)
 
     def to_dict(self) -> dict:
-        """Plain-data view, for JSON."""
-        return dataclasses.asdict(self)
+        """Plain-data view, for JSON (``t0`` and ``model`` only where they differ from their defaults, so that
+        ``Material(**m.to_dict()) == m`` and the records of steady kk2012 materials stay as they were)."""
+        out = dataclasses.asdict(self)
+        for key, default in _DYNAMIC_DEFAULTS.items():
+            if out[key] == default:
+                del out[key]
+        return out
 
 
 #: Published parameter sets, by name.
@@ -95,6 +121,9 @@ MATERIALS: dict[str, Material] = {
                              name="kk2012-disks"),
     "hk2013-glass-beads": Material(mu_s=0.3819, b=0.9377, A=0.48, alpha=0.5, dimension=3, xi_form="hk2013",
                                    name="hk2013-glass-beads"),
+    # the same beads in the dynamic form (Henann & Kamrin 2014; inclines: Kamrin & Henann 2015)
+    "glass-beads-dynamic": Material(mu_s=0.3819, b=0.9377, A=0.48, alpha=0.5, dimension=3, xi_form="hk2013",
+                                   model="dynamic", name="glass-beads-dynamic"),
 }
 
 

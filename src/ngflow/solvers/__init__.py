@@ -11,12 +11,16 @@ from ..errors import InputError
 from ..numerics.compact import solve_fluidity
 from .local import solve_local
 from .steady import solve_steady
+from ..fem.methods import FEM_METHODS   # entries that import NGSolve only when called (issue 9)
+from .dynamic import solve_dynamic
 
 __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", "DEFAULT_POINTS"]
 
 #: Solution methods by name; any callable ``f(case, **options) -> result`` may be registered.
 #: ``"steady-1d"`` is the nonlocal model; ``"local-1d"`` the local mu(I) law alone, for comparison.
 METHODS = {"steady-1d": solve_steady, "local-1d": solve_local}
+METHODS.update(FEM_METHODS)   # finite elements on 2D/3D meshes, ngflow.fem (optional NGSolve)
+METHODS["dynamic-1d"] = solve_dynamic   # steady states of either model form by Newton (issue 10)
 
 
 def solve(case, method=None, **options):
