@@ -169,6 +169,11 @@ class _Evaluator:
             raise InputError("the case's stress field is not finite on its interval")
         if not self.pressure.min() > 0.0:
             raise InputError("the case's pressure must be positive on its whole interval")
+        # checked on the solver's own nodes: a field can dip below zero between a case's probe points
+        if self.shape.min() < 0.0:
+            i = int(np.argmin(self.shape))
+            raise InputError(f"mu must be >= 0 on the whole interval; it is {self.shape[i]:.3g} (per unit drive "
+                             f"stress) at x = {x[i]:.6g}")
         kin = case.kinematics
         if kin.fixed_end == case.drive_end:
             raise InputError("the driving end and the fixed end of the kinematics must differ")
@@ -269,8 +274,7 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
     if not isinstance(case, FlowCase):
         raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear), got {type(case).__name__}")
     rtol = check_real("rtol", rtol, low=0.0, high=1e-2, high_open=False)
-    if not isinstance(maxiter, int) or maxiter < 1:
-        raise InputError(f"maxiter must be an integer >= 1, got {maxiter!r}")
+    maxiter = check_int("maxiter", maxiter, low=1)
     a, b = case.interval()
     bcs = case.boundary_conditions()
     polar = case.metric == "polar"

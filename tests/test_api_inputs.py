@@ -1,0 +1,66 @@
+"""Issue 7, Python API: one integer check everywhere, text is not a number, and fields are validated where
+the solver evaluates them."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import ngflow
+
+CASE = ngflow.AnnularShear(radius=50, wall_speed=2.5)
+
+
+@pytest.mark.parametrize("points", ["100", None, [100], 3.5, True])
+def test_points_must_be_an_integer(points):
+    with pytest.raises(ngflow.InputError, match=r"points must be an integer in \[5, 100000\]"):
+        ngflow.solve(CASE, points=points)
+
+
+def test_numpy_integers_are_integers_everywhere():
+    ref = ngflow.solve(CASE, points=400, maxiter=60)
+    res = ngflow.solve(CASE, points=np.int64(400), maxiter=np.int64(60))
+    assert res.success and res.scalars["mu_wall"] == ref.scalars["mu_wall"]
+    with pytest.raises(ngflow.InputError, match="maxiter must be an integer >= 1"):
+        ngflow.solve(CASE, maxiter=60.0)
+
+
+@pytest.mark.parametrize("make", [lambda: ngflow.AnnularShear(radius="50", wall_speed=1.0),
+                                  lambda: ngflow.PlanarShear(height=40, weight="0.04", wall_speed=1.0),
+                                  lambda: ngflow.VerticalChute(width=40, weight=b"0.02")])
+def test_text_is_not_a_number(make):
+    with pytest.raises(ngflow.InputError, match="must be a real number"):
+        make()
+
+
+def test_scalar_and_list_valued_fields_broadcast():
+    ref = ngflow.solve(ngflow.StressField(a=0, b=10, mu=0.3))
+    for mu, p in ((lambda x: 0.3, lambda x: 1.0), (lambda x: [0.3] * len(x), 1.0)):
+        res = ngflow.solve(ngflow.StressField(a=0, b=10, mu=mu, pressure_field=p))
+        assert res.success
+        np.testing.assert_allclose(res.velocity, ref.velocity, rtol=1e-14, atol=0)
+
+
+def test_a_field_of_the_wrong_shape_is_refused_by_name():
+    with pytest.raises(ngflow.InputError, match="mu must return one value per position"):
+        ngflow.StressField(a=0, b=10, mu=lambda x: [0.3, 0.3])
+
+
+def test_negative_friction_between_probe_points_is_refused_on_the_solver_nodes():
+    """The case probes 257 points; the dip sits between two of them, where the wall-clustered mesh has nodes."""
+    x0 = 10.0 / 256 * 1.5
+
+    def mu(x):
+        return 0.3 - 0.5 * np.exp(-((np.asarray(x) - x0) / 0.01) ** 2)
+
+    case = ngflow.StressField(a=0, b=10, mu=mu)   # the probe sees no negative value
+    with pytest.raises(ngflow.InputError, match="mu must be >= 0 on the whole interval"):
+        ngflow.solve(case)
+
+
+def test_constant_stress_field_pickles():
+    case = ngflow.StressField(a=0, b=10, mu=0.3, pressure_field=2.0)
+    again = pickle.loads(pickle.dumps(case))
+    assert ngflow.solve(again).scalars == ngflow.solve(case).scalars
