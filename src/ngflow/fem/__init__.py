@@ -1,0 +1,45 @@
+"""Finite elements for the nonlocal fluidity model on 2D, axisymmetric and 3D domains (NGSolve).
+
+An optional part of ngflow: ``pip install 'ngflow[fem]'`` brings NGSolve and its mesher (the PyPI package
+``netgen-mesher``; the package named ``netgen`` is unrelated). The core never imports NGSolve:
+:func:`ngflow.solve` reaches this subpackage through :mod:`ngflow.fem.methods`, whose entries import it on
+their first call, and the names below are loaded on first use (PEP 562), as in ``ngflow`` itself.
+
+>>> import ngflow, ngflow.fem as fem
+>>> problem = fem.FluidityProblem(fem.geometry.annulus(10, 20), mu=lambda x, y: 0.4 * 100 / (x*x + y*y),
+...                               boundary={"inner": "local", "outer": "zero_flux"})
+>>> res = ngflow.solve(problem, order=2, maxh=1.0, refinements=2)   # doctest: +SKIP
+>>> res.success, res.scalars["ndof"]                                # doctest: +SKIP
+
+Loading any of them registers NGSolve's elementwise operations with :mod:`ngflow.rheology._ops`, so that
+the laws of :mod:`ngflow.rheology` evaluate on coefficient functions (docs/fem.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: public name -> the module (relative to this package) that defines it
+_EXPORTS = {
+    **dict.fromkeys(("FluidityProblem", "COORDINATES"), ".problem"),
+    **dict.fromkeys(("solve_fluidity_fem", "PRECONDITIONERS", "MESSAGES"), ".fluidity"),
+    **dict.fromkeys(("FluidityResult", "FIELD_UNITS"), ".result"),
+}
+_SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "methods")
+
+__all__ = [*_EXPORTS, "geometry"]
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ngflow.fem' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,219 @@
+"""Finite elements for the fluidity field of a given stress field (NGSolve, H1 Lagrange elements).
+
+Equation (Kamrin & Koval 2012, eq. 5) on a domain Omega, for given ``mu(x)`` and ``P(x)``::
+
+    lap(g) = k (g - g_loc),     k = 1/xi(mu)**2 (finite, zero at mu = mu_s),   g_loc = g_loc(mu, P)
+
+Weak form, with ``w = 1`` (planar 2D, 3D) or ``w = r`` (axisymmetric, on the meridian plane)::
+
+    find g in H1, g = g_D on the Dirichlet walls:   int w (grad g . grad v + k g v) = int w k g_loc v
+
+for every test function ``v`` vanishing on those walls; ``g_D = g_loc`` on a ``"local"`` wall or a given
+value, and zero flux (``dg/dn = 0``) is the natural condition elsewhere. The bilinear form is symmetric
+and positive definite (``k >= 0``, and ``k > 0`` or a Dirichlet wall somewhere), so the system is solved by
+conjugate gradients, preconditioned by geometric multigrid over the uniform refinements of a coarse mesh
+(default), BDDC, Jacobi ("local"), or by a sparse Cholesky factorisation ("direct").
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+
+from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
+import ngsolve
+from ngsolve import BND, dx, grad
+from ngsolve.krylovspace import CGSolver
+
+from .. import errors
+from .. import rheology as rh
+from ..errors import InputError, check_bool, check_choice, check_int, check_real
+from .meshing import check_mesh_options, coarse_mesh, curve, refine
+from .problem import FluidityProblem, dirichlet_pattern
+from .result import FluidityResult
+
+__all__ = ["solve_fluidity_fem", "PRECONDITIONERS", "MESSAGES"]
+
+log = logging.getLogger(__name__)
+
+#: Preconditioners of the conjugate-gradient solve ("direct": one sparse Cholesky solve, no iteration).
+PRECONDITIONERS = ("multigrid", "bddc", "local", "direct")
+
+#: Statuses of a field solve: 1, 3 and 5 are those of :data:`ngflow.errors.MESSAGES`; 6 is the linear
+#: iteration's limit, which the 1D solvers (a direct tridiagonal solve) do not have.
+MESSAGES = {
+    1: errors.MESSAGES[1],
+    3: errors.MESSAGES[3],
+    5: errors.MESSAGES[5],
+    6: "no convergence: the preconditioned conjugate-gradient solve hit its iteration limit above the tolerance",
+}
+
+
+def law_coefficients(mu, pressure, material):
+    """``(1/xi**2, g_loc)`` as compiled coefficient functions, from the one law of :mod:`ngflow.rheology`."""
+    k = rh.inverse_squared_cooperativity_length(mu, material)
+    g_loc = rh.local_fluidity(mu, pressure, material)
+    return k.Compile(), g_loc.Compile()
+
+
+def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float | None = None,
+                       refinements: int = 0, preconditioner: str = "multigrid", tol: float = 1e-10,
+                       maxiter: int = 500, threads: bool = True) -> FluidityResult:
+    """Solve ``lap(g) = k (g - g_loc)`` on the problem's domain with Lagrange finite elements.
+
+    ``int w (grad g . grad v + k g v) dx = int w k g_loc v dx`` for all ``v`` in H1 vanishing on the
+    Dirichlet walls, ``w = 1`` (Cartesian) or ``r`` (axisymmetric); see the module docstring.
+
+    Parameters
+    ----------
+    problem : FluidityProblem
+        Domain, stress field, material and fluidity conditions.
+    order : int
+        Polynomial order of the H1 elements, 1 to 6 (1: P1, error O(h**2) in L2; 2: P2, O(h**3)).
+    maxh : float, optional
+        Largest element size of the coarse mesh (> 0, grain diameters) when the problem gives a geometry.
+    refinements : int
+        Uniform refinements of the coarse mesh, 0 to 12 (each halves h; the multigrid levels).
+    preconditioner : {"multigrid", "bddc", "local", "direct"}
+        For the conjugate-gradient solve; ``"direct"`` factorises the matrix instead.
+    tol : float
+        Relative reduction of the preconditioned residual that ends the iteration, in (0, 1e-2].
+    maxiter : int
+        Iteration limit of the conjugate-gradient solve (>= 1).
+    threads : bool
+        Assemble and solve inside an NGSolve ``TaskManager`` (its threads, ``ngsolve.SetNumThreads``; all
+        cores by default), entered and left by this call. False runs on one thread, which is faster on a
+        machine whose cores are already busy (NGSolve's workers spin while they wait).
+
+    Returns
+    -------
+    FluidityResult
+        ``g`` on the finest mesh (a grid function and vertex arrays), the law's fields, scalars and status;
+        ``success`` is False with a message from :data:`MESSAGES` if the iteration stopped above ``tol`` or
+        the solution is not finite (the fields are returned as they are, never silently NaN).
+
+    References
+    ----------
+    Kamrin & Koval, Phys. Rev. Lett. 108, 178301 (2012), eq. (5).
+    """
+    if not isinstance(problem, FluidityProblem):
+        raise InputError(f"problem must be an ngflow.fem.FluidityProblem, got {type(problem).__name__}")
+    maxh, refinements, order = check_mesh_options(problem.geometry, maxh, refinements, order)
+    check_choice("preconditioner", preconditioner, PRECONDITIONERS)
+    tol = check_real("tol", tol, low=0.0, high=1e-2, high_open=False)
+    maxiter = check_int("maxiter", maxiter, low=1)
+    threads = check_bool("threads", threads)
+
+    timings = {}
+    t0 = time.perf_counter()
+    mesh = coarse_mesh(problem.geometry, maxh)
+    dim = mesh.dim
+    if problem.coordinates == "axisymmetric":
+        _check_meridian(mesh)
+    conditions = problem.conditions_on(mesh)
+    curve(mesh, order)
+    mu, pressure = problem.fields(dim)
+    _check_fields(mesh, mu, pressure)
+    k, g_loc = law_coefficients(mu, pressure, problem.material)
+    weight = problem.radial_weight()
+    dirichlet = [n for n, bc in conditions.items() if bc.is_dirichlet]
+    if not dirichlet and ngsolve.Integrate(weight * k, mesh) <= 0.0:
+        raise InputError("the fluidity is undetermined: every boundary is zero flux and 1/xi**2 vanishes on the "
+                         "whole domain (mu = mu_s everywhere); give a wall a 'local' or a value condition")
+    fes = ngsolve.H1(mesh, order=order, dirichlet=dirichlet_pattern(dirichlet))
+    g, v = fes.TnT()
+    # w enters each term apart (not w * (...)): NGSolve then keeps grad.grad in its fast symbolic form
+    a = ngsolve.BilinearForm(weight * grad(g) * grad(v) * dx + (weight * k) * g * v * dx, symmetric=True)
+    pre = None if preconditioner == "direct" else ngsolve.Preconditioner(a, preconditioner)
+    timings["mesh"] = time.perf_counter() - t0
+    with ngsolve.TaskManager() if threads else contextlib.nullcontext():
+        t0 = time.perf_counter()
+        a.Assemble()
+        for _ in range(refinements):
+            tr = time.perf_counter()
+            refine(mesh, order)
+            fes.Update()
+            timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - tr
+            a.Assemble()   # also builds this level of the multigrid hierarchy
+        f = ngsolve.LinearForm((weight * k * g_loc) * v * dx).Assemble()
+        timings["assemble"] = time.perf_counter() - t0 - timings.get("refine", 0.0)
+
+        t0 = time.perf_counter()
+        gf = ngsolve.GridFunction(fes, name="fluidity")
+        if dirichlet:
+            walls = {n: (g_loc if conditions[n].kind == "local" else conditions[n].value) for n in dirichlet}
+            gf.Set(mesh.BoundaryCF(walls, default=0.0), BND,
+                   definedon=mesh.Boundaries(dirichlet_pattern(dirichlet)))
+        r = f.vec.CreateVector()
+        r.data = f.vec - a.mat * gf.vec
+        free = fes.FreeDofs()
+        r0 = _free_norm(r, free)
+        if preconditioner == "direct":
+            gf.vec.data += a.mat.Inverse(free, inverse="sparsecholesky") * r
+            niter, converged = 1, True
+        else:
+            cg = CGSolver(a.mat, pre.mat, tol=tol, maxiter=maxiter)
+            gf.vec.data += cg * r
+            niter = cg.iterations
+            converged = bool(cg.residuals) and (cg.residuals[-1] <= tol * cg.residuals[0] or cg.residuals[0] == 0)
+        r.data = f.vec - a.mat * gf.vec
+        residual = _free_norm(r, free) / r0 if r0 > 0 else 0.0
+        timings["solve"] = time.perf_counter() - t0
+
+    values = gf.vec.FV().NumPy()
+    if not (math.isfinite(residual) and all(math.isfinite(v) for v in (values.min(), values.max()))):
+        status = 3
+    elif not converged:
+        status = 6
+    elif values.max() <= 0.0:
+        status = 5
+    else:
+        status = 1
+    if status != 1:
+        log.info("fem fluidity solve: %s", MESSAGES[status])
+    return FluidityResult(problem=problem, mesh=mesh, order=order, gridfunction=gf,
+                          coefficients={"mu": mu, "pressure": pressure, "local_fluidity": g_loc,
+                                        "inverse_xi_squared": k},
+                          conditions=conditions, success=status == 1, status=status, message=MESSAGES[status],
+                          niter=int(niter), residual=float(residual),
+                          extra={"timings": timings, "preconditioner": preconditioner,
+                                 "refinements": refinements})
+
+
+def _free_norm(vec, free) -> float:
+    """Euclidean norm of ``vec`` over the free (non-Dirichlet) dofs."""
+    masked = vec.CreateVector()
+    masked.data = ngsolve.Projector(free, True) * vec
+    return float(masked.Norm())
+
+
+def _check_meridian(mesh) -> None:
+    import numpy as np
+
+    if mesh.dim != 2:
+        raise InputError(f"coordinates='axisymmetric' needs a 2D mesh of the meridian plane (x = r, y = z); "
+                         f"got a {mesh.dim}D mesh")
+    r_min = float(np.min(mesh.ngmesh.Coordinates()[:, 0]))
+    if r_min < 0.0:
+        raise InputError(f"an axisymmetric mesh must lie at r = x >= 0; its smallest x is {r_min:g}")
+
+
+def _check_fields(mesh, mu, pressure) -> None:
+    """``mu >= 0`` and ``P > 0``, finite, at the coarse mesh's vertices: a clear error before any assembly."""
+    import numpy as np
+
+    space = ngsolve.H1(mesh, order=1)
+    probe = ngsolve.GridFunction(space)
+    for name, cf, ok, rng in (("mu", mu, lambda v: v >= 0.0, ">= 0"), ("pressure", pressure, lambda v: v > 0.0,
+                                                                         "> 0")):
+        if cf.dim != 1:
+            raise InputError(f"{name} must be a scalar field, got a coefficient function with {cf.dim} components")
+        probe.Interpolate(cf)
+        vals = probe.vec.FV().NumPy()
+        bad = ~(np.isfinite(vals) & ok(vals))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            at = tuple(float(c) for c in mesh.ngmesh.Coordinates()[i])
+            raise InputError(f"{name} must be finite and {rng} on the domain; it is {vals[i]:g} at {at}")

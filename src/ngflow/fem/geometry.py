@@ -1,0 +1,95 @@
+"""Netgen geometries of the validated cells, with their boundaries named for ``FluidityProblem(boundary=)``.
+
+Each function returns a ``netgen.occ.OCCGeometry`` (mesh it with ``geometry.GenerateMesh(maxh=...)`` or let
+the solver do it with ``maxh=``). Lengths are in grain diameters, as in the 1D cases; curved boundaries are
+exact in the geometry, so uniform refinement puts new boundary vertices on them and ``order >= 2`` meshes
+are curved to match.
+"""
+
+from __future__ import annotations
+
+from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
+from netgen.occ import X as _X, Y as _Y, Z as _Z
+from netgen.occ import Circle, Cylinder, Glue, MoveTo, OCCGeometry, Pnt
+
+from ..errors import InputError, check_real
+
+__all__ = ["annulus", "rectangle", "annular_section", "cylindrical_shell"]
+
+
+def _radii(inner, outer):
+    inner = check_real("inner_radius", inner, low=0.0)
+    outer = check_real("outer_radius", outer, low=0.0)
+    if not outer > inner:
+        raise InputError(f"outer_radius must exceed inner_radius = {inner:g}, got {outer:g}")
+    return inner, outer
+
+
+def annulus(inner_radius: float, outer_radius: float) -> OCCGeometry:
+    """The planar annulus ``inner_radius <= r <= outer_radius`` about the origin; boundaries ``"inner"``,
+    ``"outer"``."""
+    inner, outer = _radii(inner_radius, outer_radius)
+    disc = Circle((0.0, 0.0), outer).Face()
+    disc.edges.name = "outer"
+    hole = Circle((0.0, 0.0), inner).Face()
+    hole.edges.name = "inner"
+    return OCCGeometry(disc - hole, dim=2)
+
+
+def rectangle(x0: float, x1: float, y0: float, y1: float, *, cuts=(), names=None) -> OCCGeometry:
+    """The rectangle ``x0 <= x <= x1``, ``y0 <= y <= y1``; boundaries ``"left"`` (x = x0), ``"right"``,
+    ``"bottom"`` (y = y0) and ``"top"``, renamed by ``names`` (e.g. ``{"left": "inner"}``).
+
+    ``cuts`` are interior abscissae ``x0 < c < x1`` where the mesh must have edges (lines ``x = c`` across
+    the rectangle): put one where a coefficient has a kink, as ``mu = w |x|`` has on a chute's centre line.
+    The cut lines are named ``"interface"`` (interior: no condition applies there).
+    """
+    x0, x1 = check_real("x0", x0), check_real("x1", x1)
+    y0, y1 = check_real("y0", y0), check_real("y1", y1)
+    if not (x1 > x0 and y1 > y0):
+        raise InputError(f"the rectangle needs x1 > x0 and y1 > y0, got x in [{x0:g}, {x1:g}], "
+                         f"y in [{y0:g}, {y1:g}]")
+    cuts = sorted(check_real("cut", c, low=x0, high=x1) for c in cuts)
+    label = {"left": "left", "right": "right", "bottom": "bottom", "top": "top", **(names or {})}
+    unknown = set(label) - {"left", "right", "bottom", "top"}
+    if unknown:
+        raise InputError(f"names keys must be among 'left', 'right', 'bottom', 'top'; got {sorted(unknown)}")
+    edges = [x0, *cuts, x1]
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        face = MoveTo(a, y0).Rectangle(b - a, y1 - y0).Face()
+        face.edges.name = "interface"   # the cut lines keep this name; every outer edge is renamed below
+        face.edges.Min(_Y).name = label["bottom"]
+        face.edges.Max(_Y).name = label["top"]
+        if i == 0:
+            face.edges.Min(_X).name = label["left"]
+        if i == len(edges) - 2:
+            face.edges.Max(_X).name = label["right"]
+        pieces.append(face)
+    shape = pieces[0] if len(pieces) == 1 else Glue(pieces)
+    return OCCGeometry(shape, dim=2)
+
+
+def annular_section(inner_radius: float, outer_radius: float, height: float) -> OCCGeometry:
+    """The meridian section ``inner_radius <= r <= outer_radius``, ``0 <= z <= height`` of a cell between two
+    coaxial cylinders, for ``coordinates="axisymmetric"`` (mesh x = r, y = z); boundaries ``"inner"``,
+    ``"outer"``, ``"bottom"``, ``"top"``."""
+    inner, outer = _radii(inner_radius, outer_radius)
+    height = check_real("height", height, low=0.0)
+    return rectangle(inner, outer, 0.0, height, names={"left": "inner", "right": "outer"})
+
+
+def cylindrical_shell(inner_radius: float, outer_radius: float, height: float) -> OCCGeometry:
+    """The 3D cell ``inner_radius <= r <= outer_radius``, ``0 <= z <= height`` between coaxial cylinders
+    about the z axis; boundaries ``"inner"``, ``"outer"``, ``"bottom"``, ``"top"``."""
+    inner, outer = _radii(inner_radius, outer_radius)
+    height = check_real("height", height, low=0.0)
+    outer_cyl = Cylinder(Pnt(0.0, 0.0, 0.0), _Z, r=outer, h=height)
+    outer_cyl.faces.name = "outer"
+    inner_cyl = Cylinder(Pnt(0.0, 0.0, 0.0), _Z, r=inner, h=height)
+    inner_cyl.faces.name = "inner"
+    shell = outer_cyl - inner_cyl
+    shell.faces.Min(_Z).name = "bottom"
+    shell.faces.Max(_Z).name = "top"
+    return OCCGeometry(shell)
+

@@ -1,0 +1,229 @@
+"""The result of a field solve: the fluidity on the mesh, the law's fields, scalars, status and exports."""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
+import ngsolve
+
+from ..errors import InputError
+from ..results.base import FieldResult
+
+__all__ = ["FluidityResult", "FIELD_UNITS"]
+
+#: Fields at the vertices (besides the coordinates), with their units in the paper's dimensionless system.
+FIELD_UNITS = {
+    "mu": "-",
+    "pressure": "P_wall",
+    "fluidity": "1/t_i",
+    "local_fluidity": "1/t_i",
+    "shear_rate": "1/t_i",
+    "inverse_xi_squared": "1/d**2",
+}
+
+
+@dataclass
+class FluidityResult(FieldResult):
+    """The fluidity field ``g`` solving ``lap(g) = k (g - g_loc)`` on a mesh, and what came with it.
+
+    Attributes
+    ----------
+    problem : FluidityProblem
+        The problem solved (``case`` is the same object, for the shared result face).
+    mesh : ngsolve.Mesh
+        The finest mesh (the solver's own copy, refined and curved).
+    order : int
+        Polynomial order of the elements.
+    gridfunction : ngsolve.GridFunction
+        ``g`` in the H1 space of that order: evaluate it anywhere (``result.evaluate``) or use it in further
+        coefficient functions (the shear rate ``mu g``, a coupled solve).
+    coefficients : dict
+        ``mu``, ``pressure``, ``local_fluidity``, ``inverse_xi_squared`` as coefficient functions.
+    conditions : dict
+        Boundary name -> the :class:`~ngflow.FluidityBC` applied there (unlisted ones included).
+    success, status, message, niter, residual
+        Status (:data:`ngflow.fem.fluidity.MESSAGES`), conjugate-gradient iterations and the final residual
+        over the free dofs relative to the initial one.
+    scalars : dict
+        ``ndof``, ``vertices``, ``elements``, ``max_fluidity`` (over the vertices), ``mean_fluidity``
+        (``int w g / int w``) and ``measure`` (``int w``: area, volume, or the meridian integral of ``r``).
+    extra : dict
+        ``timings`` (seconds: mesh, refine, assemble, solve), the preconditioner and the refinements.
+
+    Vertex arrays (``fluidity``, ``mu``, ..., the coordinates ``x, y[, z]`` or ``r, z``) are computed on first
+    use, so a large solve pays for them only if they are read; :attr:`FIELDS` names them with their units.
+    """
+
+    problem: Any
+    mesh: ngsolve.Mesh
+    order: int
+    gridfunction: ngsolve.GridFunction
+    coefficients: dict
+    conditions: dict
+    success: bool
+    status: int
+    message: str
+    niter: int
+    residual: float
+    extra: dict = field(default_factory=dict)
+
+    COORDINATE = "vertex"
+
+    @property
+    def case(self):
+        return self.problem
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        if self.problem.coordinates == "axisymmetric":
+            return ("r", "z")
+        return ("x", "y", "z")[: self.mesh.dim]
+
+    @property
+    def FIELDS(self) -> dict:   # noqa: N802  (the shared result face names it so)
+        coords = dict.fromkeys(self.coordinate_names, "d")
+        return {"vertex": "-", **coords, **FIELD_UNITS}
+
+    # -- fields --------------------------------------------------------------------------------------
+
+    def coefficient(self, name: str):
+        """A field as a coefficient function: ``fluidity`` (the grid function), ``shear_rate`` (``mu g``) or
+        one of :attr:`coefficients`."""
+        if name == "fluidity":
+            return self.gridfunction
+        if name == "shear_rate":
+            return self.coefficients["mu"] * self.gridfunction
+        if name in self.coefficients:
+            return self.coefficients[name]
+        raise InputError(f"field must be one of {', '.join(map(repr, FIELD_UNITS))}, got {name!r}")
+
+    @functools.cached_property
+    def points(self) -> np.ndarray:
+        """Vertex coordinates, shape ``(n_vertices, dim)``."""
+        return np.array(self.mesh.ngmesh.Coordinates()[:, : self.mesh.dim], dtype=float)
+
+    @functools.cached_property
+    def _vertex_values(self) -> dict:
+        values = {}
+        nv = self.mesh.nv
+        # H1 numbers the vertex dofs first, so g's vertex values are read, not interpolated
+        values["fluidity"] = np.array(self.gridfunction.vec.FV().NumPy()[:nv])
+        probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
+        for name in ("mu", "pressure", "local_fluidity", "inverse_xi_squared"):
+            probe.Interpolate(self.coefficients[name])
+            values[name] = np.array(probe.vec.FV().NumPy())
+        values["shear_rate"] = values["mu"] * values["fluidity"]
+        return values
+
+    def __getattr__(self, name):
+        # vertex arrays by field name (a dataclass field or property is found before this is called)
+        if name.startswith("_") or name in ("problem", "mesh"):
+            raise AttributeError(name)
+        if name in FIELD_UNITS:
+            return self._vertex_values[name]
+        if name in self.coordinate_names:
+            return self.points[:, self.coordinate_names.index(name)]
+        if name == "vertex":
+            return np.arange(self.mesh.nv)
+        raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
+
+    @functools.cached_property
+    def scalars(self) -> dict:
+        w = ngsolve.CoefficientFunction(self.problem.radial_weight())
+        measure = ngsolve.Integrate(w, self.mesh)
+        return {"ndof": int(self.gridfunction.space.ndof), "vertices": int(self.mesh.nv),
+                "elements": int(self.mesh.ne), "max_fluidity": float(np.max(self.fluidity)),
+                "mean_fluidity": float(ngsolve.Integrate(w * self.gridfunction, self.mesh) / measure),
+                "measure": float(measure)}
+
+    def evaluate(self, points, field: str = "fluidity") -> np.ndarray:
+        """A field at given points, shape ``(n, dim)`` (or ``(dim,)`` for one point); points must lie in the
+        mesh."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if pts.ndim != 2 or pts.shape[1] != self.mesh.dim:
+            raise InputError(f"points must have shape (n, {self.mesh.dim}), got {np.shape(points)}")
+        cf = self.coefficient(field)
+        mips = self.mesh(*pts.T)
+        outside = np.flatnonzero(np.asarray(mips["nr"]).ravel() < 0)
+        if outside.size:
+            raise InputError(f"points must lie in the mesh; {outside.size} do not, the first {pts[outside[0]]}")
+        return np.asarray(cf(mips)).ravel()
+
+    def compare(self, reference, order: int | None = None) -> dict:
+        """Norms of ``g - reference`` over the domain, by quadrature on the finest mesh.
+
+        ``||e||_2 = (int w e**2)**(1/2)``, ``w = 1`` or ``r`` (axisymmetric), with a rule exact to degree
+        ``order`` (default ``2 p + 2``) on each (curved) simplex.
+
+        Parameters
+        ----------
+        reference : callable
+            NumPy function of the coordinate arrays (``(x, y)``, ``(r, z)`` or ``(x, y, z)``, each shape
+            ``(n,)``) returning the reference fluidity, shape ``(n,)`` (e.g. a spline of a 1D solution).
+        order : int, optional
+            Degree of the quadrature rule.
+
+        Returns
+        -------
+        dict
+            ``l2`` (``||e||_2``), ``relative_l2`` (``||e||_2 / ||reference||_2``) and ``max`` (largest
+            ``|e|`` at the quadrature points).
+        """
+        mesh = self.mesh
+        kind = {2: ngsolve.ET.TRIG, 3: ngsolve.ET.TET}[mesh.dim]
+        elements = mesh.ngmesh.Elements2D() if mesh.dim == 2 else mesh.ngmesh.Elements3D()
+        if np.any(elements.NumPy()["type"] != int(kind)):
+            raise InputError("compare needs a mesh of triangles (2D) or tetrahedra (3D)")
+        rule = ngsolve.IntegrationRule(kind, 2 * self.order + 2 if order is None else int(order))
+        mips = mesh.MapToAllElements(rule, ngsolve.VOL)
+        jac = np.abs(np.asarray(ngsolve.Det(ngsolve.specialcf.JacobianMatrix(mesh.dim))(mips)).ravel())
+        weights = jac * np.tile(np.asarray(rule.weights), mesh.ne)
+        coords = [np.asarray(c(mips)).ravel() for c in (ngsolve.x, ngsolve.y, ngsolve.z)[: mesh.dim]]
+        if self.problem.coordinates == "axisymmetric":
+            weights = weights * coords[0]
+        g = np.asarray(self.gridfunction(mips)).ravel()
+        ref = np.asarray(reference(*coords), dtype=float).ravel()
+        if ref.shape != g.shape:
+            raise InputError(f"reference must return one value per point (shape {g.shape}), got {ref.shape}")
+        err = g - ref
+        l2 = float(np.sqrt(np.sum(weights * err * err)))
+        norm = float(np.sqrt(np.sum(weights * ref * ref)))
+        return {"l2": l2, "relative_l2": l2 / norm if norm > 0 else float("inf"),
+                "max": float(np.max(np.abs(err)))}
+
+    # -- exports -------------------------------------------------------------------------------------
+
+    def to_vtu(self, path, subdivision: int | None = None) -> None:
+        """Write the fields as a VTU file (ParaView), whole or not at all.
+
+        NGSolve's ``VTKOutput`` writes into a temporary folder beside ``path``; the file is then renamed into
+        place. ``subdivision`` (default ``order - 1``) bisects each element that many times, so that a P2
+        field is drawn with its curvature.
+        """
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(2, "no such folder for the output file", path)
+        if os.path.isdir(path):
+            raise IsADirectoryError(21, "is a folder, not a file", path)
+        sub = max(self.order - 1, 0) if subdivision is None else int(subdivision)
+        if sub < 0:
+            raise InputError(f"subdivision must be >= 0, got {sub}")
+        names = list(FIELD_UNITS)
+        tmp = tempfile.mkdtemp(dir=folder, prefix=".tmp-vtu-")
+        try:
+            stem = os.path.join(tmp, "fields")
+            ngsolve.VTKOutput(self.mesh, coefs=[self.coefficient(n) for n in names], names=names,
+                              filename=stem, subdivision=sub).Do()
+            os.replace(stem + ".vtu", path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
