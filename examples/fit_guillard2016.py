@@ -83,8 +83,8 @@ def scan(hd_scan=HD_SCAN, points: int | None = None, variants: bool = True) -> d
     dict
         ``best_hd``; ``scan`` (H/d -> the nonlocal :class:`~ngflow.CalibrationResult`, its ``local`` the local
         law's); ``datasets`` (H/d -> the dataset fitted); ``rms`` (H/d -> (nonlocal rms, local-law rms), in
-        units of the assumed 5 % error); ``two`` (A and alpha free at the best H/d, rough walls) and ``correlation`` (its A-alpha
-        correlation); with ``variants`` also ``flux``, ``slow`` and ``noslip``.
+        units of the assumed 5 % error); ``two`` (A and alpha free at the best H/d, rough walls) and
+        ``correlation`` (its A-alpha correlation); with ``variants`` also ``flux``, ``slow`` and ``noslip``.
     """
     import dataclasses
 

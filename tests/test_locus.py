@@ -18,6 +18,19 @@ from ngflow.analysis.locus import LOCUS_FIELDS, fit_log_profile, infer_locus, lo
 MAT = ngflow.MATERIALS["kk2012-disks"]
 
 
+@pytest.fixture(autouse=True)
+def _single_threaded_blas(request):
+    """ngflow leaves BLAS threads to its caller; the caller here (these tests) wants the small eigen-solves
+    single-threaded, several times faster on a loaded machine. The tests of that very behaviour set their own."""
+    if "blas" in request.node.name:
+        yield
+        return
+    from ngflow._threads import single_threaded_blas
+
+    with single_threaded_blas():
+        yield
+
+
 def _xi2(mu):
     return rh.cooperativity_length(mu, MAT) ** 2
 

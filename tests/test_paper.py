@@ -11,7 +11,6 @@ import io
 import json
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -69,7 +68,11 @@ def paper_run(tmp_path_factory):
     buf = io.StringIO()
     from contextlib import redirect_stdout
 
-    with redirect_stdout(buf):
+    from ngflow._threads import single_threaded_blas
+
+    # the BLAS thread count is the caller's choice, not the library's: single-threaded, the fig. 3d
+    # inversions take ~0.1 s instead of up to seconds on a loaded 2-core machine
+    with redirect_stdout(buf), single_threaded_blas():
         code = main(["paper", "--out", str(out), "--with-local"])
     assert code == 0
     return out, buf.getvalue()
@@ -293,21 +296,49 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys):
 
 # -- examples --------------------------------------------------------------------------------------------------
 
-def test_example_paper_figures_runs(tmp_path):
+def _run_example(name, monkeypatch, tmp_path, *argv):
+    """Run ``examples/name`` as ``python examples/name argv`` would, in this process (no new interpreter, no
+    second import of numba), in ``tmp_path``."""
+    import runpy
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [str(ROOT / "examples" / name), *argv])
+    runpy.run_path(str(ROOT / "examples" / name), run_name="__main__")
+
+
+def test_example_paper_figures_runs(tmp_path, monkeypatch, capsys):
+    """The example writes the 14 files of ``ngflow paper --with-local`` without the overview, and prints
+    checks that match its own summary.json (rate independence, the fig. 3d round trip within 1e-3)."""
+    from ngflow._threads import single_threaded_blas
+
     out = tmp_path / "figs"
-    run = subprocess.run([sys.executable, str(ROOT / "examples" / "paper_figures.py"), str(out)],
-                         capture_output=True, text=True, timeout=60, cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
-    assert "wrote 14 files" in run.stdout and "fig3d annular" in run.stdout
+    with single_threaded_blas():
+        _run_example("paper_figures.py", monkeypatch, tmp_path, str(out))
+    stdout = capsys.readouterr().out
+    assert "wrote 14 files" in stdout and "fig3d annular" in stdout
     assert len(os.listdir(out)) == 14
+    summary = json.loads((out / "summary.json").read_text())
+    for row in summary["checks"]["xi_round_trip"]:
+        assert row["max_relative_error"] < 1e-3
+        assert f"fig3d {row['case']}: xi^2 within {row['max_relative_error']:.1e} of eq. (4)" in stdout
+    for row in summary["checks"]["rate_independence"]["steps"]:
+        assert f"mu_wall changes by {row['mu_wall_change']:.2e}" in stdout
 
 
-def test_example_rate_independence_runs(tmp_path):
+def test_example_rate_independence_runs(tmp_path, monkeypatch, capsys):
+    """Seven decades of V: the printed changes of mu(R) and of the gdot shape shrink at least fivefold per
+    decade (after the first), and
+    mu(R), mu(2R) tend to mu_s and mu_s/4 (the stress field alone sets the slow flow)."""
     png = tmp_path / "ri.png"
-    run = subprocess.run([sys.executable, str(ROOT / "examples" / "annular_shear_rate_independence.py"),
-                          "--png", str(png)], capture_output=True, text=True, timeout=60, cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
-    rows = [ln.split() for ln in run.stdout.splitlines()[2:] if ln.strip() and not ln.startswith("wrote")]
-    changes = [float(r[3]) for r in rows[1:]]
-    assert len(rows) == 7 and all(b < a / 5 for a, b in zip(changes[1:-1], changes[2:]))
+    _run_example("annular_shear_rate_independence.py", monkeypatch, tmp_path, "--png", str(png))
+    stdout = capsys.readouterr().out
+    rows = [ln.split() for ln in stdout.splitlines()[2:] if ln.strip() and not ln.startswith("wrote")]
+    assert len(rows) == 7
+    for column in (3, 4):          # the change of mu(R) and of the shape of gdot/gdot_wall per decade
+        changes = [float(r[column]) for r in rows[1:]]
+        assert all(b < a / 5 for a, b in zip(changes[1:-1], changes[2:])), changes
+    slowest = rows[-1]
+    assert float(slowest[0]) == 2.5e-6
+    assert float(slowest[1]) == pytest.approx(MAT.mu_s, abs=1e-5)
+    assert float(slowest[2]) == pytest.approx(MAT.mu_s / 4, abs=1e-5)
     assert png.stat().st_size > 10_000

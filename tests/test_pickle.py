@@ -92,8 +92,12 @@ CASES = {
                                                 wall_speed=1.0),
 }
 
+if "incline" in ngflow.GEOMETRIES:      # the inclined layer (issue 10), once its module is registered
+    CASES["incline"] = ngflow.GEOMETRIES["incline"](thickness=20.0, angle=30.0)
+
 
 def test_every_registered_geometry_is_covered():
+    """A geometry registered without a case here fails: add one to CASES (cluster runs pickle every case)."""
     assert set(ngflow.GEOMETRIES) <= {type(c).name for c in CASES.values()}
 
 
