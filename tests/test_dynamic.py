@@ -261,3 +261,18 @@ def test_registered_and_dispatched():
     res = ngflow.solve(ngflow.AnnularShear(radius=20, wall_speed=1.0, material=DISKS_DYNAMIC), method="dynamic-1d",
                        points=200)
     assert res.success
+
+
+@pytest.mark.parametrize("mat", [BEADS, DISKS, DISKS_DYNAMIC])
+def test_the_pressure_split_reassembles_the_source(mat):
+    """r(g, mu, P) = r_0 + (P/P_1)^q r_1 for every term and derivative (q = -1/2 dynamic, +1/2 kk2012)."""
+    g = np.array([0.0, 0.02, 0.3, 0.1])
+    mu = np.array([0.5, -0.2, 0.7, -0.45])
+    p = np.array([1.0, 0.4, 2.0, 1e-3])
+    full = rh.fluidity_terms(g, mu, p, mat)
+    reg, sing, q = rh.fluidity_terms_split(g, mu, mat)
+    assert q == (-0.5 if mat.model == "dynamic" else 0.5)
+    for name in ("source", "dsource_dg", "dsource_dmu"):
+        np.testing.assert_allclose(getattr(reg, name) + p ** q * getattr(sing, name), getattr(full, name),
+                                   rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(reg.mass, full.mass, rtol=1e-15)

@@ -9,6 +9,7 @@ from .annular import AnnularShear
 from .planar import PlanarShear
 from .chute import VerticalChute
 from .stress_field import StressField
+from .incline import InclinedLayer
 
 __all__ = ["FlowCase", "FluidityBC", "Drive", "Kinematics", "GEOMETRIES", "register_geometry",
            "AnnularShear", "PlanarShear", "VerticalChute", "StressField"]

@@ -15,11 +15,11 @@ from .material import MATERIALS, Material, ModelForm, XiForm, get_material
 from .laws import (cooperativity_length, inertial_number, inertial_time, inverse_squared_cooperativity_length,
                    inverse_squared_cooperativity_length_derivative, local_fluidity, local_fluidity_derivatives,
                    local_friction, local_inertial_number, nonlocal_coefficients)
-from .dynamic import (FluidityTerms, diffusivity, dynamic_fluidity_rate, fluidity_terms, g_squared_coefficient,
-                      homogeneous_fluidity, linear_growth_rate)
+from .dynamic import (FluidityTerms, diffusivity, dynamic_fluidity_rate, fluidity_terms, fluidity_terms_split,
+                      g_squared_coefficient, homogeneous_fluidity, linear_growth_rate)
 
 __all__ = ["Material", "MATERIALS", "get_material", "XiForm", "inertial_time", "inertial_number", "local_friction",
            "local_inertial_number", "local_fluidity", "local_fluidity_derivatives", "cooperativity_length",
            "inverse_squared_cooperativity_length", "inverse_squared_cooperativity_length_derivative",
-           "nonlocal_coefficients", "ModelForm", "FluidityTerms", "fluidity_terms", "diffusivity",
+           "nonlocal_coefficients", "ModelForm", "FluidityTerms", "fluidity_terms", "fluidity_terms_split", "diffusivity",
            "g_squared_coefficient", "dynamic_fluidity_rate", "homogeneous_fluidity", "linear_growth_rate"]

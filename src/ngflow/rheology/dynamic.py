@@ -47,7 +47,7 @@ from ._ops import ops_for
 from .laws import inertial_time, nonlocal_coefficients
 from .material import Material
 
-__all__ = ["FluidityTerms", "fluidity_terms", "diffusivity", "g_squared_coefficient", "dynamic_fluidity_rate",
+__all__ = ["FluidityTerms", "fluidity_terms", "fluidity_terms_split", "diffusivity", "g_squared_coefficient", "dynamic_fluidity_rate",
            "homogeneous_fluidity", "linear_growth_rate"]
 
 
@@ -120,6 +120,41 @@ def fluidity_terms(g, mu, pressure, material: Material, excess=None) -> Fluidity
     source = k * (gg - gl)
     return FluidityTerms(material.t0 * k + 0.0 * gg, source, k + 0.0 * gg, sign * (dk * (gg - gl) - k * dgl),
                          sign * material.t0 * dk + 0.0 * gg)
+
+
+def fluidity_terms_split(g, mu, material: Material, excess=None):
+    """The source split by its pressure dependence: ``r(g, mu, P) = r_0 + r_1 (P / P_1)**q``.
+
+    The law depends on ``P`` only through ``t_i(P) = t_i(P_1) (P/P_1)**(-1/2)`` (``P_1 = 1``), so the
+    dynamic form has ``r_0 = (mu_s - |mu|) g / (A d)**2``, ``r_1 = b t_i(1) |mu| g**2 / (A d)**2``, ``q = -1/2``,
+    and the kk2012 form ``r_0 = g / xi**2``, ``r_1 = -g_loc(mu, 1) / xi**2``, ``q = +1/2``. A solver whose
+    pressure vanishes at a free surface integrates ``(P/P_1)**q`` exactly against its basis (the factor is
+    singular or not smooth there) and evaluates ``r_0``, ``r_1`` at the nodes.
+
+    Returns
+    -------
+    (FluidityTerms, FluidityTerms, float)
+        The regular part (with the mass), the part multiplying ``(P/P_1)**q`` (mass zero), and ``q``.
+    """
+    ops = ops_for(g, mu, excess)
+    gg = ops.asarray(g)
+    m = ops.asarray(mu)
+    a = ops.abs(m)
+    sign = _sign(m, ops)
+    e = (a - material.mu_s) if excess is None else ops.asarray(excess)
+    zero = 0.0 * gg
+    if material.model == "dynamic":
+        inv = 1.0 / diffusivity(material)
+        t1 = inertial_time(1.0, material)
+        regular = FluidityTerms(material.t0 * inv + zero, -e * gg * inv, -e * inv + zero, -sign * gg * inv, zero)
+        beta1 = material.b * a * t1 * inv
+        singular = FluidityTerms(zero, beta1 * gg * gg, 2.0 * beta1 * gg, sign * material.b * t1 * inv * gg * gg,
+                                 zero)
+        return regular, singular, -0.5
+    k, dk, gl, dgl = nonlocal_coefficients(a, 1.0, material, e)
+    regular = FluidityTerms(material.t0 * k + zero, k * gg, k + zero, sign * dk * gg, sign * material.t0 * dk + zero)
+    singular = FluidityTerms(zero, -k * gl + zero, zero, -sign * (dk * gl + k * dgl) + zero, zero)
+    return regular, singular, 0.5
 
 
 def dynamic_fluidity_rate(g, laplacian, mu, pressure, material: Material):

@@ -18,9 +18,10 @@ growing as the residual falls) follows the stable branch from that flowing state
 the rest state is the answer (status 20). A wall-speed drive is met by an outer Newton iteration on
 ``log(S/S_y - 1)`` with ``dV/dS`` from the sensitivity equation, as in :mod:`ngflow.solvers.steady`.
 
-At a node where ``P = 0`` (an incline's free surface) the dynamic form's ``g**2`` coefficient ``b t_i mu`` is
-infinite; it is replaced by its average over the half cell next to the node (for ``P`` linear in ``x``, the
-value at ``1/8`` of the cell), which keeps the scheme consistent; ``g_loc`` vanishes there exactly.
+Where ``P = 0`` at an end (an incline's free surface) the law's pressure factor is singular (the dynamic
+form's ``b t_i mu g**2`` grows like ``P**(-1/2)``) or not smooth (kk2012's ``g_loc ~ P**(1/2)``): the source is
+split as ``r_0 + (P/P_1)**q r_1`` (:func:`ngflow.rheology.fluidity_terms_split`) and the rows integrate the
+factor exactly against their basis (:class:`CompactRows`), which keeps the scheme's order.
 
 References: Henann & Kamrin, PRL 113, 178001 (2014); Kamrin & Henann, Soft Matter 11, 179 (2015).
 """
@@ -53,27 +54,32 @@ _REST_FRACTION = 1e-12
 
 
 class CompactRows:
-    """The compact rows of ``u'' = f`` on a :class:`SteadyOperator` mesh, for residuals and banded Jacobians.
+    """The compact rows of ``u'' = f_0 + w(x) f_1`` on a :class:`SteadyOperator` mesh: residuals, banded Jacobians.
 
-    Row ``i`` of an interior node reads ``(D u)_i - (W f)_i`` with ``D`` the three-point second difference
-    and ``W`` the compact weights (exact to degree 4); a zero-flux end reads the fourth-order closure
-    ``u_1 - (1 + h beta) u_0 - (w_0 f_0 + w_1 f_1 + w_2 f_2)`` divided by ``h`` (``beta = J'/(2J)``, from
-    ``g' = 0``); a Dirichlet end is left to the caller (its row is ``u_0 - value``). Storage is banded with
-    two diagonals each side.
+    Every row is an exact identity ``(D u)_i = int kernel_i(x) u''(x) dx``: at an interior node the hat
+    function on ``[x_{i-1}, x_{i+1}]`` (``D`` the three-point second difference), at a zero-flux end the Taylor
+    remainder ``u_1 - (1 + h beta) u_0 = int_0^h (h - s) u''`` divided by ``h`` (``beta = J'/(2J)``, from
+    ``g' = 0``). Interpolating ``u''`` quadratically over the row's three nodes gives the compact weights ``W``
+    (exact to degree 4; the steady solver's rows). ``f_1`` is multiplied by a known weight ``w(x)`` that may be
+    singular or not smooth at an end (``P**(-1/2)`` at a free surface): its weights ``W_1`` integrate
+    ``kernel * w * basis`` exactly (product integration; Gauss-Legendre in ``tau`` with ``x - x_end ~ tau**2``
+    on a cell touching that end), so the scheme keeps its order. Without a singular end ``W_1 = W diag(w)``.
+    A Dirichlet end is left to the caller (its row is ``u_0 - value``). Banded storage, two diagonals each side.
     """
 
     LOWER = UPPER = 2
+    _GAUSS = np.polynomial.legendre.leggauss(10)
 
-    def __init__(self, op: SteadyOperator, k_blend=None):
+    def __init__(self, op: SteadyOperator, k_blend=None, weight=None, singular_ends=()):
         x = op.x
         n = x.size
         self.op, self.n = op, n
-        if k_blend is None:
+        if k_blend is None or singular_ends:
             wl, wd, wu = op.wl, op.wd, op.wu
             self.blended = 0
         else:
             wl, wd, wu, self.blended = op.weights(np.asarray(k_blend, dtype=float))
-        # dense triplets of every row: columns i-1, i, i+1 (shifted to 0..2 and n-3..n-1 at the ends)
+        # triplets of every row: columns i-1, i, i+1 (0..2 and n-1..n-3 at the ends)
         dmat = np.zeros((n, 3))
         wmat = np.zeros((n, 3))
         cols = np.zeros((n, 3), dtype=np.int64)
@@ -94,62 +100,135 @@ class CompactRows:
         self.dmat, self.wmat, self.cols = dmat, wmat, cols
         self.rows = np.repeat(np.arange(n), 3).reshape(n, 3)
         self.dirichlet_rows = [i for i, d in zip((0, n - 1), self.dirichlet) if d]
+        if weight is None:
+            self.wmat1 = None
+        elif singular_ends:
+            self.wmat1 = self._product_weights(weight, singular_ends)
+        else:
+            self.wmat1 = wmat * np.asarray(weight(x), dtype=float)[cols]
+
+    def _cell(self, lo, hi, singular_at):
+        """Gauss points and weights on cells ``[lo, hi]`` (arrays); ``singular_at`` (bool array): the
+        integrand's weight is singular at ``lo`` (-1: at ``hi``), handled by ``x = end + (other - end) tau**2``."""
+        t, wt = self._GAUSS
+        tau = 0.5 * (1.0 + t)
+        plain = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * t[None, :]
+        plain_w = 0.5 * (hi - lo)[:, None] * wt[None, :]
+        out, out_w = plain.copy(), plain_w.copy()
+        for flag, end, other in ((singular_at == 1, lo, hi), (singular_at == -1, hi, lo)):
+            if np.any(flag):
+                span = (other - end)[flag][:, None]
+                out[flag] = end[flag][:, None] + span * tau[None, :] ** 2
+                out_w[flag] = np.abs(span) * 2.0 * tau[None, :] * 0.5 * wt[None, :]
+        return out, out_w
+
+    def _product_weights(self, weight, singular_ends):
+        x, n = self.op.x, self.n
+        w1 = np.zeros((n, 3))
+        xn = x[self.cols]                                   # the three interpolation nodes of each row
+
+        def basis(k, pts, row_nodes):
+            out = np.ones_like(pts)
+            for j in range(3):
+                if j != k:
+                    out = out * (pts - row_nodes[:, j:j + 1]) / (row_nodes[:, k:k + 1] - row_nodes[:, j:j + 1])
+            return out
+
+        def flags(lo_idx, hi_idx):
+            f = np.zeros(lo_idx.size, dtype=np.int64)
+            if 0 in singular_ends:
+                f[lo_idx == 0] = 1
+            if n - 1 in singular_ends:
+                f[hi_idx == n - 1] = -1
+            return f
+
+        def accumulate(rows, lo_idx, hi_idx, kernel):
+            pts, wts = self._cell(x[lo_idx], x[hi_idx], flags(lo_idx, hi_idx))
+            wv = np.asarray(weight(pts.ravel()), dtype=float).reshape(pts.shape)
+            ker = kernel(pts)
+            for k in range(3):
+                w1[rows, k] += np.sum(wts * ker * wv * basis(k, pts, xn[rows]), axis=1)
+
+        inner = np.arange(1, n - 1)
+        accumulate(inner, inner - 1, inner,
+                   lambda pts: (pts - x[inner - 1][:, None]) / (x[inner] - x[inner - 1])[:, None])
+        accumulate(inner, inner, inner + 1,
+                   lambda pts: (x[inner + 1][:, None] - pts) / (x[inner + 1] - x[inner])[:, None])
+        h = np.diff(x)
+        if not self.dirichlet[0]:
+            r = np.array([0])
+            accumulate(r, np.array([0]), np.array([1]), lambda pts: (x[1] - pts) / h[0])
+        if not self.dirichlet[1]:
+            r = np.array([n - 1])
+            accumulate(r, np.array([n - 2]), np.array([n - 1]), lambda pts: (pts - x[n - 2]) / h[-1])
+        return w1
+
+    def _apply(self, mat, f):
+        out = np.einsum("ij,ij->i", mat, f[self.cols])
+        out[self.dirichlet_rows] = 0.0
+        return out
 
     def apply_d(self, u):
         """``D u`` (rows of Dirichlet ends are zero)."""
-        out = np.einsum("ij,ij->i", self.dmat, u[self.cols])
-        out[self.dirichlet_rows] = 0.0
+        return self._apply(self.dmat, u)
+
+    def apply_w(self, f, f1=None):
+        """``W f + W_1 f1`` (rows of Dirichlet ends are zero)."""
+        out = self._apply(self.wmat, f)
+        if f1 is not None:
+            out += self._apply(self.wmat1, f1)
         return out
 
-    def apply_w(self, f):
-        """``W f`` (rows of Dirichlet ends are zero)."""
-        out = np.einsum("ij,ij->i", self.wmat, f[self.cols])
-        out[self.dirichlet_rows] = 0.0
-        return out
-
-    def residual(self, u, f, dirichlet_values=(0.0, 0.0)):
-        """``D u - W f`` with ``u_end - value`` in the Dirichlet rows."""
-        r = self.apply_d(u) - self.apply_w(f)
+    def residual(self, u, f, dirichlet_values=(0.0, 0.0), f1=None):
+        """``D u - W f - W_1 f1`` with ``u_end - value`` in the Dirichlet rows."""
+        r = self.apply_d(u) - self.apply_w(f, f1)
         for (i, d), value in zip(((0, self.dirichlet[0]), (-1, self.dirichlet[1])), dirichlet_values):
             if d:
                 r[i] = u[i] - value
         return r
 
-    def triplets(self, dfdu):
-        """``(rows, cols, values)`` of ``D - W diag(dfdu)`` (Dirichlet rows: 1 on the diagonal)."""
+    def triplets(self, dfdu, df1du=None):
+        """``(rows, cols, values)`` of ``D - W diag(dfdu) - W_1 diag(df1du)`` (Dirichlet rows: 1 on the diagonal)."""
         vals = self.dmat - self.wmat * dfdu[self.cols]
+        if df1du is not None:
+            vals = vals - self.wmat1 * df1du[self.cols]
         for i in self.dirichlet_rows:
             vals[i] = (1.0, 0.0, 0.0)
         return self.rows, self.cols, vals
 
-    def banded(self, dfdu):
-        """The Jacobian ``D - W diag(dfdu)`` in :func:`scipy.linalg.solve_banded` storage ``(5, n)``."""
-        rows, cols, vals = self.triplets(dfdu)
+    def banded(self, dfdu, df1du=None):
+        """The Jacobian in :func:`scipy.linalg.solve_banded` storage ``(5, n)``."""
+        rows, cols, vals = self.triplets(dfdu, df1du)
         ab = np.zeros((self.LOWER + self.UPPER + 1, self.n))
         np.add.at(ab, (self.UPPER + rows - cols, cols), vals)
         return ab
 
-    def solve(self, dfdu, rhs):
-        return solve_banded((self.LOWER, self.UPPER), self.banded(dfdu), rhs, check_finite=False)
+    def solve(self, dfdu, rhs, df1du=None):
+        return solve_banded((self.LOWER, self.UPPER), self.banded(dfdu, df1du), rhs, check_finite=False)
 
 
-def node_pressure(case: FlowCase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(P, P_law)`` at the nodes: the case's pressure, and the pressure at which ``t_i`` is evaluated.
+def node_pressure(case: FlowCase, x: np.ndarray) -> tuple[np.ndarray, tuple]:
+    """The case's pressure at the nodes and the end nodes where it vanishes (free surfaces).
 
-    They differ only at an end node where ``P = 0`` (a free surface): there ``t_i ~ P**(-1/2)`` is infinite,
-    and its average over the half cell next to the node, for ``P`` linear, equals ``t_i`` at ``1/8`` of the
-    cell, where ``P_law`` is evaluated. A pressure that is negative, or zero inside the interval, is refused.
+    At such an end the law's factor ``(P/P_1)**(-1/2)`` (dynamic) or ``(P/P_1)**(1/2)`` (kk2012's ``g_loc``)
+    is singular or not smooth; :class:`CompactRows` integrates it exactly. A pressure that is negative, not
+    finite, or zero inside the interval is refused.
     """
     p = np.asarray(case.pressure(x), dtype=float)
     if not np.all(np.isfinite(p)) or np.any(p < 0.0) or np.any(p[1:-1] <= 0.0):
         raise InputError("the case's pressure must be finite, >= 0, and > 0 inside its interval")
-    law = p.copy()
-    for i, inward in ((0, 1), (-1, -2)):
-        if law[i] <= 0.0:
-            law[i] = float(np.asarray(case.pressure(np.array([x[i] + (x[inward] - x[i]) / 8.0])))[0])
-            if not law[i] > 0.0:
-                raise InputError("the case's pressure must rise from zero into the interval")
-    return p, law
+    return p, tuple(i for i in (0, x.size - 1) if p[i] == 0.0)
+
+
+class PressureWeight:
+    """``(P(x)/P_1)**q`` of a case (a class, so that it pickles)."""
+
+    def __init__(self, case, exponent: float):
+        self.case, self.exponent = case, exponent
+
+    def __call__(self, x):
+        with np.errstate(divide="ignore"):
+            return np.asarray(self.case.pressure(x), dtype=float) ** self.exponent
 
 
 def _yield_points(case, s, a, b):
@@ -180,6 +259,15 @@ def case_mesh(case: FlowCase, points: int, wall_spacing: float, drive_stress=Non
                           interior_spacing=WALL_SPACING)
 
 
+class _Terms:
+    """``f = f0 + w f1`` (``u'' = f``) at one iterate, with its derivatives in ``u`` and ``S``, and the mass."""
+
+    __slots__ = ("f0", "f1", "d0", "d1", "s0", "s1", "mass")
+
+    def __init__(self, f0, f1, d0, d1, s0, s1, mass):
+        self.f0, self.f1, self.d0, self.d1, self.s0, self.s1, self.mass = f0, f1, d0, d1, s0, s1, mass
+
+
 class _Problem:
     """The discrete steady equation of one case on one mesh, at a drive stress ``S``."""
 
@@ -194,10 +282,11 @@ class _Problem:
         self.op = SteadyOperator(x, polar, tuple(bc.is_dirichlet for bc in self.bcs))
         self.x = x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
-        self.p, p_law = node_pressure(case, x)
-        self.p_law = p_law if self.dynamic else self.p
         if not np.all(np.isfinite(self.shape)):
             raise InputError("the case's friction must be finite on its interval")
+        self.p, self.singular_ends = node_pressure(case, x)
+        self.exponent = rh.fluidity_terms_split(0.0, 0.0, self.material)[2]
+        self.weight = PressureWeight(case, self.exponent)
         kin = case.kinematics
         self.kin = kin
         i_drive = 0 if case.drive_end == "a" else -1
@@ -211,7 +300,7 @@ class _Problem:
         mu = self.mu(s)
         k_blend = np.abs(np.abs(mu) - self.material.mu_s) / rh.diffusivity(self.material) if self.dynamic else \
             rh.inverse_squared_cooperativity_length(np.abs(mu), self.material)
-        self.rows = CompactRows(self.op, k_blend)
+        self.rows = CompactRows(self.op, k_blend, self.weight, self.singular_ends)
         return self.rows
 
     def wall_values(self, s):
@@ -220,63 +309,70 @@ class _Problem:
         vals, dvals = [0.0, 0.0], [0.0, 0.0]
         for j, (bc, i) in enumerate(zip(self.bcs, (0, -1))):
             if bc.kind == "local":
-                gl, dgl, _ = rh.local_fluidity_derivatives(abs(mu[i]), self.p[i], self.material)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    gl, dgl, _ = rh.local_fluidity_derivatives(abs(mu[i]), self.p[i], self.material)
                 vals[j] = self.op.sqrtJ[i] * float(gl)
                 dvals[j] = self.op.sqrtJ[i] * float(dgl) * self.shape[i]
             elif bc.kind == "value":
                 vals[j] = self.op.sqrtJ[i] * bc.value
         return vals, dvals
 
-    def f(self, u, s):
-        """``f(u) = sqrt(J) r - c u`` and ``df/du``, ``df/dS`` at drive stress ``s``."""
+    def terms(self, u, s, shift=None):
+        """``f0 = sqrt(J) r_0 - c u``, ``f1 = sqrt(J) r_1`` (``r = r_0 + (P/P_1)**q r_1``), derivatives, mass."""
         op = self.op
         g = u * op.phi
-        terms = rh.fluidity_terms(g, self.mu(s), self.p_law, self.material)
-        f = op.sqrtJ * terms.source - op.liouville * u
-        return f, terms.dsource_dg - op.liouville, op.sqrtJ * terms.dsource_dmu * self.shape, terms.mass
+        reg, sing, _ = rh.fluidity_terms_split(g, self.mu(s), self.material)
+        return _Terms(op.sqrtJ * reg.source - op.liouville * u, op.sqrtJ * sing.source,
+                      reg.dsource_dg - op.liouville, sing.dsource_dg,
+                      op.sqrtJ * reg.dsource_dmu * self.shape, op.sqrtJ * sing.dsource_dmu * self.shape, reg.mass)
+
+    def residual(self, u, t: _Terms, vals):
+        return self.rows.residual(u, t.f0, vals, t.f1)
+
+    def newton_step(self, t: _Terms, rhs, damp=None):
+        d0 = t.d0 if damp is None else t.d0 + damp
+        return self.rows.solve(d0, rhs, t.d1)
 
     def local_guess(self, s):
-        mu = self.mu(s)
-        return rh.local_fluidity(np.abs(mu), self.p, self.material)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return rh.local_fluidity(np.abs(self.mu(s)), self.p, self.material)
 
     def speed(self, u, s):
         return float(self.speed_weights @ (self.mu(s) * u * self.op.phi))
 
 
-def _norm(r, scale):
-    return float(np.max(np.abs(r))) / scale
+def _norm(r):
+    return float(np.max(np.abs(r)))
 
 
 def _newton(prob: _Problem, s, u0, rtol, maxiter):
     """Newton with a residual-decrease line search and g >= 0; returns ``(u, converged, iterations)``."""
-    rows = prob.rows
     vals, _ = prob.wall_values(s)
     u = u0.copy()
-    f, dfdu, _, _ = prob.f(u, s)
-    r = rows.residual(u, f, vals)
-    scale = max(float(np.max(np.abs(u))), 1e-300)
+    t = prob.terms(u, s)
+    r = prob.residual(u, t, vals)
     for it in range(1, maxiter + 1):
+        scale = max(float(np.max(np.abs(u))), 1e-300)
         try:
-            du = rows.solve(dfdu, -r)
+            du = prob.newton_step(t, -r)
         except (np.linalg.LinAlgError, ValueError):
             return u, False, it
         if not np.all(np.isfinite(du)):
             return u, False, it
         if float(np.max(np.abs(du))) <= rtol * scale:
             return np.maximum(u + du, 0.0), True, it
-        rn = _norm(r, 1.0)
+        rn = _norm(r)
         lam = 1.0
         for _ in range(30):
             trial = np.maximum(u + lam * du, 0.0)
-            ft, dft, _, _ = prob.f(trial, s)
-            rt = rows.residual(trial, ft, vals)
-            if np.all(np.isfinite(rt)) and _norm(rt, 1.0) <= (1.0 - 1e-4 * lam) * rn + 1e-300:
+            tt = prob.terms(trial, s)
+            rt = prob.residual(trial, tt, vals)
+            if np.all(np.isfinite(rt)) and _norm(rt) <= (1.0 - 1e-4 * lam) * rn + 1e-300:
                 break
             lam *= 0.5
         else:
             return u, False, it
-        u, f, dfdu, r = trial, ft, dft, rt
-        scale = max(float(np.max(np.abs(u))), 1e-300)
+        u, t, r = trial, tt, rt
         if float(np.max(np.abs(u))) == 0.0:
             return u, True, it
     return u, False, maxiter
@@ -285,34 +381,32 @@ def _newton(prob: _Problem, s, u0, rtol, maxiter):
 def _pseudo_transient(prob: _Problem, s, u0, rtol, maxiter):
     """Implicit steps of ``m du/dt = u'' - f(u)`` (the equation's own time dependence, ``m > 0``) with the step
     growing as the residual falls (switched evolution relaxation); ends in Newton's iteration."""
-    rows = prob.rows
     vals, _ = prob.wall_values(s)
     u = u0.copy()
-    f, dfdu, _, mass = prob.f(u, s)
+    t = prob.terms(u, s)
     # kk2012's mass t0/xi**2 vanishes at yield; the pseudo-time needs only a positive one
-    mass = np.maximum(mass, 1e-3 * float(np.max(mass)) + 1e-300)
-    r = rows.residual(u, f, vals)
-    r0 = max(_norm(r, 1.0), 1e-300)
-    dtau = 0.1 / max(float(np.max(np.abs(dfdu / mass))), 1e-12)
+    mass = np.maximum(t.mass, 1e-3 * float(np.max(t.mass)) + 1e-300)
+    r = prob.residual(u, t, vals)
+    r0 = max(_norm(r), 1e-300)
+    dtau = 0.1 / max(float(np.max(np.abs(t.d0 / mass))), 1e-12)
     for it in range(1, maxiter + 1):
-        damp = mass / dtau
         try:
-            du = rows.solve(dfdu + damp, -r)
+            du = prob.newton_step(t, -r, damp=mass / dtau)
         except (np.linalg.LinAlgError, ValueError):
             return u, False, it
         if not np.all(np.isfinite(du)):
             return u, False, it
         new = np.maximum(u + du, 0.0)
-        fn, dfn, _, _ = prob.f(new, s)
-        rn = rows.residual(new, fn, vals)
+        tn = prob.terms(new, s)
+        rn = prob.residual(new, tn, vals)
         if not np.all(np.isfinite(rn)):
             dtau *= 0.25
             continue
         step = float(np.max(np.abs(new - u)))
-        ratio = _norm(r, 1.0) / max(_norm(rn, 1.0), 1e-300)
-        u, f, dfdu, r = new, fn, dfn, rn
+        ratio = _norm(r) / max(_norm(rn), 1e-300)
+        u, t, r = new, tn, rn
         scale = max(float(np.max(np.abs(u))), 1e-300)
-        if _norm(r, 1.0) <= 1e-13 * r0 or (step <= rtol * scale and dtau > 1e8):
+        if _norm(r) <= 1e-13 * r0 or (step <= rtol * scale and dtau > 1e8):
             return u, True, it
         dtau = min(dtau * min(max(ratio, 0.5), 10.0), 1e12)
     return u, False, maxiter
@@ -324,32 +418,30 @@ def _is_rest(prob: _Problem, u, s):
     return float(np.max(u * prob.op.phi)) <= _REST_FRACTION * ref
 
 
+def _with_walls(prob, u, vals):
+    for i, d, v in ((0, prob.rows.dirichlet[0], vals[0]), (-1, prob.rows.dirichlet[1], vals[1])):
+        if d:
+            u[i] = v
+    return u
+
+
 def _solve_at(prob: _Problem, s, guess, rtol, maxiter):
     """The steady fluidity at drive stress ``s``: ``(u, status, iterations)`` (status 0, 20 or 21)."""
     prob._rows(s)
     op = prob.op
     vals, _ = prob.wall_values(s)
-    if guess is None:
-        u0 = op.sqrtJ * prob.local_guess(s)
-    else:
-        u0 = op.sqrtJ * np.maximum(np.asarray(guess, dtype=float), 0.0)
-    for i, d, v in ((0, prob.rows.dirichlet[0], vals[0]), (-1, prob.rows.dirichlet[1], vals[1])):
-        if d:
-            u0[i] = v
-    u, ok, it = _newton(prob, s, u0, rtol, maxiter)
-    total = it
-    if not (ok and not (prob.dynamic and _is_rest(prob, u, s))):
-        # from the flowing state, follow the stable branch in pseudo-time
-        start = op.sqrtJ * np.maximum(prob.local_guess(s), 0.0) if guess is None else u0
-        for i, d, v in ((0, prob.rows.dirichlet[0], vals[0]), (-1, prob.rows.dirichlet[1], vals[1])):
-            if d:
-                start[i] = v
-        u2, ok2, it2 = _pseudo_transient(prob, s, start, rtol, 50 * maxiter)
+    flowing = op.sqrtJ * np.maximum(prob.local_guess(s), 0.0)
+    u0 = flowing if guess is None else op.sqrtJ * np.maximum(np.asarray(guess, dtype=float), 0.0)
+    u0 = _with_walls(prob, u0.copy(), vals)
+    u, ok, total = _newton(prob, s, u0, rtol, maxiter)
+    if not ok or (prob.dynamic and _is_rest(prob, u, s)):
+        # from a flowing state, follow the stable branch in pseudo-time
+        u2, ok2, it2 = _pseudo_transient(prob, s, u0, rtol, 50 * maxiter)
         total += it2
         if ok2:
             u3, ok3, it3 = _newton(prob, s, u2, rtol, maxiter)     # polish
             total += it3
-            u, ok = (u3, True) if ok3 else (u2, True)
+            u, ok = (u3 if ok3 else u2), True
         elif not ok:
             return u, NEWTON_FAILED, total
     if prob.dynamic and _is_rest(prob, u, s):
@@ -360,13 +452,10 @@ def _solve_at(prob: _Problem, s, guess, rtol, maxiter):
 def _sensitivity(prob: _Problem, u, s):
     """``du/dS`` from ``J du_S = -dR/dS`` at a solution."""
     rows = prob.rows
-    f, dfdu, dfds, _ = prob.f(u, s)
-    rhs = rows.apply_w(dfds)
+    t = prob.terms(u, s)
+    rhs = rows.apply_w(t.s0, t.s1)
     _, dvals = prob.wall_values(s)
-    for i, d, v in ((0, rows.dirichlet[0], dvals[0]), (-1, rows.dirichlet[1], dvals[1])):
-        if d:
-            rhs[i] = v
-    return rows.solve(dfdu, rhs)
+    return prob.newton_step(t, _with_walls(prob, rhs, dvals))
 
 
 def _match_speed(prob: _Problem, target, rtol, maxiter, initial_stress, guess):
@@ -526,7 +615,8 @@ def _result(prob: _Problem, s, u, status, niter, residual) -> SteadyResult:
     mu = prob.mu(s)
     p = prob.p
     g = u * op.phi
-    gl = rh.local_fluidity(np.abs(mu), p, mat)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gl = rh.local_fluidity(np.abs(mu), p, mat)
     gdot = np.abs(mu) * g
     with np.errstate(divide="ignore", invalid="ignore"):
         inertial = np.where(gdot > 0.0, gdot * rh.inertial_time(np.maximum(p, 0.0), mat), 0.0)
