@@ -19,7 +19,7 @@ except ImportError as exc:   # pragma: no cover - only a broken or source-only c
         "(`pip install -e .` in a checkout), which compiles them") from exc
 
 # boundary-data layout of the ``bc`` array passed to :func:`iterate`, defined once, in the C source
-from ._ckernels import (  # noqa: E402,F401
+from ._ckernels import (  # noqa: F401
     BC_BETA_A, BC_BETA_B,          # J'/(2J) at the ends
     BC_DIRICHLET_A, BC_DIRICHLET_B,
     BC_DVALUE_A, BC_DVALUE_B,      # du/dS at a Dirichlet end
