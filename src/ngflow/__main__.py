@@ -2,14 +2,9 @@
 
 import sys
 
-
-def _run() -> int:
-    try:
-        from .cli import main
-    except KeyboardInterrupt:   # Ctrl-C while the command line itself is loading
-        print("ngflow: interrupted", file=sys.stderr)
-        return 130
-    return main()
-
-
-sys.exit(_run())
+try:
+    from .cli import run
+except KeyboardInterrupt:   # Ctrl-C while the command line itself is loading
+    sys.stderr.write("ngflow: interrupted\n")
+    sys.exit(130)
+run()

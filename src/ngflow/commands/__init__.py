@@ -11,8 +11,6 @@ check that outputs call before they are swapped into place.
 
 from __future__ import annotations
 
-import argparse
-
 __all__ = ["int_in", "check_not_interrupted", "interrupt_seen", "set_interrupt_seen"]
 
 _INTERRUPT = {"seen": False}
@@ -39,6 +37,8 @@ def int_in(name: str, low: int, high: int):
     """An argparse ``type``: a decimal integer in ``[low, high]``; anything else is a one-line error."""
 
     def parse(text: str) -> int:
+        import argparse
+
         try:
             value = int(text.strip(), 10)
         except ValueError:

@@ -10,10 +10,8 @@ Registering a case adds its subcommand; the registry is read (and :mod:`ngflow.c
 
 from __future__ import annotations
 
-import dataclasses
-
 from .. import defaults
-from . import int_in
+from . import check_not_interrupted, int_in
 
 POINTS_RANGE = (5, 200_000)
 _DRIVES = {"wall_speed": "driving wall speed (> 0)",
@@ -62,6 +60,8 @@ def _defer(parser, populate) -> None:
 
 def offered(cls) -> bool:
     """Whether a case class can be given entirely by flags (its required fields are all parameters)."""
+    import dataclasses
+
     if not dataclasses.is_dataclass(cls) or not cls.parameter_help:
         return False
     for f in dataclasses.fields(cls):
@@ -82,6 +82,8 @@ def _add_geometries(p) -> None:
 
 
 def _add_geometry(geo, name, cls) -> None:
+    import dataclasses
+
     from ..rheology import MATERIALS
 
     summary = cls.summary or name
@@ -144,6 +146,7 @@ def _run(args) -> int:
     elapsed = time.perf_counter() - start
     written = None
     if args.csv and (res.success or args.write_failed):
+        check_not_interrupted()
         res.to_csv(args.csv)
         written = args.csv
     if args.json:
@@ -166,7 +169,7 @@ def _summary(res, elapsed: float, csv, written) -> str:
         lines.append(f"  wall shear stress S   {sc['wall_shear_stress']:.12g}  (P_wall)")
         excess = sc["mu_wall"] - case.material.mu_s
         note = ("  (rate-independent regime: mu_wall -> mu_s, the profile scales with the drive)"
-                if excess < 1e-3 * case.material.mu_s else "")
+                if 0.0 <= excess < 1e-3 * case.material.mu_s else "")
         lines.append(f"  mu_wall - mu_s        {excess:.6g}{note}")
     if res.success and sc["center_velocity"] is not None:
         lines.append(f"  centre velocity       {sc['center_velocity']:.12g}")
