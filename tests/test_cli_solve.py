@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -100,3 +101,166 @@ def test_summary_says_when_the_drive_is_in_the_rate_independent_regime(capsys):
     assert code == 0 and "converged" in out and "rate-independent regime" in out
     code, out, _ = run(capsys, "solve", "annular", "--radius", "50", "--wall-speed", "2.5", "--points", "800")
     assert "rate-independent" not in out
+
+
+# -- issue 7: outputs whole, failed solves, bad numbers; issue 8: start-up; geometries from the registry --------
+
+def test_csv_onto_a_folder_names_the_users_path_and_leaves_nothing(capsys, tmp_path):
+    (tmp_path / "d" / "existing").mkdir(parents=True)
+    target = tmp_path / "d" / "existing"
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["solve", "annular", "--radius", "50", "--wall-speed", "1", "--points", "200",
+                               "--csv", str(target)]))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert err == f"ngflow: error: is a folder, not a file: {target}\n"
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["existing"]   # no .tmp-* file
+    assert list(target.iterdir()) == []
+
+
+@pytest.fixture
+def failing_solve(monkeypatch):
+    """The solver stops after one drive iterate: a non-converged result with plausible fields."""
+    import ngflow.solvers
+
+    real = ngflow.solvers.solve
+    monkeypatch.setattr(ngflow.solvers, "solve", lambda case, **kw: real(case, maxiter=1, **kw))
+
+
+def test_failed_solve_writes_no_csv_unless_asked(capsys, tmp_path, failing_solve):
+    path = tmp_path / "f.csv"
+    argv = ["solve", "annular", "--radius", "50", "--wall-speed", "2.5", "--points", "200", "--csv", str(path)]
+    code, out, err = run(capsys, *argv)
+    assert code == 1 and err == ""
+    assert "FAILED: no convergence" in out and f"no profile written to {path}" in out and "--write-failed" in out
+    assert "mu at the wall" not in out            # the last iterate's numbers are not a solution
+    assert list(tmp_path.iterdir()) == []
+    code, out, err = run(capsys, *argv, "--write-failed")
+    assert code == 1 and f"profile written to {path} (not a solution" in out
+    lines = path.read_text().splitlines()
+    assert lines[2].startswith("# success: False; no convergence")
+    assert len([ln for ln in lines if not ln.startswith("#")]) == 201
+
+
+def test_failed_solve_json_still_says_so(capsys, failing_solve):
+    code, out, _ = run(capsys, "solve", "annular", "--radius", "50", "--wall-speed", "2.5", "--points", "200",
+                       "--json")
+    doc = json.loads(out)
+    assert code == 1 and doc["success"] is False and "no convergence" in doc["message"]
+
+
+@pytest.mark.parametrize("value, words", [
+    ("2.5", "got '2.5'"), ("1e3", "got '1e3'"), ("abc", "got 'abc'"), ("nan", "got 'nan'"), ("", "got ''"),
+    ("99999999999", "got 99999999999"), ("-3", "got -3"), ("0", "got 0"), ("200001", "got 200001"),
+    ("9" * 5000, "must be an integer in [5, 200000]"),
+])
+def test_points_must_be_a_sane_integer(capsys, value, words):
+    with pytest.raises(SystemExit) as exc:
+        main(["solve", "annular", "--radius", "50", "--wall-speed", "1", "--points", value])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert err.count("\n") == 1 and "argument --points: points must be an integer in [5, 200000]" in err
+    assert words in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["annular", "--radius", "inf", "--wall-speed", "1"], "radius must be a finite"),
+    (["annular", "--radius", "50", "--wall-speed", "nan"], "wall_speed must be a finite"),
+    (["annular", "--radius", "50", "--wall-stress", "inf"], "wall_stress must be a finite"),
+    (["planar", "--height", "nan", "--wall-speed", "1"], "height must be a finite"),
+    (["chute", "--width", "40", "--weight", "nan"], "weight must be a finite"),
+    (["chute", "--width", "40", "--weight", "0.02", "--wall-speed", "1"], "unrecognized arguments: --wall-speed"),
+    (["stress-field"], "invalid choice: 'stress-field'"),
+])
+def test_non_finite_and_misplaced_values_are_one_line(capsys, argv, words):
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["solve", *argv]))
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count("\n") == 1 and words in err and "Traceback" not in err
+
+
+def test_geometries_come_from_the_case_registry(capsys, monkeypatch):
+    """A registered case gets a subcommand from its facts; a case flags cannot express gets none."""
+    import dataclasses
+    from typing import ClassVar
+
+    from ngflow.cases import GEOMETRIES
+    from ngflow.commands.solve import offered
+
+    @dataclasses.dataclass(frozen=True)
+    class Deep(ngflow.PlanarShear):
+        name: ClassVar[str] = "deep"
+        summary: ClassVar[str] = "a test geometry, planar underneath"
+        parameter_help: ClassVar[dict] = {"height": "depth H/d (> 0)"}
+
+    monkeypatch.setitem(GEOMETRIES, "deep", Deep)
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    listing = capsys.readouterr().out
+    flat = " ".join(listing.split())
+    for name, cls in GEOMETRIES.items():
+        assert (f"\n    {name} " in listing) == offered(cls), name
+        if offered(cls):
+            assert " ".join(cls.summary.split()) in flat
+    assert not offered(ngflow.StressField) and "stress-field" not in listing
+    assert all(offered(c) for c in (ngflow.AnnularShear, ngflow.PlanarShear, ngflow.VerticalChute))
+    code, out, _ = run(capsys, "solve", "deep", "--height", "20", "--wall-stress", "0.5", "--points", "200",
+                       "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["geometry"] == "deep" and doc["parameters"]["height"] == 20
+    assert doc["parameters"]["weight"] == 0.0 and doc["parameters"]["wall_stress"] == 0.5
+    with pytest.raises(SystemExit):
+        main(["solve", "deep", "--help"])
+    help_text = capsys.readouterr().out
+    assert "--height HEIGHT" in help_text and "depth H/d (> 0)" in help_text and "--weight" not in help_text
+    assert "(--wall-speed SPEED | --wall-stress STRESS)" in help_text and "--write-failed" in help_text
+
+
+def test_flags_defaults_follow_the_cases_and_ngflow_defaults(capsys):
+    from ngflow import defaults
+
+    with pytest.raises(SystemExit):
+        main(["solve", "planar", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"default {defaults.POINTS}" in text and f"(default {defaults.MATERIAL})" in text
+    code, out, _ = run(capsys, "solve", "planar", "--height", "40", "--wall-speed", "2.5", "--points", "200",
+                       "--json")
+    doc = json.loads(out)
+    assert doc["parameters"]["weight"] == 0.0 and doc["material"]["name"] == defaults.MATERIAL
+    assert len(doc["profile"]["x"]) == 200
+
+
+LIGHT = """
+import sys, time
+start = time.perf_counter()
+from ngflow.cli import main
+for argv in (["--help"], ["paper", "--help"], ["fit", "--help"], ["solve", "--help"]):
+    try:
+        main(argv)
+    except SystemExit:
+        pass
+    if argv != ["solve", "--help"]:
+        heavy = sorted(m for m in ("numpy", "scipy", "matplotlib", "tqdm", "ngflow.cases", "ngflow.solvers")
+                       if m in sys.modules)
+        print(argv[0], heavy, file=sys.stderr)
+"""
+
+
+def test_help_imports_nothing_heavy_and_starts_fast():
+    proc = subprocess.run([sys.executable, "-c", LIGHT], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.splitlines() == ["--help []", "paper []", "fit []"]
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "ngflow", "--help"], capture_output=True, text=True)
+        times.append(time.perf_counter() - start)
+        assert done.returncode == 0 and "solve" in done.stdout and "paper" in done.stdout
+    assert min(times) < 0.3, times
+
+
+def test_library_input_errors_from_the_console_are_one_line():
+    proc = subprocess.run([sys.executable, "-m", "ngflow", "solve", "planar", "--height", "40", "--weight", "-1",
+                           "--wall-speed", "1"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("ngflow: error: weight must be")

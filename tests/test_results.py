@@ -71,12 +71,25 @@ def test_csv_round_trip_is_exact(result, tmp_path):
 def test_write_atomic_leaves_nothing_on_failure(tmp_path):
     target = tmp_path / "out.csv"
     target.write_text("old")
-
-
     with pytest.raises(TypeError):
         write_atomic(target, object())  # not text: fails mid-write
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]
+
+
+def test_csv_onto_a_folder_names_the_folder_and_leaves_nothing(result, tmp_path):
+    (tmp_path / "existing").mkdir()
+    with pytest.raises(IsADirectoryError) as exc:
+        result.to_csv(tmp_path / "existing")
+    assert exc.value.filename == str(tmp_path / "existing")
+    assert [p.name for p in tmp_path.iterdir()] == ["existing"] and not any((tmp_path / "existing").iterdir())
+
+
+def test_csv_of_a_failed_solve_says_so_in_its_header(tmp_path):
+    res = ngflow.solve(ngflow.AnnularShear(radius=50, wall_speed=2.5), maxiter=1, points=200)
+    path = tmp_path / "failed.csv"
+    res.to_csv(path)
+    assert path.read_text().splitlines()[2] == f"# success: False; {res.message}"
 
 
 def test_non_convergence_is_reported_not_hidden():
