@@ -60,7 +60,8 @@ def law_coefficients(mu, pressure, material):
 
 def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float | None = None,
                        refinements: int = 0, preconditioner: str = "multigrid", tol: float = 1e-10,
-                       maxiter: int = 500, threads: bool = True) -> FluidityResult:
+                       maxiter: int = 500, quadrature_bonus: int | None = None,
+                       threads: bool = False) -> FluidityResult:
     """Solve ``lap(g) = k (g - g_loc)`` on the problem's domain with Lagrange finite elements.
 
     ``int w (grad g . grad v + k g v) dx = int w k g_loc v dx`` for all ``v`` in H1 vanishing on the
@@ -82,11 +83,16 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         Relative reduction of the preconditioned residual that ends the iteration, in (0, 1e-2].
     maxiter : int
         Iteration limit of the conjugate-gradient solve (>= 1).
+    quadrature_bonus : int, optional
+        Degrees added to the quadrature rule of the terms with ``k`` and ``g_loc`` (0 to 20; default
+        ``2 * order``). They are not polynomials and not smooth where ``mu`` crosses ``mu_s``
+        (``k ~ |mu - mu_s|**(2 alpha)``, ``g_loc ~ max(mu - mu_s, 0)``): with the plain rule the P2 error
+        on the chute converged at order ~2.5 instead of 3, with 4 extra degrees at 3.0.
     threads : bool
-        Assemble and solve inside an NGSolve ``TaskManager`` (its threads, ``ngsolve.SetNumThreads``; all
-        cores by default), entered and left by this call. False runs on one thread, which is faster on a
-        machine whose cores are already busy (NGSolve's workers spin while they wait).
-
+        Assemble and solve inside an NGSolve ``TaskManager`` (entered and left by this call; as many threads
+        as ``ngsolve.SetNumThreads`` gives, all cores by default). Off by default: NGSolve's workers spin
+        while they wait, and on a machine whose cores are busy with other work a threaded solve was measured
+        5-18 times slower than a serial one (docs/fem.md); on idle cores it is faster for large meshes.
     Returns
     -------
     FluidityResult
@@ -105,6 +111,8 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     tol = check_real("tol", tol, low=0.0, high=1e-2, high_open=False)
     maxiter = check_int("maxiter", maxiter, low=1)
     threads = check_bool("threads", threads)
+    bonus = 2 * order if quadrature_bonus is None else check_int("quadrature_bonus", quadrature_bonus, low=0,
+                                                                 high=20)
 
     timings = {}
     t0 = time.perf_counter()
@@ -125,7 +133,8 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     fes = ngsolve.H1(mesh, order=order, dirichlet=dirichlet_pattern(dirichlet))
     g, v = fes.TnT()
     # w enters each term apart (not w * (...)): NGSolve then keeps grad.grad in its fast symbolic form
-    a = ngsolve.BilinearForm(weight * grad(g) * grad(v) * dx + (weight * k) * g * v * dx, symmetric=True)
+    a = ngsolve.BilinearForm(weight * grad(g) * grad(v) * dx + (weight * k) * g * v * dx(bonus_intorder=bonus),
+                             symmetric=True)
     pre = None if preconditioner == "direct" else ngsolve.Preconditioner(a, preconditioner)
     timings["mesh"] = time.perf_counter() - t0
     with ngsolve.TaskManager() if threads else contextlib.nullcontext():
@@ -137,7 +146,7 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
             fes.Update()
             timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - tr
             a.Assemble()   # also builds this level of the multigrid hierarchy
-        f = ngsolve.LinearForm((weight * k * g_loc) * v * dx).Assemble()
+        f = ngsolve.LinearForm((weight * k * g_loc) * v * dx(bonus_intorder=bonus)).Assemble()
         timings["assemble"] = time.perf_counter() - t0 - timings.get("refine", 0.0)
 
         t0 = time.perf_counter()
