@@ -32,7 +32,6 @@ def _parser_class():
 def build_parser():
     """The ``ngflow`` parser: one subcommand per module of :mod:`ngflow.commands`."""
     import importlib
-    import pkgutil
 
     from . import __version__
 
@@ -42,12 +41,27 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"ngflow {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=parser_class)
     sub.required = True
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"{commands.__name__}.{info.name}")
-        module.add_parser(sub)
+    for name in _command_names():
+        importlib.import_module(f"{commands.__name__}.{name}").add_parser(sub)
     return parser
+
+
+def _command_names() -> list:
+    """The modules of :mod:`ngflow.commands` not starting with ``_`` (a directory listing: pkgutil's
+    iter_modules imports inspect, 10 ms of ``ngflow --help``)."""
+    import os
+
+    names = set()
+    for folder in commands.__path__:
+        try:
+            entries = os.listdir(folder)
+        except OSError:     # not a plain folder (e.g. a zip): ask the import system
+            import pkgutil
+
+            names.update(m.name for m in pkgutil.iter_modules([folder]))
+            continue
+        names.update(e[:-3] for e in entries if e.endswith(".py") and e[:-3].isidentifier())
+    return sorted(n for n in names if not n.startswith("_"))
 
 
 def _on_sigint(signum, frame):
