@@ -22,7 +22,7 @@ It writes fig2a.png ... fig3d.png, the CSV of each panel, summary.json and repor
 import sys
 
 from ngflow.reproduction.paper import compute_paper
-from ngflow.io.atomic import write_files
+from ngflow.io.atomic import write_folder
 from ngflow.plotting.figures import render_paper_figures
 
 
@@ -30,7 +30,7 @@ def main(out="paper-figures-example"):
     data = compute_paper(with_local=True)
     files = data.text_files()
     files.update(render_paper_figures(data, dpi=100, overview=False))
-    write_files(out, files)
+    write_folder(out, files, replace=True)   # whole: the old folder stays until the new one is complete
     print(f"computed all curves in {data.seconds:.3f} s; wrote {len(files)} files to {out}/")
     for row in data.summary["checks"]["rate_independence"]["steps"]:
         print(f"  V {row['from']:g} -> {row['to']:g}: mu_wall changes by {row['mu_wall_change']:.2e}, "

@@ -10,6 +10,6 @@
 * :mod:`~ngflow.io.spec` -- the dataset format (CSV + TOML sidecar): read, build from keys, write.
 """
 
-from .atomic import current_umask, write_atomic, write_files
+from .atomic import current_umask, write_atomic, write_files, write_folder
 
-__all__ = ["write_atomic", "write_files", "current_umask"]
+__all__ = ["write_atomic", "write_files", "write_folder", "current_umask"]
