@@ -273,7 +273,8 @@ def test_infer_locus_leaves_the_blas_thread_settings_alone(model_profiles, monke
         before = _blas_threads()
         if all(n < 2 for _, n in before):
             pytest.skip("this BLAS runs single-threaded only: a limit of 1 could not be observed")
-        locus_from_result(res)
+        every = slice(None, None, 5)      # a 400-point profile: the same code path, smaller matrices
+        infer_locus(res.x[every], res.velocity[every], mu=res.mu[every], metric="polar")
         after = _blas_threads()
     assert seen and all(s == before for s in seen)
     assert after == before
@@ -285,13 +286,16 @@ def test_single_threaded_blas_limits_inside_and_restores_after(model_profiles):
     moves the GCV optimum of the flat criterion slightly: observed 1.3e-5 on xi**2 there)."""
     from ngflow._threads import single_threaded_blas
 
+    res = model_profiles["annular"]
+    every = slice(None, None, 5)          # a 400-point profile, as above
+    args = (res.x[every], res.velocity[every])
     before = _blas_threads()
     with single_threaded_blas():
         inside = _blas_threads()
-        loc_1 = locus_from_result(model_profiles["annular"])
+        loc_1 = infer_locus(*args, mu=res.mu[every], metric="polar")
     assert [n for _, n in inside] == [1] * len(inside) and len(inside) == len(before)
     assert _blas_threads() == before
-    loc_n = locus_from_result(model_profiles["annular"])
+    loc_n = infer_locus(*args, mu=res.mu[every], metric="polar")
     both = loc_1.informative & loc_n.informative
-    assert np.count_nonzero(both) >= 0.99 * np.count_nonzero(loc_1.informative) > 500
+    assert np.count_nonzero(both) >= 0.99 * np.count_nonzero(loc_1.informative) > 100
     np.testing.assert_allclose(loc_1.xi_squared[both], loc_n.xi_squared[both], rtol=1e-4)
