@@ -138,6 +138,21 @@ class _Interpolant:
 # ---------------------------------------------------------------------------------------------------------
 # datasets
 # ---------------------------------------------------------------------------------------------------------
+def _row_defaults(dataset, n: int) -> None:
+    """Check the per-row columns every dataset has and fill their defaults: the weight of the dataset,
+    errors and weights (1 per row), and the inclusion mask (every row fitted)."""
+    object.__setattr__(dataset, "fit_weight", check_real("fit_weight", dataset.fit_weight, low=0.0))
+    for attr in ("sigma", "point_weight"):
+        value = getattr(dataset, attr)
+        arr = np.ones(n) if value is None else np.asarray(value, float)
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise InputError(f"{attr} must be finite and > 0 for every row")
+        object.__setattr__(dataset, attr, arr)
+    if dataset.included is None:
+        object.__setattr__(dataset, "included", np.ones(n, dtype=bool))
+        object.__setattr__(dataset, "exclusion", ("",) * n)
+
+
 @dataclass(frozen=True, eq=False)
 class ProfileDataset:
     """A measured steady velocity profile in the model's dimensionless units, ready to compare with a solve.
@@ -220,15 +235,7 @@ class ProfileDataset:
         n = x.size
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "velocity", v)
-        object.__setattr__(self, "fit_weight", check_real("fit_weight", self.fit_weight, low=0.0))
-        for attr, default in (("sigma", 1.0), ("point_weight", 1.0)):
-            arr = np.full(n, default) if getattr(self, attr) is None else np.asarray(getattr(self, attr), float)
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise InputError(f"{attr} must be finite and > 0 for every row")
-            object.__setattr__(self, attr, arr)
-        if self.included is None:
-            object.__setattr__(self, "included", np.ones(n, dtype=bool))
-            object.__setattr__(self, "exclusion", ("",) * n)
+        _row_defaults(self, n)
         a, b = self.interval()
         if not b > a:
             raise InputError(f"{self.name}: the geometry's interval needs b > a, got a = {a:g}, b = {b:g}")
@@ -405,16 +412,7 @@ class MuIDataset:
             raise InputError(f"{self.name}: inertial_number must be >= 0")
         object.__setattr__(self, "inertial_number", i)
         object.__setattr__(self, "mu", mu)
-        object.__setattr__(self, "fit_weight", check_real("fit_weight", self.fit_weight, low=0.0))
-        n = i.size
-        for attr in ("sigma", "point_weight"):
-            arr = np.ones(n) if getattr(self, attr) is None else np.asarray(getattr(self, attr), float)
-            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise InputError(f"{attr} must be finite and > 0 for every row")
-            object.__setattr__(self, attr, arr)
-        if self.included is None:
-            object.__setattr__(self, "included", np.ones(n, dtype=bool))
-            object.__setattr__(self, "exclusion", ("",) * n)
+        _row_defaults(self, i.size)
 
     def to_dict(self) -> dict:
         return {"name": self.name, "kind": self.kind, "rows": int(self.mu.size),
