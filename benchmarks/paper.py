@@ -53,7 +53,10 @@ def main(argv=None) -> int:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ[var] = str(args.blas_threads)
     import ngflow
-    from ngflow import paper
+    import contextlib
+
+    from ngflow import single_threaded_blas
+    from ngflow.reproduction import paper
     from ngflow.analysis.locus import locus_from_result
 
     paper.compute_paper()                       # warm-up: imports, mesh cache
@@ -69,8 +72,10 @@ def main(argv=None) -> int:
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     print(f"ngflow paper benchmark: median of {args.repeats} repeats (goal: all curves < {GOAL_SECONDS:g} s; "
           f"BLAS threads: {threads}; {os.cpu_count()} CPUs)")
+    # as `ngflow paper` does: single-threaded BLAS for the small eigen-solves, unless threads were asked for
     for name, fn in rows:
-        med, best = _median_time(fn, args.repeats)
+        with single_threaded_blas() if args.blas_threads is None else contextlib.nullcontext():
+            med, best = _median_time(fn, args.repeats)
         print(f"  {name:<42s} median {med * 1e3:8.1f} ms   best {best * 1e3:8.1f} ms   "
               f"{med / GOAL_SECONDS:6.3f} x goal")
     return 0

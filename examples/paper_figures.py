@@ -21,13 +21,15 @@ It writes fig2a.png ... fig3d.png, the CSV of each panel, summary.json and repor
 
 import sys
 
+from ngflow import single_threaded_blas
 from ngflow.reproduction.paper import compute_paper
 from ngflow.io.atomic import write_folder
 from ngflow.plotting.figures import render_paper_figures
 
 
 def main(out="paper-figures-example"):
-    data = compute_paper(with_local=True)
+    with single_threaded_blas():   # small eigen-solves: BLAS threads would only wait
+        data = compute_paper(with_local=True)
     files = data.text_files()
     files.update(render_paper_figures(data, dpi=100, overview=False))
     write_folder(out, files, replace=True)   # whole: the old folder stays until the new one is complete

@@ -29,6 +29,7 @@ _EXPORTS = {
     **dict.fromkeys(("ProfileDataset", "MuIDataset", "read_dataset"), ".io.datasets"),
     **dict.fromkeys(("fit", "FitOptions", "CalibrationResult", "load_fit_config"), ".analysis.calibration"),
     "compute_paper": ".reproduction.paper",
+    "single_threaded_blas": "._threads",
     **dict.fromkeys(("NgflowError", "InputError", "ConvergenceError"), ".errors"),
 }
 

@@ -42,9 +42,11 @@ def _run(args) -> int:
 
     from ..io.atomic import write_folder
     from ..plotting.figures import render_paper_figures
+    from .._threads import single_threaded_blas
     from ..reproduction.paper import compute_paper
 
-    data = compute_paper(points=args.points, with_local=args.with_local)
+    with single_threaded_blas():   # the locus eigen-solves are small: BLAS threads only wait (10x slower)
+        data = compute_paper(points=args.points, with_local=args.with_local)
     start = time.perf_counter()
     pngs = render_paper_figures(data)
     plotting = time.perf_counter() - start
