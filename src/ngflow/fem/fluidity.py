@@ -127,13 +127,15 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     k, g_loc = law_coefficients(mu, pressure, problem.material)
     weight = problem.radial_weight()
     dirichlet = [n for n, bc in conditions.items() if bc.is_dirichlet]
-    if not dirichlet and ngsolve.Integrate(weight * k, mesh) <= 0.0:
+    if not dirichlet and ngsolve.Integrate(_weighted(weight, k), mesh) <= 0.0:
         raise InputError("the fluidity is undetermined: every boundary is zero flux and 1/xi**2 vanishes on the "
                          "whole domain (mu = mu_s everywhere); give a wall a 'local' or a value condition")
     fes = ngsolve.H1(mesh, order=order, dirichlet=dirichlet_pattern(dirichlet))
     g, v = fes.TnT()
-    # w enters each term apart (not w * (...)): NGSolve then keeps grad.grad in its fast symbolic form
-    a = ngsolve.BilinearForm(weight * grad(g) * grad(v) * dx + (weight * k) * g * v * dx(bonus_intorder=bonus),
+    # no factor at all where w = 1, and w on each term apart: NGSolve then keeps grad.grad on its fast path
+    # (1.0 * grad.grad was measured twice as slow to assemble)
+    stiffness = grad(g) * grad(v) if weight is None else weight * grad(g) * grad(v)
+    a = ngsolve.BilinearForm(stiffness * dx + _weighted(weight, k) * g * v * dx(bonus_intorder=bonus),
                              symmetric=True)
     pre = None if preconditioner == "direct" else ngsolve.Preconditioner(a, preconditioner)
     timings["mesh"] = time.perf_counter() - t0
@@ -146,7 +148,7 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
             fes.Update()
             timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - tr
             a.Assemble()   # also builds this level of the multigrid hierarchy
-        f = ngsolve.LinearForm((weight * k * g_loc) * v * dx(bonus_intorder=bonus)).Assemble()
+        f = ngsolve.LinearForm(_weighted(weight, k * g_loc) * v * dx(bonus_intorder=bonus)).Assemble()
         timings["assemble"] = time.perf_counter() - t0 - timings.get("refine", 0.0)
 
         t0 = time.perf_counter()
@@ -189,6 +191,10 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
                           niter=int(niter), residual=float(residual),
                           extra={"timings": timings, "preconditioner": preconditioner,
                                  "refinements": refinements})
+
+
+def _weighted(weight, cf):
+    return cf if weight is None else weight * cf
 
 
 def _free_norm(vec, free) -> float:

@@ -124,8 +124,8 @@ class FluidityProblem:
         return tuple(_as_field(name, getattr(self, name), coords) for name in ("mu", "pressure"))
 
     def radial_weight(self):
-        """The measure's weight: ``r`` (= x) axisymmetric, 1 otherwise."""
-        return ngsolve.x if self.coordinates == "axisymmetric" else 1.0
+        """The measure's weight: ``r`` (= x) axisymmetric; None (1) in Cartesian coordinates."""
+        return ngsolve.x if self.coordinates == "axisymmetric" else None
 
     def replace(self, **changes) -> "FluidityProblem":
         """A copy with some fields changed (``dataclasses.replace``)."""

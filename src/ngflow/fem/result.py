@@ -137,7 +137,8 @@ class FluidityResult(FieldResult):
 
     @functools.cached_property
     def scalars(self) -> dict:
-        w = ngsolve.CoefficientFunction(self.problem.radial_weight())
+        w = self.problem.radial_weight()
+        w = ngsolve.CoefficientFunction(1.0) if w is None else w
         measure = ngsolve.Integrate(w, self.mesh)
         return {"ndof": int(self.gridfunction.space.ndof), "vertices": int(self.mesh.nv),
                 "elements": int(self.mesh.ne), "max_fluidity": float(np.max(self.fluidity)),
