@@ -76,25 +76,28 @@ class ChunkOutput:
 
 
 def run_chunk(task: ChunkTask) -> ChunkOutput:
-    """Solve every case of a task in order (the function each engine runs)."""
+    """Solve every case of a task in order (the function each engine runs). With ``reduce`` each result is
+    cut down to its record as soon as it is solved, so a chunk holds one full profile at a time."""
     from ..solvers import solve
 
     wall0, t0 = time.time(), time.perf_counter()
+    records = _Records(len(task.cases), task.profiles) if task.reduce else None
     results = []
     for k, case in enumerate(task.cases):
         if case is None:
-            results.append(("invalid", task.invalid[k]))
-            continue
-        try:
-            results.append(solve(case, **task.options))
-        except Exception as exc:    # noqa: BLE001 - recorded only when asked for
-            if task.on_error == "raise":
-                raise
-            results.append(("raised", f"{type(exc).__name__}: {_one_line(exc)}"))
-    if task.reduce:
-        value = _records(results, task.profiles)
-    else:
-        value = [_failed_result(task.cases[k], r) if isinstance(r, tuple) else r for k, r in enumerate(results)]
+            r = ("invalid", task.invalid[k])
+        else:
+            try:
+                r = solve(case, **task.options)
+            except Exception as exc:    # noqa: BLE001 - recorded only when asked for
+                if task.on_error == "raise":
+                    raise
+                r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
+        if records is not None:
+            records.add(k, r)
+        else:
+            results.append(_failed_result(case, r) if isinstance(r, tuple) else r)
+    value = records.columns() if records is not None else results
     return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0)
 
 
@@ -114,41 +117,56 @@ def _failure_message(kind: str, text: str) -> str:
     return f"invalid case: {text}" if kind == "invalid" else f"the solver raised {text}"
 
 
-def _records(results, profiles: int) -> dict:
-    """Reduce results (or ``(kind, reason)`` failures) to columns: scalars, status, optional profiles."""
-    m = len(results)
-    scalars: dict[str, np.ndarray] = {}
-    applicable: set = set()
-    success = np.zeros(m, dtype=bool)
-    status = np.zeros(m, dtype=np.int32)
-    niter = np.zeros(m, dtype=np.int32)
-    residual = np.full(m, np.nan)
-    message = []
-    grid = np.linspace(0.0, 1.0, profiles) if profiles else None
-    prof = {f: np.full((m, profiles), np.nan) for f in PROFILE_FIELDS} if profiles else {}
-    for i, r in enumerate(results):
+class _Records:
+    """Columns of ``m`` results (or ``(kind, reason)`` failures): scalars, status, optional profiles on
+    ``profiles`` nodes of the normalised coordinate (linear interpolation of the solver's nodes)."""
+
+    def __init__(self, m: int, profiles: int):
+        self.m, self.profiles = m, profiles
+        self.scalars: dict[str, np.ndarray] = {}
+        self.applicable: set = set()
+        self.success = np.zeros(m, dtype=bool)
+        self.status = np.zeros(m, dtype=np.int32)
+        self.niter = np.zeros(m, dtype=np.int32)
+        self.residual = np.full(m, np.nan)
+        self.message = [""] * m
+        self.grid = np.linspace(0.0, 1.0, profiles) if profiles else None
+        self.prof = {f: np.full((m, profiles), np.nan) for f in PROFILE_FIELDS} if profiles else {}
+
+    def add(self, i: int, r) -> None:
         if isinstance(r, tuple):
             kind, text = r
-            status[i] = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
-            message.append(_failure_message(kind, text))
-            continue
-        success[i] = bool(r.success)
-        status[i] = int(r.status)
-        niter[i] = int(r.niter)
-        residual[i] = float(r.residual)
-        message.append(str(r.message))
+            self.status[i] = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
+            self.message[i] = _failure_message(kind, text)
+            return
+        self.success[i] = bool(r.success)
+        self.status[i] = int(r.status)
+        self.niter[i] = int(r.niter)
+        self.residual[i] = float(r.residual)
+        self.message[i] = str(r.message)
         for name, value in r.scalars.items():
-            col = scalars.setdefault(name, np.full(m, np.nan))
-            if value is not None and r.success:
+            col = self.scalars.setdefault(name, np.full(self.m, np.nan))
+            if value is not None and r.success:     # a failed solve's last iterate is never reported
                 col[i] = float(value)
-                applicable.add(name)
-        if profiles and r.success and len(r.x) >= 2:
+                self.applicable.add(name)
+        if self.profiles and r.success and len(r.x) >= 2:
             x = np.asarray(r.x, dtype=float)
             s = (x - x[0]) / (x[-1] - x[0])
             for f in PROFILE_FIELDS:
-                prof[f][i] = np.interp(grid, s, np.asarray(getattr(r, f), dtype=float))
-    return {"success": success, "status": status, "message": np.array(message, dtype=str), "niter": niter,
-            "residual": residual, "scalars": scalars, "applicable": sorted(applicable), "profiles": prof}
+                self.prof[f][i] = np.interp(self.grid, s, np.asarray(getattr(r, f), dtype=float))
+
+    def columns(self) -> dict:
+        return {"success": self.success, "status": self.status, "message": np.array(self.message, dtype=str),
+                "niter": self.niter, "residual": self.residual, "scalars": self.scalars,
+                "applicable": sorted(self.applicable), "profiles": self.prof}
+
+
+def _records(results, profiles: int) -> dict:
+    """The records of a list of results (see :class:`_Records`)."""
+    rec = _Records(len(results), profiles)
+    for i, r in enumerate(results):
+        rec.add(i, r)
+    return rec.columns()
 
 
 def concat_records(parts: list) -> dict:

@@ -9,6 +9,7 @@ serial run in the tests). A task is a chunk of cases (:func:`ngflow.sweep.engine
 from __future__ import annotations
 
 from ..errors import InputError, check_int, check_real
+from .engines import sigint_held_for_children
 
 __all__ = ["DaskEngine"]
 
@@ -64,19 +65,32 @@ class DaskEngine:
         return self._client
 
     def __enter__(self):
+        self._depth += 1
+        if self._client is not None:
+            return self
+        try:
+            self._open()
+        except BaseException:      # an interrupt or error while starting: nothing left running
+            self._depth = 0
+            self._close()
+            raise
+        return self
+
+    def _open(self) -> None:
         import logging
 
         from distributed import Client, LocalCluster
 
-        self._depth += 1
-        if self._client is not None:
-            return self
         if self.scheduler is None:
-            self._cluster = LocalCluster(n_workers=self._local_workers, threads_per_worker=1,
-                                         processes=self.processes, dashboard_address=":0",
-                                         silence_logs=logging.ERROR)
-            self._client = Client(self._cluster)
+            # an interrupt during start-up is held until the cluster exists, then raised (and it is closed);
+            # workers already booted ignore SIGINT (the preload), the parent handles it by closing them
+            preload = {"preload": ["ngflow.sweep._dask_worker"]} if self.processes else {}
             self._own_client = True
+            with sigint_held_for_children():
+                self._cluster = LocalCluster(n_workers=self._local_workers, threads_per_worker=1,
+                                             processes=self.processes, dashboard_address=":0",
+                                             silence_logs=logging.ERROR, **preload)
+                self._client = Client(self._cluster)
         elif isinstance(self.scheduler, str):
             try:
                 self._client = Client(self.scheduler, timeout=f"{self.timeout}s")
@@ -84,21 +98,24 @@ class DaskEngine:
                 raise InputError(f"scheduler {self.scheduler}: cannot connect ({exc})") from None
             self._own_client = True
         else:
+            self._own_client = False
             self._client = self.scheduler
-        return self
 
     def __exit__(self, exc_type, exc, tb):
         self._depth -= 1
         if self._depth > 0:    # re-entered: the outermost exit closes
             return False
         self._depth = 0
+        self._close()
+        return False
+
+    def _close(self) -> None:
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
         if self._own_client and client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
-        return False
 
     def map_unordered(self, fn, tasks):
         from distributed import as_completed

@@ -25,13 +25,16 @@ of a second, measured by ``benchmarks/sweep.py``. Tasks are therefore chunks of 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
+import threading
 
 from ..errors import InputError, check_choice, check_int
 
 __all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "default_workers", "chunk_size",
-           "chunk_bounds", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS"]
+           "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS"]
 
 #: Engine names accepted by :func:`get_engine` (and ``--engine``).
 ENGINES = ("serial", "process", "dask")
@@ -52,10 +55,11 @@ def default_workers() -> int:
 
 
 def estimated_solve_seconds(points: int) -> float:
-    """A conservative estimate of one driven steady solve at ``points`` nodes with a fresh mesh (distinct
-    yield points defeat the mesh cache): 1 ms + 2 us per node, measured on the 2-core reference machine
-    (4.7 ms at 2000 nodes, 2.2 ms at 400, numba kernels). Only chunk sizes depend on it, never results."""
-    return 1e-3 + 2e-6 * points
+    """A low estimate of one driven steady solve at ``points`` nodes with its own mesh (distinct yield points
+    defeat the mesh cache): 0.6 ms + 0.4 us per node. Low on purpose, so that tasks are at least as long
+    as aimed at; measured CPU time on the 2-core reference machine (C kernels, shared with other jobs):
+    1.7 ms at 2000 nodes, 1.27 ms at 400, 0.94 ms at 100. Only chunk sizes depend on it, never results."""
+    return 6e-4 + 4e-7 * points
 
 
 def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
@@ -109,6 +113,37 @@ class SerialEngine:
     def map_unordered(self, fn, tasks):
         for i, task in enumerate(tasks):
             yield i, fn(task)
+
+
+@contextlib.contextmanager
+def sigint_held_for_children():
+    """Start worker processes under this block: Ctrl-C stays this process's to handle, and is not lost.
+
+    Ctrl-C in a terminal reaches the whole process group; it is the parent's to handle (cancel what has not
+    started, keep what has finished), not each booting worker's to print a traceback for. Inside the block
+    SIGINT is blocked in this thread, so children started from it (or from threads started inside it)
+    inherit the blocked mask, which survives fork and exec where a Python handler does not; and an interrupt
+    that arrives meanwhile (the kernel hands it to another thread) is only recorded, then passed to the
+    previous handler when the block ends, so it is raised here, after the workers exist, never halfway
+    through starting them. Main thread on POSIX only; elsewhere a no-op. An ignored SIGINT stays ignored.
+    """
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    seen = []
+    previous_mask = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    previous = signal.getsignal(signal.SIGINT)
+    if callable(previous):
+        signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    try:
+        yield
+    finally:
+        if callable(previous):
+            signal.signal(signal.SIGINT, previous)
+        mask(signal.SIG_SETMASK, previous_mask)
+        if seen:
+            previous(signal.SIGINT, None)      # Python's default handler (or the CLI's) raises KeyboardInterrupt
 
 
 def _worker_init() -> None:
@@ -179,7 +214,8 @@ class ProcessEngine:
 
         if self._pool is None:
             raise RuntimeError("ProcessEngine.map_unordered must be called inside 'with engine:'")
-        futures = {self._pool.submit(fn, task): i for i, task in enumerate(tasks)}
+        with sigint_held_for_children():     # the first submit starts the workers (and the fork server)
+            futures = {self._pool.submit(fn, task): i for i, task in enumerate(tasks)}
         try:
             for fut in concurrent.futures.as_completed(futures):
                 yield futures[fut], fut.result()
