@@ -440,5 +440,10 @@ def test_bootstrap_is_the_same_on_every_engine_and_covers_the_truth(profile):
         assert abs(serial.estimate[name] - truth) < 3 * serial.stderr[name] + 0.02
     again = bootstrap_fit(profile, ["A", "alpha"], 12, seed=6, points=200)
     assert not _same(serial.samples, again.samples)
+    given = bootstrap_fit(profile, ["A", "alpha"], 12, seed=5, points=200, start=serial.estimate)
+    assert _same(given.samples, serial.samples) and given.central is None     # the central fit not repeated
+    rows = serial.samples_csv().splitlines()
+    assert rows[0] == "replicate,success,A,alpha" and len(rows) == 13
+    assert float(rows[1].split(",")[2]) == serial.samples[0, 0]
     assert multi.success.all() and multi.best is not None
     assert abs(multi.best.parameters["A"].value - serial.estimate["A"]) < 1e-3

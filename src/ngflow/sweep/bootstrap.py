@@ -130,6 +130,14 @@ class BootstrapResult:
                 "intervals": {k: list(v) for k, v in self.intervals.items()}, "stderr": self.stderr,
                 "samples": [[None if not np.isfinite(x) else float(x) for x in row] for row in self.samples]}
 
+    def samples_csv(self) -> str:
+        """The replicates as CSV: one row each, its success and the refitted values (empty where failed)."""
+        lines = ["replicate,success," + ",".join(self.names)]
+        for i, row in enumerate(self.samples):
+            vals = ",".join("" if not np.isfinite(v) else f"{v:.17g}" for v in row)
+            lines.append(f"{i},{int(self.success[i])},{vals}")
+        return "\n".join(lines) + "\n"
+
     def summary(self) -> str:
         pct = f"{100 * self.level:g} %"
         lines = [f"bootstrap: {self.success.size} replicates ({self.failed} failed, left out), {pct} intervals"]
@@ -178,12 +186,12 @@ def _prepare(datasets, parameters, options, option_kwargs):
 
 def bootstrap_fit(datasets, parameters=("A", "alpha"), n: int = 200, *, material=None, seed: int = 0,
                   level: float = 0.95, initial: dict | None = None, bounds: dict | None = None, options=None,
-                  engine="serial", workers: int | None = None, scheduler=None, progress: bool = False,
-                  **option_kwargs) -> BootstrapResult:
+                  start: dict | None = None, engine="serial", workers: int | None = None, scheduler=None,
+                  progress: bool = False, **option_kwargs) -> BootstrapResult:
     """Percentile intervals of fitted parameters from ``n`` refits to resampled data.
 
-    The data as given is fitted first (:func:`ngflow.fit`); every replicate (:func:`resample_dataset`) is
-    refitted from that optimum. Samples and intervals do not depend on the engine.
+    The data as given is fitted first (:func:`ngflow.fit`; skipped when ``start`` gives its optimum); every
+    replicate (:func:`resample_dataset`) is refitted from that optimum. Samples and intervals do not depend on the engine.
 
     Parameters
     ----------
@@ -195,6 +203,9 @@ def bootstrap_fit(datasets, parameters=("A", "alpha"), n: int = 200, *, material
     material, initial, bounds, options, **option_kwargs
         As for :func:`ngflow.fit`; the local-law comparison is off and the progress bar of each fit hidden
         unless ``local_fit=True`` is given.
+    start : dict, optional
+        The optimum of a fit already made to the data as given (``name -> value``, e.g. from
+        ``ngflow fit``'s result): the replicates start there and that fit is not repeated.
     seed : int
         Seed of the resampling (>= 0).
     level : float
@@ -222,11 +233,19 @@ def bootstrap_fit(datasets, parameters=("A", "alpha"), n: int = 200, *, material
     central_task = _FitTask(datasets, parameters, material, initial, bounds, options, None, True)
     children = np.random.SeedSequence(seed).spawn(n)
     eng = get_engine(engine, workers, scheduler)
+    if start is not None:
+        missing = [p for p in parameters if p not in start]
+        if missing:
+            raise InputError(f"start must give a value for every fitted parameter; missing {missing}")
+        start = {p: check_real(f"start[{p!r}]", start[p], low=0.0) for p in parameters}
     with eng:
-        (_, central), = list(eng.map_unordered(_fit_task, [central_task]))
-        if not central["success"]:
-            raise InputError(f"the fit to the data as given failed ({central['message']}); no bootstrap from it")
-        start = dict(zip(parameters, central["values"]))
+        central = {"result": None}
+        if start is None:
+            (_, central), = list(eng.map_unordered(_fit_task, [central_task]))
+            if not central["success"]:
+                raise InputError(f"the fit to the data as given failed ({central['message']}); no bootstrap "
+                                 f"from it")
+            start = dict(zip(parameters, central["values"]))
         tasks = [_FitTask(datasets, parameters, material, start, bounds, options,
                           (c.entropy, tuple(c.spawn_key)), False) for c in children]
         out = [None] * n
