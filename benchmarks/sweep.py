@@ -1,0 +1,195 @@
+"""Benchmark: batched solves on each engine against a plain serial loop measured in the same run (issue 12).
+
+Cases: driven annular shear, N = 2000 nodes, radius R ~ U(10, 100) and wall speed V log-uniform in
+[1e-3, 3] (seeded), so every case has its own yield point and mesh (no mesh-cache hits: the cost of a real
+sweep, not of repeating one case).
+
+1. Baseline: ``[ngflow.solve(case).scalars["mu_wall"] for case in cases]`` (the loop a user would write).
+2. ``solve_many(..., engine="serial", as_dataset=True)``: the batch machinery's own cost per case.
+3. ``solve_many(..., engine="process", workers=2)``: wall time including the pool's start-up, and with a
+   pool already warm. Goal (issue 12): 10,000 solves <= 3 s on 2 cores.
+4. A larger sweep on a 2-worker ``dask.distributed.LocalCluster`` (worker processes): wall time with and
+   without the cluster's start-up, and the scaling efficiency ``T_loop(n) / (workers * T_dask(n))`` with
+   ``T_loop(n)`` the baseline's per-case time times ``n``.
+5. Start-up of a fresh worker: the time from creating the pool (cluster) to its first result, and what the
+   first task itself took inside the worker (imports + first solve), as multiples of one baseline solve.
+6. The tasks' own durations (chunk sizes from the cost estimate; the floor aimed at is 50 ms).
+
+Every engine's dataset is checked identical, bit for bit, to the serial one.
+
+    python benchmarks/sweep.py                  # 10,000 cases; Dask 20,000 (a few minutes on 2 cores)
+    python benchmarks/sweep.py --quick          # 2,000 cases; Dask 4,000
+    python benchmarks/sweep.py --dask-cases 100000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+import numpy as np
+
+import ngflow
+from ngflow.sweep import solve_many
+from ngflow.sweep.batch import ChunkTask, run_chunk
+from ngflow.sweep.engines import ProcessEngine, chunk_size, estimated_solve_seconds
+
+POINTS = 2000
+
+
+def make_cases(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    radius = rng.uniform(10.0, 100.0, n)
+    speed = 10.0 ** rng.uniform(-3.0, np.log10(3.0), n)
+    return [ngflow.AnnularShear(radius=float(r), wall_speed=float(v)) for r, v in zip(radius, speed)]
+
+
+def baseline(cases) -> float:
+    t0 = time.perf_counter()
+    mu = [ngflow.solve(c, points=POINTS).scalars["mu_wall"] for c in cases]
+    elapsed = time.perf_counter() - t0
+    assert all(m is not None for m in mu)
+    return elapsed
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    value = fn()
+    return value, time.perf_counter() - t0
+
+
+def first_result_in_fresh_workers(workers: int) -> dict:
+    """Pool creation -> each worker's first result (one 1-case task per worker, distinct cases)."""
+    cases = make_cases(workers, seed=99)
+    tasks = [ChunkTask((c,), {"points": POINTS}) for c in cases]
+    t0, wall0 = time.perf_counter(), time.time()
+    firsts, inside = [], []
+    with ProcessEngine(workers) as pool:
+        futures = [pool._pool.submit(run_chunk, t) for t in tasks]
+        for f in futures:
+            out = f.result()
+            firsts.append(time.perf_counter() - t0)
+            inside.append(out.seconds)
+        started = [f.result().started - wall0 for f in futures]
+    return {"first_result_s": firsts, "task_started_after_s": started, "first_task_s": inside,
+            "pids": len({f.result().pid for f in futures})}
+
+
+def dask_run(cases, workers: int, serial_ds) -> dict:
+    from ngflow.sweep.dask_engine import DaskEngine
+
+    t0 = time.perf_counter()
+    engine = DaskEngine(workers=workers, processes=True)
+    with engine:
+        up = time.perf_counter() - t0
+        warm = ChunkTask((make_cases(1, seed=7)[0],), {"points": POINTS})
+        t1 = time.perf_counter()
+        first = engine.client.submit(run_chunk, warm, pure=False).result()
+        first_latency = time.perf_counter() - t1
+        ds, elapsed = timed(lambda: solve_many(cases, points=POINTS, engine=engine, as_dataset=True))
+    total = time.perf_counter() - t0
+    # the first rows are the serial run's cases: the same numbers, bit for bit (equals ignores the attributes)
+    identical = bool(ds.isel(case=slice(0, serial_ds.sizes["case"])).equals(serial_ds))
+    return {"cluster_start_s": up, "first_task_latency_s": first_latency, "first_task_in_worker_s": first.seconds,
+            "sweep_s": elapsed, "total_s": total, "identical_to_serial": identical}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2,000 cases (Dask 4,000)")
+    ap.add_argument("--cases", type=int, help="cases of the serial / pool runs (default 10,000)")
+    ap.add_argument("--dask-cases", type=int, help="cases of the Dask run (default 20,000; 0 skips it)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    args = ap.parse_args(argv)
+    n = args.cases or (2000 if args.quick else 10_000)
+    n_dask = args.dask_cases if args.dask_cases is not None else (2 * n)
+    w = args.workers
+    cases = make_cases(max(n, n_dask), seed=12)
+    base_cases = cases[:n]
+    print(f"ngflow {ngflow.__version__}; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}; "
+          f"{n} driven annular cases, {POINTS} nodes, distinct yield points")
+    ngflow.solve(make_cases(1, seed=5)[0], points=POINTS)      # this process's own start-up, not timed
+    figures = {"cases": n, "workers": w, "points": POINTS}
+
+    t_loop = baseline(base_cases)
+    per = t_loop / n
+    figures["loop_s"] = t_loop
+    print(f"1. plain serial loop              {t_loop:8.2f} s   {per * 1e3:.3f} ms/case   (baseline = 1)")
+    serial, t_serial = timed(lambda: solve_many(base_cases, points=POINTS, as_dataset=True))
+    figures["serial_s"] = t_serial
+    print(f"2. solve_many serial              {t_serial:8.2f} s   {t_serial / n * 1e3:.3f} ms/case   "
+          f"x{t_loop / t_serial:.2f} of the loop")
+    # the batch's own cost per case, without the noise of other jobs: the loop and the batch alternated on
+    # blocks of 100 cases, the faster of 3 repeats of each kept
+    m = min(n, 1000)
+    d_loop = d_many = 0.0
+    for k in range(0, m, 100):
+        block = base_cases[k:k + 100]
+        d_loop += min(baseline(block) for _ in range(3))
+        d_many += min(timed(lambda: solve_many(block, points=POINTS, as_dataset=True))[1] for _ in range(3))
+    figures["batch_overhead_us"] = (d_many - d_loop) / m * 1e6
+    print(f"   the batch's own cost: {(d_many - d_loop) / m * 1e6:+.0f} us/case ({d_many / d_loop:.3f} x the loop; "
+          f"best of 3, alternated, {m} cases)")
+
+    t0 = time.perf_counter()
+    with ProcessEngine(w) as pool:
+        pooled, t_pool_cold_inner = timed(lambda: solve_many(base_cases, points=POINTS, engine=pool,
+                                                             as_dataset=True))
+        t_pool_cold = time.perf_counter() - t0
+        again, t_pool_warm = timed(lambda: solve_many(base_cases, points=POINTS, engine=pool, as_dataset=True))
+    assert pooled.equals(serial) and again.equals(serial), "the process pool differs from the serial run"
+    figures.update(pool_cold_s=t_pool_cold, pool_warm_s=t_pool_warm)
+    print(f"3. process pool, {w} workers, cold  {t_pool_cold:8.2f} s   {t_pool_cold / n * 1e3:.3f} ms/case   "
+          f"x{t_loop / t_pool_cold:.2f} of the loop (pool start-up included)")
+    print(f"   process pool, {w} workers, warm  {t_pool_warm:8.2f} s   {t_pool_warm / n * 1e3:.3f} ms/case   "
+          f"x{t_loop / t_pool_warm:.2f} of the loop, efficiency {t_loop / (w * t_pool_warm):.0%}")
+    print(f"   goal 10,000 solves <= 3 s on 2 cores: {t_pool_warm * 10_000 / n:.2f} s (warm) at this cost "
+          f"-> {'met' if t_pool_warm * 10_000 / n <= 3.0 else 'NOT met'}")
+
+    if n_dask:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            print("4. Dask: not installed (pip install 'ngflow[dask]'); skipped")
+        else:
+            d = dask_run(cases[:n_dask], w, serial)
+            figures["dask"] = {**d, "cases": n_dask}
+            eff = per * n_dask / (w * d["sweep_s"])
+            print(f"4. Dask LocalCluster, {w} worker processes, {n_dask} cases: {d['sweep_s']:.2f} s "
+                  f"({d['sweep_s'] / n_dask * 1e3:.3f} ms/case, x{per * n_dask / d['sweep_s']:.2f} of the loop, "
+                  f"scaling efficiency {eff:.0%}); cluster start {d['cluster_start_s']:.2f} s, first task "
+                  f"{d['first_task_latency_s']:.2f} s ({d['first_task_in_worker_s']:.3f} s inside the worker), "
+                  f"total {d['total_s']:.2f} s")
+            assert d["identical_to_serial"], "the Dask run differs from the serial run"
+            print(f"   its first {n} rows identical, bit for bit, to the serial run")
+    fresh = first_result_in_fresh_workers(w)
+    figures["fresh_worker"] = fresh
+    print(f"5. fresh pool worker: first result {min(fresh['first_result_s']):.2f}-"
+          f"{max(fresh['first_result_s']):.2f} s after creating the pool "
+          f"(= {max(fresh['first_result_s']) / per:.0f} baseline solves); the task started "
+          f"{max(fresh['task_started_after_s']):.2f} s in (spawn + imports), its first solve took "
+          f"{max(fresh['first_task_s']):.3f} s inside the worker")
+
+    size = chunk_size(n, w, estimated_solve_seconds(POINTS))
+    task = ChunkTask(tuple(base_cases[:size]), {"points": POINTS})
+    secs = [run_chunk(task).seconds for _ in range(3)]
+    figures.update(chunk_size=size, task_s=statistics.median(secs))
+    print(f"6. tasks of {size} cases (estimate {estimated_solve_seconds(POINTS) * 1e3:.1f} ms/case): "
+          f"{statistics.median(secs) * 1e3:.0f} ms each measured (floor aimed at: 50 ms)")
+
+    t_after = baseline(base_cases)
+    figures["loop_after_s"] = t_after
+    print(f"7. the plain loop again, at the end: {t_after:.2f} s ({t_after / t_loop:.2f} x the first; load average "
+          f"{os.getloadavg()[0]:.2f}): the ratios above are against the first")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(figures, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
