@@ -140,8 +140,9 @@ class FluidityResult(FieldResult):
         w = self.problem.radial_weight()
         w = ngsolve.CoefficientFunction(1.0) if w is None else w
         measure = ngsolve.Integrate(w, self.mesh)
+        vertex_g = self.gridfunction.vec.FV().NumPy()[: self.mesh.nv]   # read, not interpolated (see below)
         return {"ndof": int(self.gridfunction.space.ndof), "vertices": int(self.mesh.nv),
-                "elements": int(self.mesh.ne), "max_fluidity": float(np.max(self.fluidity)),
+                "elements": int(self.mesh.ne), "max_fluidity": float(np.max(vertex_g)),
                 "mean_fluidity": float(ngsolve.Integrate(w * self.gridfunction, self.mesh) / measure),
                 "measure": float(measure)}
 
