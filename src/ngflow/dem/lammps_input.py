@@ -1,0 +1,163 @@
+"""LAMMPS inputs of a DEM case: the data file of the initial packing and the input script of one run chunk.
+
+The script (``units lj``, ``dimension 2``, ``atom_style sphere``) uses ``pair_style granular`` with
+``hooke`` or ``hertz`` normal contacts, ``damping coeff_restitution`` (the asked restitution at every pair,
+whatever the masses) and ``tangential linear_history``; grains are disks (``set ... density/disc``,
+``fix nve/sphere disc``, ``fix enforce2d``). Walls are rows of glued grains: the fixed wall is held by
+``fix freeze`` (infinite mass in the contact damping); the moving wall's grains all have mass ``m`` and get
+one force each from ``fix aveforce`` (the average contact force plus ``-P L / n`` across the flow), so the
+wall moves as one rigid body under the pressure ``P``; ``fix setforce`` keeps its speed along the flow
+(the wall speed, planar) or holds it (chute). ``fix ave/time`` writes the time series the run control
+reads: time, kinetic energy per grain, wall shear and normal stress, centre velocity and the wall gap, all
+in the case's units (``d``, ``m``, ``P``; LAMMPS's own force unit is ``P`` times ``cell.wall_pressure``).
+
+Chunk ``0`` reads the data file; every later chunk reads the restart file the previous one wrote (grains,
+velocities, masses, groups, the step count); the pair style, fixes, computes and neighbour settings are
+issued again (LAMMPS 2025.7 does not restore ``pair granular`` from a restart file, so the tangential
+contact history starts afresh at each chunk boundary: a small perturbation every ``run.chunk_time``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .cases import DISK_DENSITY, FIXED_WALL, FLOW, MOVING_WALL, DemCase, Packing, initial_packing
+
+__all__ = ["data_file", "input_script", "write_inputs", "SERIES_COLUMNS", "DUMP_COLUMNS", "chunk_steps"]
+
+#: Columns of the time-series file after the step (case units): time, kinetic energy per flowing grain,
+#: shear and normal stress on the moving wall, mean flow velocity of the central tenth, wall gap.
+SERIES_COLUMNS = ("time", "kinetic_energy", "wall_shear_stress", "wall_normal_stress", "centre_velocity", "gap")
+#: Columns of the particle dumps (LAMMPS units; ``sxx, syy, sxy`` the virial part of ``compute stress/atom``).
+DUMP_COLUMNS = ("id", "type", "diameter", "mass", "x", "y", "vx", "vy", "omegaz", "fx", "fy", "sxx", "syy",
+                "sxy")
+
+
+def data_file(case: DemCase, packing: Packing | None = None) -> str:
+    """The LAMMPS data file (``atom_style sphere``: id type diameter density x y z) of the initial packing;
+    velocities in LAMMPS units (``sqrt(wall_pressure)`` per ``d sqrt(P/m)``)."""
+    pk = initial_packing(case) if packing is None else packing
+    n = pk.diameter.size
+    (xlo, xhi), (ylo, yhi) = pk.box
+    lines = [f"ngflow.dem {case.name}: {case.grains} grains, seed {case.seed}", "",
+             f"{n} atoms", "3 atom types", "",
+             f"{xlo:.12g} {xhi:.12g} xlo xhi", f"{ylo:.12g} {yhi:.12g} ylo yhi", "-0.5 0.5 zlo zhi", "",
+             "Atoms # sphere", ""]
+    for i in range(n):
+        lines.append(f"{i + 1} {int(pk.kind[i])} {pk.diameter[i]:.12g} {DISK_DENSITY:.12g} "
+                     f"{pk.position[i, 0]:.12g} {pk.position[i, 1]:.12g} 0")
+    scale = math.sqrt(case.wall_pressure)
+    lines += ["", "Velocities", ""]
+    for i in range(n):
+        lines.append(f"{i + 1} {pk.velocity[i, 0] * scale:.12g} {pk.velocity[i, 1] * scale:.12g} 0 0 0 0")
+    return "\n".join(lines) + "\n"
+
+
+def chunk_steps(case: DemCase, time: float) -> tuple[int, int]:
+    """``(steps, sample_steps)``: the steps of a chunk of ``time``, a whole number of sampling intervals."""
+    sample = 10 * max(1, int(round(case.steps(case.sample_interval) / 10)))   # ave/time: 10 samples each
+    return max(1, int(round(time / (sample * case.timestep)))) * sample, sample
+
+
+def input_script(case: DemCase, chunk: int, steps: int, *, restart_in: str | None, restart_out: str,
+                 series: str, dump: str | None = None, dump_every: int | None = None,
+                 data: str = "data.lammps") -> str:
+    """The input script of one run chunk.
+
+    Parameters
+    ----------
+    case : DemCase
+    chunk : int
+        Chunk number (for the header).
+    steps : int
+        Time steps to run (a multiple of the sampling interval, :func:`chunk_steps`).
+    restart_in : str or None
+        Restart file to continue from; ``None`` starts from ``data``.
+    restart_out : str
+        Restart file written at the end.
+    series : str
+        Time-series file of this chunk (:data:`SERIES_COLUMNS` after the step).
+    dump, dump_every : str and int, optional
+        Particle dump file (:data:`DUMP_COLUMNS`) and its interval in steps (a multiple of the sampling one).
+    """
+    p = case.wall_pressure
+    sp = math.sqrt(p)
+    fa, ga = case.flow_axis, case.gradient_axis
+    f_ax, g_ax = "xy"[fa], "xy"[ga]
+    L = case.length
+    dt = case.timestep / sp
+    _, sample = chunk_steps(case, case.sample_interval)
+    k_n = case.stiffness_ratio * p
+    k_t = case.tangential_ratio * k_n
+    boundary = "p m p" if fa == 0 else "m p p"
+    lines = [f"# ngflow.dem: {case.name} ({case.geometry}), chunk {chunk}, {steps} steps",
+             "units lj", "dimension 2", "atom_style sphere", f"boundary {boundary}", "newton off",
+             "comm_modify vel yes"]
+    if restart_in is None:
+        lines += [f"read_data {data}",
+                  # mass from the diameter (disk area density 4/pi: m = 1 at d = 1); the moving wall's grains
+                  # share one mass so that aveforce's equal forces move them as one body
+                  f"set type * density/disc {DISK_DENSITY:.12g}",
+                  f"set type {MOVING_WALL} mass 1.0"]
+    else:
+        lines += [f"read_restart {restart_in}"]
+    # issued again after read_restart too: LAMMPS 2025.7 does not restore pair granular's coefficients
+    lines += ["pair_style granular",
+              f"pair_coeff * * {case.contact_model} {k_n:.12g} {case.restitution:.12g} "
+              f"damping coeff_restitution tangential linear_history {k_t:.12g} 1.0 {case.friction:.12g}"]
+    n_wall = "count(wall)"
+    force = f"{p * L:.12g}"
+    lines += [
+        f"timestep {dt:.12g}",
+        "neighbor 0.3 bin",
+        f"neigh_modify delay 0 every 1 check yes exclude type {FIXED_WALL} {FIXED_WALL} "
+        f"exclude type {MOVING_WALL} {MOVING_WALL} exclude type {FIXED_WALL} {MOVING_WALL}",
+        f"group flow type {FLOW}", f"group fixed type {FIXED_WALL}", f"group wall type {MOVING_WALL}",
+        f"variable push equal -{force}/{n_wall}",
+        "fix integrate flow nve/sphere disc",
+        "fix hold_fixed fixed freeze",
+        # aveforce first: its vector is the wall's total contact force, before any fix changes it
+        ("fix press wall aveforce NULL v_push NULL" if ga == 1 else "fix press wall aveforce v_push NULL NULL"),
+        ("fix slide wall setforce 0.0 NULL 0.0" if ga == 1 else "fix slide wall setforce NULL 0.0 0.0"),
+        "fix move wall nve",
+    ]
+    if case.gravity > 0.0:
+        lines.append(f"fix weight flow gravity {case.gravity * p:.12g} vector 0 -1 0")
+    lines += [
+        "fix plane all enforce2d",
+        "compute ke flow ke",
+        f"variable lo equal xcm(fixed,{g_ax})",
+        f"variable hi equal xcm(wall,{g_ax})",
+        "variable gap equal v_hi-v_lo",
+        f"variable inmid atom abs({g_ax}-0.5*(v_lo+v_hi))<0.05*v_gap",
+        f"variable vmid atom v_inmid*v{f_ax}",
+        "compute mid flow reduce sum v_inmid v_vmid",
+        f"variable t equal time*{sp:.12g}",
+        f"variable kpg equal c_ke/count(flow)/{p:.12g}",
+        f"variable tau equal -f_press[{fa + 1}]/{L * p:.12g}",
+        f"variable sn equal f_press[{ga + 1}]/{L * p:.12g}",
+        f"variable vc equal c_mid[2]/(c_mid[1]+(c_mid[1]==0))/{sp:.12g}",
+        f"fix series all ave/time {sample // 10} 10 {sample} "
+        f"v_t v_kpg v_tau v_sn v_vc v_gap file {series}",
+        "thermo_style custom step v_t v_kpg v_tau v_sn v_vc v_gap",
+        "thermo_modify norm no flush yes",
+        f"thermo {max(sample, steps // 20 // sample * sample)}",
+    ]
+    if dump is not None:
+        lines += ["compute st all stress/atom NULL virial",
+                  f"dump grains all custom {dump_every} {dump} id type diameter mass x y vx vy omegaz fx fy "
+                  "c_st[1] c_st[2] c_st[4]",
+                  "dump_modify grains sort id format float %.10g"]
+    lines += [f"run {steps}", f"write_restart {restart_out}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_inputs(case: DemCase, folder) -> list:
+    """Write ``case.toml`` and ``data.lammps`` for ``case`` into ``folder`` (each file whole); return the
+    paths. The chunk scripts are written by :func:`ngflow.dem.run.run_case` as it goes."""
+    import os
+
+    from ..io.atomic import write_files
+    from .cases import case_to_toml
+
+    return write_files(os.fspath(folder), {"case.toml": case_to_toml(case), "data.lammps": data_file(case)})
