@@ -180,8 +180,22 @@ class ProfileDataset:
         Rows used in the fit, after the exclusion rules; ``exclusion`` gives the reason for the others.
     exclusion : tuple of str
         ``""`` for included rows, else why the row was left out.
-    boundary_velocity : "wall" or float or "fit"
-        Speed of the material next to the driving wall, in ``velocity_unit``; ``"wall"`` means the wall's own.
+    boundary_velocity : "wall" or float or "fit" or "measured"
+        Speed of the material next to the driving wall, in ``velocity_unit``; ``"wall"`` means the wall's own,
+        ``"measured"`` the velocity of the row nearest that wall (replaced by that number on construction).
+    boundary_velocity_error : float or None
+        Standard uncertainty of a prescribed or measured ``boundary_velocity`` (velocity unit): the boundary
+        velocity is then fitted, with the prior residual ``(u - u_given) / error`` added to the fit.
+    fixed_wall_velocity : float or "fit" or "measured"
+        Slip speed of the material next to the fixed wall (the chute: next to both walls), in
+        ``velocity_unit``; 0 (default) is no slip. The model profile is the sheared one plus this speed carried
+        rigidly (a constant in Cartesian flows, ``u r / r_fixed`` in polar ones).
+    fixed_wall_velocity_error : float or None
+        As ``boundary_velocity_error``, for ``fixed_wall_velocity``.
+    residual : {None, "log", "linear", "deficit"}
+        This dataset's residual form (None: the fit's ``FitOptions.residual``). ``"deficit"`` (mirrored flows,
+        the chute) compares ``ln(delta + f)`` with ``delta = 1 - v / v_cen`` the relative velocity deficit from
+        the centre line (the paper's Fig. 3c).
     stress_source : {"ideal", "measured"}
     mu, pressure, packing_fraction : ndarray or None
         Measured columns, when given (``pressure`` in ``P_wall`` units).
@@ -220,6 +234,10 @@ class ProfileDataset:
     source: str = ""
     bc: tuple = ("local", "local")
     provenance: dict = field(default_factory=dict)
+    boundary_velocity_error: float | None = None
+    fixed_wall_velocity: Any = 0.0
+    fixed_wall_velocity_error: float | None = None
+    residual: str | None = None
 
     kind: ClassVar[str] = "profile"
 
@@ -251,13 +269,41 @@ class ProfileDataset:
         if self.velocity_unit == "centre" and not cls.mirrored:
             raise InputError("velocity.unit = 'centre' is for a flow symmetric about its centre line, as the chute "
                              f"(velocity over the centre-line value); {self.geometry} is not")
+        to_driven, to_fixed = self.wall_distance()
         bv = self.boundary_velocity
-        if not (isinstance(bv, str) and bv in ("wall", "fit")):
-            bv = check_real("velocity.boundary_velocity", bv, low=0.0)
-            object.__setattr__(self, "boundary_velocity", bv)
         if bv != "wall" and "wall_speed" not in self.parameters:
             raise InputError("velocity.boundary_velocity applies to wall-driven flows (geometry.wall_speed); "
-                             f"{self.geometry} without a wall speed has no driving wall")
+                             f"{self.geometry} without a wall speed has no driving wall (a slip at its walls "
+                             "is velocity.fixed_wall_velocity)")
+        if bv == "measured":
+            bv = float(v[int(np.argmin(to_driven))])
+        if not (isinstance(bv, str) and bv in ("wall", "fit")):
+            bv = check_real("velocity.boundary_velocity", bv, low=0.0)
+        object.__setattr__(self, "boundary_velocity", bv)
+        fv = self.fixed_wall_velocity
+        if fv == "measured":
+            fv = float(v[int(np.argmin(to_fixed))])
+        if not (isinstance(fv, str) and fv == "fit"):
+            fv = check_real("velocity.fixed_wall_velocity", fv, low=0.0, low_open=False)
+        object.__setattr__(self, "fixed_wall_velocity", fv)
+        for name, value in (("boundary_velocity", bv), ("fixed_wall_velocity", fv)):
+            err = getattr(self, f"{name}_error")
+            if err is None:
+                continue
+            err = check_real(f"velocity.{name}_error", err, low=0.0)
+            object.__setattr__(self, f"{name}_error", err)
+            if isinstance(value, str):
+                raise InputError(f"velocity.{name}_error is the uncertainty of a given or measured "
+                                 f"velocity.{name}; it cannot go with {value!r}")
+            if not value > 0:
+                raise InputError(f"velocity.{name} = {value:g} with an uncertainty is fitted in ln u: it "
+                                 "must be > 0")
+        if self.residual is not None:
+            check_choice("velocity.residual", self.residual, ("log", "linear", "deficit"))
+            if self.residual == "deficit" and not cls.mirrored:
+                raise InputError("velocity.residual = 'deficit' (1 - v / v_cen, the velocity deficit from the "
+                                 f"centre line) is for flows symmetric about a centre line, as the chute; "
+                                 f"{self.geometry} has none: use 'log' or 'linear'")
         if self.stress_source == "measured" and self.mu is None:
             raise InputError("stress.source = 'measured' needs columns.mu (and optionally columns.pressure)")
         if dataset_facts(cls).measured and self.stress_source != "measured":
@@ -304,23 +350,60 @@ class ProfileDataset:
 
     @property
     def fits_boundary_velocity(self) -> bool:
-        return self.boundary_velocity == "fit"
+        """True when the driving wall's boundary velocity is a fitted quantity ("fit", or given with an error)."""
+        return self.driven and (self.boundary_velocity == "fit" or self.boundary_velocity_error is not None)
+
+    @property
+    def fits_fixed_wall_velocity(self) -> bool:
+        """True when the fixed wall's slip speed is fitted ("fit", or given with an error)."""
+        return self.fixed_wall_velocity == "fit" or self.fixed_wall_velocity_error is not None
+
+    def fixed_position(self) -> float:
+        """The model coordinate of the fixed wall on the solved interval (the chute's: ``W/2``)."""
+        a, b = self.interval()
+        return a if self.parameters.get("fixed_end", "b") == "a" else b
+
+    def rigid_factor(self, x) -> np.ndarray:
+        """``factor(x) / factor(x_fixed)``: the profile of a speed 1 at the fixed wall carried rigidly (1 in
+        Cartesian flows, ``r / r_fixed`` in polar ones)."""
+        x = np.asarray(x, dtype=float)
+        metric = self.parameters.get("metric", getattr(self.case_class, "metric", "cartesian"))
+        if metric == "polar":
+            return np.abs(x) / abs(self.fixed_position())
+        return np.ones_like(x)
 
     def nominal_boundary_velocity(self) -> float:
         """The wall's own speed in the dataset's velocity unit (1 for ``"wall"``)."""
         return 1.0 if self.velocity_unit == "wall" else float(self.parameters["wall_speed"])
 
-    def model_wall_speed(self, boundary_velocity: float | None = None) -> float:
-        """The wall speed the model is driven with: the material's boundary velocity, in model units."""
+    def velocity_scale(self) -> float:
+        """Model units per unit of :attr:`velocity_unit` for ``"model"`` and ``"wall"`` (1 or the wall speed)."""
+        return float(self.parameters["wall_speed"]) if self.velocity_unit == "wall" else 1.0
+
+    def model_wall_speed(self, boundary_velocity: float | None = None, fixed_velocity: float | None = None) -> float:
+        """The wall speed the model is driven with: the material's boundary velocity less the fixed wall's slip
+        carried rigidly to the driving wall, in model units."""
         bv = self.boundary_velocity if boundary_velocity is None else boundary_velocity
         if bv == "wall":
-            return float(self.parameters["wall_speed"])
-        if bv == "fit":
+            speed = float(self.parameters["wall_speed"])
+        elif bv == "fit":
             raise InputError(f"{self.name}: the boundary velocity is fitted; pass its value")
-        scale = float(self.parameters["wall_speed"]) if self.velocity_unit == "wall" else 1.0
-        return float(bv) * scale
+        else:
+            speed = float(bv) * self.velocity_scale()
+        u = self.fixed_wall_velocity if fixed_velocity is None else fixed_velocity
+        if u == "fit":
+            raise InputError(f"{self.name}: the fixed wall's velocity is fitted; pass its value")
+        if u:
+            a, b = self.interval()
+            drive = b if self.parameters.get("fixed_end", "b") == "a" else a
+            speed -= float(u) * self.velocity_scale() * float(self.rigid_factor(np.array([drive]))[0])
+            if not speed > 0:
+                raise InputError(f"{self.name}: the fixed wall's slip ({float(u):g}) reaches the boundary "
+                                 "velocity of the driving wall: nothing is left to shear")
+        return speed
 
-    def case(self, material: Material, boundary_velocity: float | None = None) -> FlowCase:
+    def case(self, material: Material, boundary_velocity: float | None = None,
+             fixed_velocity: float | None = None) -> FlowCase:
         """The flow case for ``material`` (and a boundary velocity, if it is fitted).
 
         With the ideal stress, the dataset's own case class built from :attr:`parameters`, its wall fields
@@ -332,7 +415,7 @@ class ProfileDataset:
         cls = self.case_class
         fields = self.case_fields()
         if self.driven:
-            fields["wall_speed"] = self.model_wall_speed(boundary_velocity)
+            fields["wall_speed"] = self.model_wall_speed(boundary_velocity, fixed_velocity)
         bc_a, bc_b = self.bc
         if self.stress_source == "measured":
             mu_f, p_f = self.stress_interpolants()
@@ -371,7 +454,11 @@ class ProfileDataset:
                 "included": int(np.count_nonzero(self.included)),
                 "excluded": {r: int(sum(1 for e in self.exclusion if e == r)) for r in sorted(set(self.exclusion))
                              if r},
-                "boundary_velocity": self.boundary_velocity, "stress": self.stress_source,
+                "boundary_velocity": self.boundary_velocity,
+                "boundary_velocity_error": self.boundary_velocity_error,
+                "fixed_wall_velocity": self.fixed_wall_velocity,
+                "fixed_wall_velocity_error": self.fixed_wall_velocity_error,
+                "residual": self.residual, "stress": self.stress_source,
                 "fit_weight": self.fit_weight, "source": self.source, "provenance": self.provenance,
                 "conversion": None if self.conversion is None else self.conversion.to_dict()}
 
@@ -388,6 +475,9 @@ class MuIDataset:
         Uncertainty of ``mu`` (ones when none was given).
     point_weight, included, exclusion, fit_weight, source, provenance
         As for :class:`ProfileDataset`.
+    conversion : Conversion or None
+        The grain scale (mean diameter, mean mass or density) of dimensional data (columns ``shear_rate`` and
+        ``pressure``), which gave ``I``.
     """
 
     name: str
@@ -400,6 +490,7 @@ class MuIDataset:
     fit_weight: float = 1.0
     source: str = ""
     provenance: dict = field(default_factory=dict)
+    conversion: Conversion | None = None
 
     kind: ClassVar[str] = "mu_I"
 
@@ -417,6 +508,7 @@ class MuIDataset:
     def to_dict(self) -> dict:
         return {"name": self.name, "kind": self.kind, "rows": int(self.mu.size),
                 "included": int(np.count_nonzero(self.included)), "fit_weight": self.fit_weight,
-                "source": self.source, "provenance": self.provenance}
+                "source": self.source, "provenance": self.provenance,
+                "conversion": None if self.conversion is None else self.conversion.to_dict()}
 
 

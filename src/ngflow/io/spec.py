@@ -63,7 +63,9 @@ from ``units.gravity`` are the format's own, for a case with a ``weight`` field.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
+import warnings
 
 import numpy as np
 
@@ -73,7 +75,7 @@ from .datasets import MuIDataset, ProfileDataset, dataset_facts, geometry_class,
 from .tables import read_table, write_csv
 from .toml import check_keys, dump_toml, load_toml
 from .toml import table as subtable
-from .units import UNITS, Conversion
+from .units import UNITS, Conversion, parse_quantity
 
 __all__ = ["read_dataset", "dataset_from_spec", "write_dataset"]
 
@@ -171,7 +173,7 @@ def dataset_from_spec(spec: dict, base_dir: str = ".", dimension: int | None = N
     table = read_table(file)
     fit_weight = spec.get("fit_weight", 1.0)
     if kind == "mu_I":
-        ds = _mu_i_dataset(spec, table, columns, name, file, fit_weight)
+        ds = _mu_i_dataset(spec, table, columns, name, file, fit_weight, dimension)
     else:
         ds = _profile_dataset(spec, table, columns, name, file, fit_weight, dimension)
     return dataclasses.replace(ds, provenance=provenance) if provenance else ds
@@ -214,13 +216,40 @@ def _column(table: dict, name: str, field_name: str, path: str, required: bool,
     return values
 
 
-def _mu_i_dataset(spec, table, columns, name, file, fit_weight):
-    check_keys(columns, _MUI_COLUMNS, "columns")
-    for key in ("geometry", "position", "velocity", "stress", "units"):
+def _mu_i_dataset(spec, table, columns, name, file, fit_weight, dimension=None):
+    check_keys(columns, _MUI_COLUMNS + ("shear_rate", "pressure"), "columns")
+    for key in ("geometry", "position", "velocity", "stress"):
         if key in spec:
             raise InputError(f"dataset {name}: [{key}] does not apply to kind = 'mu_I'")
-    i = _column(table, columns.get("inertial_number", "I"), "inertial_number", file, True)
+    conv = None
+    if "shear_rate" in columns or "pressure" in columns:
+        if "units" not in spec:
+            raise InputError(f"dataset {name}: columns.shear_rate and columns.pressure are dimensional: they need "
+                             "a [units] table (grain_diameter and units.density (3D) or units.grain_mass (2D))")
+        if "inertial_number" in columns or not ("shear_rate" in columns and "pressure" in columns):
+            raise InputError(f"dataset {name}: give columns.inertial_number, or both columns.shear_rate (1/s) and "
+                             "columns.pressure (Pa; N/m in 2D)")
+    if "units" in spec:
+        dim = spec.get("dimension", dimension)
+        if dim is None:
+            raise InputError(f"dataset {name}: dimensional data ([units]) needs the dimension (2 or 3): set "
+                             "'dimension' in the dataset or fit with a material")
+        conv = _mu_i_conversion(subtable(spec, "units"), check_int("dimension", dim, low=2, high=3))
+    if "shear_rate" in columns:
+        rate = _column(table, columns["shear_rate"], "shear_rate", file, True)
+        pressure = _column(table, columns["pressure"], "pressure", file, True)
+        if np.any(pressure <= 0) or np.any(rate < 0):
+            raise InputError(f"{file}: columns.pressure must be > 0 and columns.shear_rate >= 0 on every row")
+        if conv.dimension == 3:
+            i = rate * conv.grain_diameter * np.sqrt(conv.density / pressure)
+            conv._log("inertial number I = shear_rate d sqrt(rho_s / P), d the mean diameter")
+        else:
+            i = rate * np.sqrt(conv.grain_mass / pressure)
+            conv._log("inertial number I = shear_rate sqrt(m / P), m the mean disk mass")
+    else:
+        i = _column(table, columns.get("inertial_number", "I"), "inertial_number", file, True)
     mu = _column(table, columns.get("mu", "mu"), "mu", file, True)
+    mu = _unsigned_mu(mu, columns.get("mu", "mu"), file)
     sigma = _column(table, columns.get("mu_error"), "mu_error", file, False)
     weight = _column(table, columns.get("weight"), "weight", file, False)
     excl = subtable(spec, "exclude")
@@ -232,7 +261,30 @@ def _mu_i_dataset(spec, table, columns, name, file, fit_weight):
             reasons[k] = reasons[k] or "outside exclude.range"
     included = np.array([r == "" for r in reasons])
     return MuIDataset(name=name, inertial_number=i, mu=mu, sigma=sigma, point_weight=weight, included=included,
-                      exclusion=tuple(reasons), fit_weight=fit_weight, source=file)
+                      exclusion=tuple(reasons), fit_weight=fit_weight, source=file, conversion=conv)
+
+
+def _mu_i_conversion(units: dict, dim: int) -> Conversion:
+    """The grain scale of dimensional mu-I data: the mean diameter and mean mass (2D) or solid density (3D);
+    a wall pressure is not needed (each row has its own pressure)."""
+    check_keys(units, ("grain_diameter", "density", "grain_mass", "wall_pressure"), "units")
+    if "wall_pressure" in units:
+        return Conversion.from_spec(units, dim)
+    if "grain_diameter" not in units:
+        raise InputError("units.grain_diameter (the mean grain diameter) is required for dimensional data")
+    d = parse_quantity(units["grain_diameter"], "length", "units.grain_diameter")
+    key, kind = ("density", "density") if dim == 3 else ("grain_mass", "mass")
+    other = "grain_mass" if dim == 3 else "density"
+    if other in units:
+        raise InputError(f"units.{other} does not apply in {dim}D; give units.{key}")
+    if key not in units:
+        raise InputError(f"units.{key} ({'solid density' if dim == 3 else 'mean mass of a disk'}) is required for "
+                         f"{dim}D data")
+    value = parse_quantity(units[key], kind, f"units.{key}")
+    steps = [f"grain diameter d = {d:.6g} m (mean)", f"{key} = {value:.6g} {'kg/m^3' if dim == 3 else 'kg'}"]
+    return Conversion(dimension=dim, grain_diameter=d, wall_pressure=math.nan,
+                      density=value if dim == 3 else None, grain_mass=value if dim == 2 else None,
+                      velocity_scale=math.nan, time_scale=math.nan, steps=steps)
 
 
 def _table_exclusions(table, columns, file, n) -> list:
@@ -347,13 +399,21 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
     pos_spec = subtable(spec, "position")
     check_keys(pos_spec, ("unit", "origin"), "position")
     vel_spec = subtable(spec, "velocity")
-    check_keys(vel_spec, ("unit", "boundary_velocity", "relative_error"), "velocity")
+    check_keys(vel_spec, ("unit", "boundary_velocity", "relative_error", "residual", "boundary_velocity_error",
+                          "fixed_wall_velocity", "fixed_wall_velocity_error"), "velocity")
     stress_spec = subtable(spec, "stress")
     check_keys(stress_spec, ("source", "exclude_walls"), "stress")
     excl = subtable(spec, "exclude")
-    check_keys(excl, ("walls", "driven_wall", "fixed_wall", "min_velocity", "range"), "exclude")
+    check_keys(excl, ("walls", "driven_wall", "fixed_wall", "min_velocity", "min_deficit", "range"), "exclude")
     walls = subtable(spec, "walls")
     check_keys(walls, ("driven", "fixed"), "walls")
+    if cls.mirrored and "driven" in walls:
+        # the chute's walls are both fixed: a `driven` condition would be dropped without a word
+        raise InputError(f"walls.driven does not apply to {kind}: it has no driving wall (gravity drives it); "
+                         "its walls take walls.fixed")
+    if "min_deficit" in excl and not cls.mirrored:
+        raise InputError(f"exclude.min_deficit (rows of the plug, 1 - v / v_max below it) is for flows with a "
+                         f"centre line, as the chute; {kind} has none: use exclude.min_velocity")
     bc = tuple(_wall_condition(walls, key) for key in ("driven", "fixed"))
 
     raw_x = _column(table, columns.get("position", "x"), "position", file, True)
@@ -376,14 +436,24 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
     elif "relative_error" in vel_spec:
         sigma = np.full(v.size, check_real("velocity.relative_error", vel_spec["relative_error"], low=0.0))
 
-    bv = vel_spec.get("boundary_velocity", "wall")
-    if isinstance(bv, str) and bv not in ("wall", "fit"):
-        if conv is None:
-            raise InputError("velocity.boundary_velocity must be 'wall', 'fit' or a number, got " + repr(bv))
-        bv = conv.speed(bv, "velocity.boundary_velocity")
+    slip = {}
+    for key, words in (("boundary_velocity", ("wall", "fit", "measured")), ("fixed_wall_velocity", ("fit", "measured")),
+                       ("boundary_velocity_error", ()), ("fixed_wall_velocity_error", ())):
+        value = vel_spec.get(key, {"boundary_velocity": "wall", "fixed_wall_velocity": 0.0}.get(key))
+        if isinstance(value, str) and value not in words:
+            if conv is None:
+                allowed = ", ".join(repr(w) for w in words)
+                raise InputError(f"velocity.{key} must be {allowed + ' or ' if allowed else ''}a number (in the "
+                                 f"velocity unit), got {value!r}")
+            value = conv.speed(value, f"velocity.{key}")
+        slip[key] = value
+    residual = vel_spec.get("residual")
+    if residual is not None:
+        check_choice("velocity.residual", residual, ("log", "linear", "deficit"))
 
     weight = _column(table, columns.get("weight"), "weight", file, False)
     mu = _column(table, columns.get("mu"), "mu", file, False, missing=True)
+    mu = _unsigned_mu(mu, columns.get("mu"), file)
     pressure = _column(table, columns.get("pressure"), "pressure", file, False, missing=True)
     if pressure is not None and np.any(pressure <= 0):
         raise InputError(f"{file}: the pressure column must be > 0 (in P_wall units)")
@@ -392,7 +462,7 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
 
     params = dict(geo)
     draft = ProfileDataset(name=name, geometry=kind, parameters=params, x=x, velocity=v, velocity_unit=vunit,
-                           mu=mu, pressure=pressure, stress_source=source, boundary_velocity=bv)
+                           mu=mu, pressure=pressure, stress_source=source)
     to_driven, to_fixed = draft.wall_distance()
 
     # exclusion rules, in order; the first that applies is the reason reported
@@ -416,7 +486,15 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
                 raise InputError("exclude.min_velocity has a unit but the dataset has no [units] table")
             vmin = conv.speed(vmin, "exclude.min_velocity")
         vmin = check_real("exclude.min_velocity", vmin, low=0.0, low_open=False)
+        if cls.mirrored and np.any((v < vmin) & (v > 0)):
+            warnings.warn(f"{file}: exclude.min_velocity on a {kind} drops the slow rows next to its walls, not "
+                          "the creeping plug at its centre; to leave out plug rows whose deficit is at the noise "
+                          "level use exclude.min_deficit (1 - v / v_max)", UserWarning, stacklevel=2)
         drop(v < vmin, "below exclude.min_velocity")
+    if "min_deficit" in excl:
+        dmin = check_real("exclude.min_deficit", excl["min_deficit"], low=0.0, high=1.0, low_open=False)
+        vmax = float(np.max(v))
+        drop(1.0 - v / vmax < dmin, "deficit 1 - v/v_max below exclude.min_deficit")
     if "range" in excl:
         lo, hi = _range(excl["range"], "exclude.range")
         drop((x < lo) | (x > hi), "outside exclude.range")
@@ -437,9 +515,23 @@ def _profile_dataset(spec, table, columns, name, file, fit_weight, dimension):
         sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1.0)
     return ProfileDataset(name=name, geometry=kind, parameters=params, x=x, velocity=v, velocity_unit=vunit,
                           sigma=sigma, point_weight=weight, included=included, exclusion=tuple(reasons),
-                          boundary_velocity=bv, stress_source=source, mu=mu, pressure=pressure,
+                          stress_source=source, mu=mu, pressure=pressure,
                           packing_fraction=phi, stress_mask=stress_mask, fit_weight=fit_weight,
-                          conversion=conv, source=file, bc=bc)
+                          conversion=conv, source=file, bc=bc, residual=residual, **slip)
+
+
+def _unsigned_mu(mu, column, file):
+    """``mu = |tau| / P``: a signed friction column (``tau_xy / sigma_xx`` changes sign across a chute's
+    centre line) is taken in magnitude, with a warning naming the column."""
+    if mu is None:
+        return None
+    negative = np.isfinite(mu) & (mu < 0)
+    if np.any(negative):
+        warnings.warn(f"{file}: column {column!r} (mu) has {int(np.count_nonzero(negative))} negative values: the "
+                      "model's mu is |tau| / P, so their magnitude is used (a signed tau_xy / sigma_xx changes "
+                      "sign across a centre line)", UserWarning, stacklevel=3)
+        return np.abs(mu)
+    return mu
 
 
 def _wall_condition(walls: dict, key: str):
@@ -587,13 +679,21 @@ def _describe(ds) -> tuple[dict, dict]:
         velocity = {"unit": ds.velocity_unit}
         if ds.boundary_velocity != "wall":
             velocity["boundary_velocity"] = ds.boundary_velocity
+        if ds.fixed_wall_velocity != 0.0:
+            velocity["fixed_wall_velocity"] = ds.fixed_wall_velocity
+        for key in ("boundary_velocity_error", "fixed_wall_velocity_error", "residual"):
+            if getattr(ds, key) is not None:
+                velocity[key] = getattr(ds, key)
         spec["velocity"] = velocity
         if ds.stress_source != ("measured" if dataset_facts(cls).measured else "ideal"):
             spec["stress"] = {"source": ds.stress_source}
         bc = tuple(ds.bc)
         if ds.parameters.get("fixed_end", "b") == "a":
             bc = bc[::-1]
-        if bc != ("local", "local"):
+        if cls.mirrored:
+            if bc[1] != "local":
+                spec["walls"] = {"fixed": bc[1]}
+        elif bc != ("local", "local"):
             spec["walls"] = {"driven": bc[0], "fixed": bc[1]}
     if not np.all(ds.point_weight == 1.0):
         cols["weight"], names["weight"] = ds.point_weight, "weight"

@@ -94,8 +94,10 @@ def plot_profile_fit(result, name: str, ax=None, geometry: str | None = None, ve
 def _param_label(prefix, res):
     if res is None:
         return prefix
-    free = ", ".join(f"{k}={p.value:.3g}" for k, p in res.parameters.items())
-    return f"{prefix} ({free})" if free else prefix
+    free = [f"{k}={p.value:.3g}" for k, p in res.parameters.items()]
+    held = [f"{k}={v:.3g} fixed" for k, v in res.fixed.items()]   # a legend without them hides half the model
+    text = ", ".join(free + held)
+    return f"{prefix} ({text})" if text else prefix
 
 
 def plot_profiles(result):

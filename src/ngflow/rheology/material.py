@@ -42,6 +42,12 @@ class Material:
         Grain mass [mass], 2D only; defaults to 1.
     density : float, optional
         Solid density [mass / length**3], 3D only; defaults to 1.
+
+        ``d``, ``mass`` and ``density`` are the grain scale of the laws evaluated directly (``inertial_time``).
+        The flow cases and fits work in model units *per mean grain*: lengths in the mean diameter, velocities
+        in ``d sqrt(P_wall/m)`` (2D, ``m`` the mean disk mass) or ``sqrt(P_wall/rho_s)`` (3D), so they solve
+        with :meth:`dimensionless` (``d = m = rho_s = 1``) and a polydisperse sample's scale is given with its
+        data (a dataset's ``[units]``); :func:`ngflow.analysis.calibration.fit` refuses other values.
     xi_form : {"kk2012", "hk2013"}
         ``"kk2012"``: ``xi = A d ((1 + H(mu_s - mu)) / |mu - mu_s|)**alpha`` (eq. 4 of the paper, a
         factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013).

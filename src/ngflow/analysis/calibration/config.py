@@ -9,7 +9,7 @@ from ...errors import InputError, check_choice
 from ...io.spec import dataset_from_spec
 from ...io.toml import check_keys, load_toml, table
 from ...rheology import Material, get_material
-from .options import PARAMETERS, FitOptions, check_bounds
+from .options import NUISANCE_BOUNDS, PARAMETERS, FitOptions, check_bounds
 
 __all__ = ["load_fit_config"]
 
@@ -53,7 +53,7 @@ def load_fit_config(path) -> dict:
         initial = table(cfg, "initial")
         check_keys(initial, PARAMETERS, "initial")
         bounds = table(cfg, "bounds")
-        check_keys(bounds, PARAMETERS + ("boundary_velocity",), "bounds")
+        check_keys(bounds, PARAMETERS + NUISANCE_BOUNDS, "bounds")
         check_bounds(bounds)
         entries = cfg.get("dataset")
         if not isinstance(entries, list) or not entries:

@@ -8,6 +8,7 @@ import logging
 import math
 import sys
 import time
+import warnings
 from typing import Sequence
 
 import numpy as np
@@ -90,6 +91,14 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
     if initial:
         base = dataclasses.replace(base, **{k: check_real(f"initial.{k}", v, low=0.0) for k, v in initial.items()})
     bounds = check_bounds(bounds or {})
+    _check_grain_scale(base)
+    if any(isinstance(d, ProfileDataset) for d in datasets):
+        for d in datasets:
+            if isinstance(d, MuIDataset) and np.all(d.sigma == 1.0):
+                warnings.warn(f"dataset {d.name}: mu-I rows without columns.mu_error get sigma = 1, so their "
+                              "residuals (mu differences ~0.01) carry almost no weight beside the profiles' "
+                              "log-velocity residuals; give mu_error (and velocity uncertainties) or a fit_weight",
+                              UserWarning, stacklevel=2)
     for d in datasets:
         conv = getattr(d, "conversion", None)
         if conv is not None and conv.dimension != base.dimension:
@@ -107,11 +116,33 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
     return main
 
 
+def _check_grain_scale(material) -> None:
+    """Model units are per mean grain: ``d``, the mean grain mass (2D) or the solid density (3D) are 1.
+
+    The flow cases solve with :meth:`Material.dimensionless` (lengths in the mean diameter, velocities in
+    ``d sqrt(P/m)`` or ``sqrt(P/rho_s)``), so any other value would be dropped without effect on the model;
+    the grain scale of the data belongs to the dataset's ``[units]`` (``grain_diameter``, ``grain_mass`` or
+    ``density``: for polydisperse grains their means).
+    """
+    scale = {"d": material.d, ("mass" if material.dimension == 2 else "density"):
+             material.mass if material.dimension == 2 else material.density}
+    for key, value in scale.items():
+        if value != 1.0:
+            raise InputError(f"material.{key} = {value:g}: a fit works in model units per mean grain (d = 1 and "
+                             f"{'m' if key == 'mass' else 'rho_s' if key == 'density' else 'd'} = 1), where this "
+                             f"value would be ignored; leave {key} at 1 and give the grains' mean "
+                             "diameter and mean mass (2D: units.grain_mass) or solid density (3D: units.density) "
+                             "in the dataset's [units] table")
+
+
 def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResult:
     from scipy.optimize import least_squares
     from tqdm.auto import tqdm
 
-    nuisance = [k for k, d in enumerate(datasets) if isinstance(d, ProfileDataset) and d.fits_boundary_velocity]
+    nuisance = [(k, "drive") for k, d in enumerate(datasets)
+                if isinstance(d, ProfileDataset) and d.fits_boundary_velocity]
+    nuisance += [(k, "fixed") for k, d in enumerate(datasets)
+                 if isinstance(d, ProfileDataset) and d.fits_fixed_wall_velocity]
     problem = Problem(tuple(datasets), base, tuple(parameters), tuple(nuisance), options, model)
     lo, hi, theta0, initial = [], [], [], []
     for p in parameters:
@@ -120,11 +151,23 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
         if not b0 <= v0 <= b1:
             raise InputError(f"the starting value of {p} ({v0:g}) lies outside its bounds [{b0:g}, {b1:g}]")
         lo.append(math.log(b0)), hi.append(math.log(b1)), theta0.append(math.log(v0)), initial.append(v0)
-    for k in nuisance:
-        nominal = datasets[k].nominal_boundary_velocity()
-        b0, b1 = (f * nominal for f in bounds["boundary_velocity"])
+    for k, which in nuisance:
+        ds = datasets[k]
+        if which == "drive":
+            nominal = ds.nominal_boundary_velocity()
+            b0, b1 = (f * nominal for f in bounds["boundary_velocity"])
+            given = ds.boundary_velocity
+        else:
+            nominal = float(np.max(ds.velocity[ds.included]))
+            b0, b1 = (f * nominal for f in bounds["fixed_wall_velocity"])
+            given = ds.fixed_wall_velocity
+            if isinstance(given, str):   # "fit": start from the wall-adjacent bin
+                given = float(ds.velocity[int(np.argmin(ds.wall_distance()[1]))])
+        if not isinstance(given, str) and getattr(
+                ds, "boundary_velocity_error" if which == "drive" else "fixed_wall_velocity_error") is not None:
+            b0, b1 = min(b0, 0.5 * given), max(b1, 2.0 * given)   # a prior's value always lies inside
         lo.append(math.log(b0)), hi.append(math.log(b1))
-        v0 = min(max(nominal, b0), b1)
+        v0 = min(max(given if not isinstance(given, str) else nominal, b0), b1)
         theta0.append(math.log(v0)), initial.append(v0)
     lo, hi, theta0 = np.array(lo), np.array(hi), np.array(theta0)
     # a start on a bound (e.g. a boundary velocity at the wall's own speed) can stall the trust region there
@@ -173,7 +216,8 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
     cost = 0.5 * float(r0 @ r0)
     s2 = 1.0 if options.absolute_sigma else (2.0 * cost / (m - n) if m > n else math.inf)
     values = [math.exp(t) for t in theta]
-    all_names = list(parameters) + [f"{datasets[k].name}:boundary_velocity" for k in nuisance]
+    all_names = list(parameters) + [f"{datasets[k].name}:{'boundary' if w == 'drive' else 'fixed_wall'}_velocity"
+                                    for k, w in nuisance]
     if n:
         stderr, corr, notes, cond = covariance(jac.reshape(m, n), s2, all_names, values, lo, hi, theta,
                                                 options.undetermined_rtol)
@@ -192,7 +236,8 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
     # the local law has no A or alpha
     fixed = {p: float(getattr(mat, p)) for p in (PARAMETERS if model == "nonlocal" else ("mu_s", "b"))
              if p not in parameters}
-    fits = _dataset_fits(datasets, kept, mat, r0)
+    fits = _dataset_fits(datasets, kept, mat, r0, problem)
+    _tension(fits, s2, options.absolute_sigma, m, n)
     name = f"{base.name}-fitted" if base.name else "fitted"
     return CalibrationResult(
         parameters={k: v for k, v in ests.items() if k in parameters},
@@ -214,10 +259,10 @@ def _describe(material, names) -> str:
     return ", ".join(f"{n} = {getattr(material, n):.6g}" for n in PARAMETERS if n in names) or "as given"
 
 
-def _dataset_fits(datasets, kept, mat, r0):
+def _dataset_fits(datasets, kept, mat, r0, problem=None):
     """One :class:`DatasetFit` per dataset: residual summary, data-vs-model table and model curve."""
     out, pos = [], 0
-    for k, (ds, (pred, res, bv, _)) in enumerate(zip(datasets, kept)):
+    for k, (ds, (pred, res, bv, _, extra)) in enumerate(zip(datasets, kept)):
         used = int(np.count_nonzero(ds.included))
         r = r0[pos:pos + used]
         pos += used
@@ -234,7 +279,7 @@ def _dataset_fits(datasets, kept, mat, r0):
             grid = np.linspace(0.0, float(np.max(ds.inertial_number)) * 1.1, 100)
             curve = {"inertial_number": grid, "mu_model": mat.mu_s + mat.b * grid}
             out.append(DatasetFit(ds.name, ds.kind, used, rms, float(r @ r), ds.fit_weight, None, table, curve,
-                                  {}))
+                                  {"sigma_given": bool(not np.all(ds.sigma == 1.0))}))
             continue
         table = {"x": ds.x, "velocity_data": ds.velocity,
                  "velocity_model": pred if pred is not None else full, "sigma_log": ds.sigma,
@@ -246,10 +291,44 @@ def _dataset_fits(datasets, kept, mat, r0):
                 scale = float(ds.parameters["wall_speed"])
             elif ds.velocity_unit == "centre":
                 scale = float(_interp_profile(res.x, res.velocity, np.array([0.0]))[0])
-            curve = {"x": res.x, "velocity_model": res.velocity / scale, "mu": res.mu, "pressure": res.pressure,
-                     "inertial_number": res.inertial_number}
+            u = extra.get("fixed_wall_velocity", 0.0) if pred is not None else 0.0
+            u = 0.0 if isinstance(u, str) else float(u)
+            slip = 0.0
+            if u and ds.velocity_unit == "centre":
+                v0 = float(_interp_profile(res.x, res.velocity, np.array([0.0]))[0])
+                slip = u * v0 / (1.0 - u) if u < 1.0 else math.inf
+                scale = v0 + slip
+            elif u:
+                slip = u * ds.velocity_scale()
+            curve_x = res.x
+            if ds.case_class.mirrored and not res.case.mirrored:   # the measured-stress half: unfold
+                curve_x = np.concatenate([-res.x[:0:-1], res.x])
+                fields = {k: np.concatenate([f[:0:-1], f]) for k, f in
+                          (("v", res.velocity), ("mu", res.mu), ("p", res.pressure), ("i", res.inertial_number))}
+            else:
+                fields = {"v": res.velocity, "mu": res.mu, "p": res.pressure, "i": res.inertial_number}
+            v_curve = (fields["v"] + slip * ds.rigid_factor(curve_x)) / scale
+            curve = {"x": curve_x, "velocity_model": v_curve, "mu": fields["mu"], "pressure": fields["p"],
+                     "inertial_number": fields["i"]}
             summary = {"wall_shear_stress": res.scalars.get("wall_shear_stress"),
                        "mu_wall": res.scalars.get("mu_wall")}
+            if ds.case_class.mirrored:
+                # in model units, slip included; the solver's own scalar is None for a measured-stress
+                # (StressField) solve, so it is read from the profile here
+                v0 = float(_interp_profile(res.x, res.velocity, np.array([0.0]))[0])
+                summary["center_velocity"] = v0 + slip
+            if ds.fits_fixed_wall_velocity or u:
+                summary["fixed_wall_velocity"] = u
+        if pred is not None:
+            inc = ds.included
+            flowing = inc & (np.asarray(pred) > 0)
+            w = np.sqrt(ds.fit_weight * ds.point_weight)
+            lr = (w * (np.log(np.where(flowing, pred, 1.0)) - np.log(np.where(flowing, ds.velocity, 1.0)))
+                  / ds.sigma)[flowing]
+            # floor-independent: rms of ln v over the rows the model has flowing, and the count it leaves static
+            summary["rms_log_flowing"] = float(np.sqrt(np.mean(lr ** 2))) if lr.size else None
+            summary["static_rows"] = int(np.count_nonzero(inc & ~(np.asarray(pred) > 0)))
+            summary["residual_form"] = problem.residual(ds) if problem is not None else None
         bv_out = bv if bv is not None else (ds.model_wall_speed() / (ds.parameters["wall_speed"]
                                                                       if ds.velocity_unit == "wall" else 1.0)
                                             if ds.driven else None)
@@ -258,6 +337,32 @@ def _dataset_fits(datasets, kept, mat, r0):
         out.append(DatasetFit(ds.name, ds.kind, used, rms, float(r @ r), ds.fit_weight, bv_out, table, curve,
                               summary))
     return out
+
+
+def _tension(fits, s2, absolute_sigma, m, n) -> None:
+    """Per dataset, in ``summary["tension"]``: the standardised residuals' mean and rms, ``chi2`` per degree of
+    freedom and ``z = (chi2 / s_ref**2 - nu) / sqrt(2 nu)``, flagged ``in_tension`` above 3 (a dataset that
+    the joint parameters fit worse than its own noise allows, at 3 sigma).
+
+    ``nu = n_k (m - n) / m`` shares the fit's degrees of freedom among the datasets by their rows. The
+    reference variance ``s_ref**2`` is 1 where the datasets carry uncertainties (or with ``absolute_sigma``):
+    their own noise; otherwise the pooled ``s**2`` (datasets are then compared with each other only).
+    """
+    for d in fits:
+        r = d.table["residual"][np.asarray(d.table["included"], bool)]
+        r = r[np.isfinite(r)]
+        given = absolute_sigma or ("sigma_log" in d.table and not np.all(np.asarray(d.table["sigma_log"]) == 1.0)) \
+            or d.summary.get("sigma_given", False)
+        ref = 1.0 if given or not math.isfinite(s2) or s2 <= 0 else s2
+        nu = r.size * (m - n) / m if m > n else 0.0
+        chi2 = float(r @ r)
+        z = (chi2 / ref - nu) / math.sqrt(2.0 * nu) if nu > 0 else math.nan
+        d.summary["tension"] = {
+            "mean_standardised_residual": float(np.mean(r) / math.sqrt(ref)) if r.size else None,
+            "rms_standardised_residual": float(np.sqrt(np.mean(r ** 2) / ref)) if r.size else None,
+            "chi2": chi2, "dof": nu, "chi2_per_dof": chi2 / ref / nu if nu > 0 else None,
+            "reference_variance": ref, "z": z if math.isfinite(z) else None,
+            "in_tension": bool(math.isfinite(z) and z > 3.0)}
 
 
 def merge_local(result: CalibrationResult) -> None:

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from ...defaults import FIT_POINTS
 from ...errors import InputError, check_bool, check_choice, check_int, check_real
 
-__all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "BOUNDARY_VELOCITY_BOUNDS", "FitOptions", "check_bounds"]
+__all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "BOUNDARY_VELOCITY_BOUNDS", "FIXED_WALL_VELOCITY_BOUNDS", "FitOptions",
+           "check_bounds"]
 
 #: The material parameters a fit may free.
 PARAMETERS = ("mu_s", "b", "A", "alpha")
@@ -15,6 +16,11 @@ PARAMETERS = ("mu_s", "b", "A", "alpha")
 DEFAULT_BOUNDS = {"mu_s": (0.01, 2.0), "b": (0.01, 20.0), "A": (1e-3, 10.0), "alpha": (0.05, 3.0)}
 #: Default bounds of a fitted boundary velocity, as multiples of the wall's own speed (slip: at most 1).
 BOUNDARY_VELOCITY_BOUNDS = (0.05, 1.0)
+#: Default bounds of a fitted slip at the fixed wall (the chute's walls), as multiples of the largest
+#: included measured velocity.
+FIXED_WALL_VELOCITY_BOUNDS = (1e-6, 1.0)
+#: Names of the per-dataset quantities a fit may free, with bounds keys of their own.
+NUISANCE_BOUNDS = ("boundary_velocity", "fixed_wall_velocity")
 
 
 @dataclass(frozen=True)
@@ -95,8 +101,9 @@ def check_bounds(bounds: dict) -> dict:
     """
     out = dict(DEFAULT_BOUNDS)
     out["boundary_velocity"] = BOUNDARY_VELOCITY_BOUNDS
+    out["fixed_wall_velocity"] = FIXED_WALL_VELOCITY_BOUNDS
     for k, v in bounds.items():
-        check_choice("bounds key", k, PARAMETERS + ("boundary_velocity",))
+        check_choice("bounds key", k, PARAMETERS + NUISANCE_BOUNDS)
         if not (isinstance(v, (list, tuple)) and len(v) == 2):
             raise InputError(f"bounds.{k} must be [low, high], got {v!r}")
         lo = check_real(f"bounds.{k}[0]", v[0], low=0.0)

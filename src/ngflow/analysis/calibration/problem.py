@@ -13,7 +13,8 @@ import numpy as np
 from ...errors import InputError
 from ...io.datasets import MuIDataset, ProfileDataset
 from ...rheology import Material
-from .model import failure_reason, fit_mesh, mu_i_residual, predict_profile, profile_residual
+from .model import (centre_velocity, failure_reason, fit_mesh, mu_i_residual, predict_profile, profile_residual,
+                    residual_form)
 
 __all__ = ["Problem", "Evaluations", "FAILED_RESIDUAL", "starting_points", "jacobian", "covariance"]
 
@@ -38,8 +39,10 @@ class Problem:
         Starting values and the parameters held fixed.
     names : tuple of str
         The fitted material parameters, the first entries of ``theta``.
-    nuisance : tuple of int
-        Indices of the datasets whose boundary velocity is fitted, the last entries of ``theta``.
+    nuisance : tuple of (int, str)
+        ``(dataset index, "drive" or "fixed")`` of every fitted boundary velocity (of the driving wall, or the
+        slip at the fixed wall), the last entries of ``theta``; one given with an uncertainty adds the prior
+        residual ``(u - u_given) / error`` at the end of the vector.
     options : FitOptions
     model : {"nonlocal", "local"}
     """
@@ -56,14 +59,34 @@ class Problem:
         """Per dataset: the floor of the log residuals (``velocity_floor`` times the smallest used speed)."""
         out = []
         for ds in self.datasets:
+            if isinstance(ds, ProfileDataset) and self.residual(ds) == "deficit":
+                out.append(self.options.velocity_floor)   # deficits are relative already
+                continue
             used = ds.velocity[ds.included] if isinstance(ds, ProfileDataset) else np.zeros(0)
             out.append(self.options.velocity_floor * float(np.min(used)) if used.size else 0.0)
         return tuple(out)
 
+    def residual(self, ds) -> str:
+        """The residual form of profile ``ds`` (its own, else the options')."""
+        return residual_form(ds, self.options.residual)
+
+    @property
+    def priors(self) -> tuple:
+        """``(position in theta, given value, uncertainty)`` of every fitted boundary velocity given with an
+        uncertainty (the measured wall-adjacent bin, say)."""
+        out = []
+        for j, (k, which) in enumerate(self.nuisance):
+            ds = self.datasets[k]
+            attr = "boundary_velocity" if which == "drive" else "fixed_wall_velocity"
+            err = getattr(ds, f"{attr}_error")
+            if err is not None:
+                out.append((len(self.names) + j, float(getattr(ds, attr)), err))
+        return tuple(out)
+
     @property
     def rows(self) -> int:
-        """Length of the residual vector: the included rows of every dataset."""
-        return sum(int(np.count_nonzero(ds.included)) for ds in self.datasets)
+        """Length of the residual vector: the included rows of every dataset, then the priors."""
+        return sum(int(np.count_nonzero(ds.included)) for ds in self.datasets) + len(self.priors)
 
     def material(self, theta) -> Material:
         """The material at ``theta`` (fitted parameters are ``exp`` of their entries)."""
@@ -71,9 +94,9 @@ class Problem:
         return dataclasses.replace(self.base, **values)
 
     def boundary_velocities(self, theta) -> dict:
-        """Dataset index -> fitted boundary velocity at ``theta``."""
+        """``(dataset index, "drive" or "fixed")`` -> fitted boundary velocity at ``theta``."""
         tail = theta[len(self.names):]
-        return {k: float(math.exp(t)) for k, t in zip(self.nuisance, tail)}
+        return {key: float(math.exp(t)) for key, t in zip(self.nuisance, tail)}
 
     def mesh(self, k: int) -> np.ndarray | None:
         """The fixed mesh of profile dataset ``k`` for the nonlocal model (None for the local law, which
@@ -82,11 +105,11 @@ class Problem:
         if self.model != "nonlocal" or not isinstance(ds, ProfileDataset):
             return None
         bv = ds.nominal_boundary_velocity() if ds.fits_boundary_velocity else None
-        return fit_mesh(ds.case(self.base, bv), self.options.points)
+        return fit_mesh(ds.case(self.base, bv, 0.0), self.options.points)
 
     def evaluate(self, theta, meshes: dict | None = None, keep: bool = False):
         """Residuals at ``theta``, and with ``keep`` per dataset ``(prediction, solve, boundary velocity,
-        failure reason or None)``.
+        failure reason or None, extras)`` (extras: ``fixed_wall_velocity``, ``centre_velocity``).
 
         ``meshes`` (dataset index -> mesh) holds the fixed meshes across calls; a missing one is made by
         :meth:`mesh` and stored in it.
@@ -95,7 +118,7 @@ class Problem:
         try:
             mat = self.material(theta)
         except InputError as exc:
-            failed = [(None, None, None, f"no material: {exc}")] * len(self.datasets)
+            failed = [(None, None, None, f"no material: {exc}", {})] * len(self.datasets)
             return np.full(self.rows, FAILED_RESIDUAL), (failed if keep else None)
         bvs = self.boundary_velocities(theta)
         floors = self.floors
@@ -103,26 +126,32 @@ class Problem:
         for k, ds in enumerate(self.datasets):
             if isinstance(ds, MuIDataset):
                 pred, r = mu_i_residual(ds, mat)
-                parts.append(r[ds.included])
-                kept.append((pred, None, None, None))
+                parts.append(r)
+                kept.append((pred, None, None, None, {}))
                 continue
-            v, res, reason = None, None, None
+            v, res, reason, extra = None, None, None, {}
+            bv, fv = bvs.get((k, "drive")), bvs.get((k, "fixed"))
             try:
                 if k not in meshes:
                     meshes[k] = self.mesh(k)
-                v, res, _ = predict_profile(ds, mat, bvs.get(k), self.options.points, mesh=meshes[k],
-                                            model=self.model)
+                v, res, scale = predict_profile(ds, mat, bv, self.options.points, mesh=meshes[k],
+                                                model=self.model, fixed_velocity=fv)
                 reason = failure_reason(res)
             except InputError as exc:
                 reason = f"no model for these parameters: {exc}"
             if reason is not None:
                 log.info("dataset %s: %s model not evaluated at %s: %s", ds.name, self.model, mat, reason)
                 parts.append(np.full(int(np.count_nonzero(ds.included)), FAILED_RESIDUAL))
-                kept.append((None, res, None, reason))
+                kept.append((None, res, None, reason, {}))
                 continue
-            r = profile_residual(ds, v, floors[k], self.options.residual)
-            parts.append(r[ds.included])
-            kept.append((v, res, bvs.get(k), None))
+            centre = centre_velocity(ds, res, scale, fv) if ds.case_class.mirrored else None
+            r = profile_residual(ds, v, floors[k], self.residual(ds), centre=centre)
+            parts.append(r)
+            extra = {"fixed_wall_velocity": fv if fv is not None else ds.fixed_wall_velocity,
+                     "centre_velocity": centre}
+            kept.append((v, res, bv, None, extra))
+        for j, given, err in self.priors:
+            parts.append(np.array([(math.exp(theta[j]) - given) / err]))
         out = np.concatenate(parts) if parts else np.zeros(0)
         if not np.all(np.isfinite(out)):
             out = np.where(np.isfinite(out), out, FAILED_RESIDUAL)

@@ -144,6 +144,8 @@ class CalibrationResult:
             "cost": _jf(self.cost),
             "residual_variance": _jf(self.residual_variance),
             "rms_residual": _jf(math.sqrt(2.0 * self.cost / self.rows) if self.rows else None),
+            "rms_by_kind": {k: _jf(v) for k, v in self.rms_by_kind().items()},
+            "tension": self.tension(),
             "rows": self.rows,
             "condition_number": _jf(self.condition_number),
             "nfev": self.nfev,
@@ -155,21 +157,52 @@ class CalibrationResult:
             out["local_law"] = self.local.to_dict()
         return out
 
+    def rms_by_kind(self) -> dict:
+        """The rms residual of each kind of row apart: ``"profile"`` (log velocity or deficit, per their
+        forms), ``"mu_I"`` (standardised friction); the overall rms mixes unlike quantities."""
+        out = {}
+        for kind in ("profile", "mu_I"):
+            chi2 = sum(d.chi2 for d in self.datasets if d.kind == kind)
+            rows = sum(d.rows_used for d in self.datasets if d.kind == kind)
+            if rows:
+                out[kind] = math.sqrt(chi2 / rows)
+        return out
+
+    def tension(self) -> dict:
+        """Datasets whose residuals exceed what their noise allows at 3 sigma, with each dataset's ``z`` and
+        ``chi2`` per degree of freedom (see ``DatasetFit.summary["tension"]``)."""
+        per = {d.name: d.summary.get("tension", {}) for d in self.datasets}
+        return {"in_tension": [n for n, t in per.items() if t.get("in_tension")],
+                "z": {n: t.get("z") for n, t in per.items()},
+                "chi2_per_dof": {n: t.get("chi2_per_dof") for n, t in per.items()}}
+
     def to_json(self, **kwargs) -> str:
         return json.dumps(self.to_dict(), **kwargs)
 
     def summary(self) -> str:
         """A few lines for a terminal (the CLI prints it; the library never does)."""
+        by_kind = ", ".join(f"{'velocity profiles' if k == 'profile' else 'mu-I (standardised)'} {v:.4g}"
+                            for k, v in self.rms_by_kind().items())
         lines = [f"{self.model} fit: {'converged' if self.success else 'NOT converged'} ({self.message}); "
-                 f"{self.nfev} evaluations, {self.elapsed:.2f} s, rms residual "
-                 f"{math.sqrt(2 * self.cost / max(self.rows, 1)):.4g} over {self.rows} rows"]
+                 f"{self.nfev} evaluations, {self.elapsed:.2f} s, {self.rows} rows; rms residual: {by_kind}"]
         for name, p in {**self.parameters, **self.nuisance}.items():
             flag = "" if p.determined else f"   NOT DETERMINED: {p.note}"
             lines.append(f"  {name:<28s} {p.value:.6g} +- {p.stderr:.3g}{flag}")
         for name, value in self.fixed.items():
             lines.append(f"  {name:<28s} {value:.6g} (fixed)")
         for d in self.datasets:
-            lines.append(f"  dataset {d.name}: {d.rows_used} rows, rms residual {d.rms:.4g}")
+            line = f"  dataset {d.name}: {d.rows_used} rows, rms residual {d.rms:.4g}"
+            if d.summary.get("static_rows"):
+                flowing = d.summary.get("rms_log_flowing")
+                line += (f" ({d.summary['static_rows']} rows static in the model; rms ln v over the flowing "
+                         f"ones {flowing:.4g})" if flowing is not None else
+                         f" ({d.summary['static_rows']} rows static in the model)")
+            t = d.summary.get("tension", {})
+            if t.get("chi2_per_dof") is not None:
+                line += f"; chi2/dof {t['chi2_per_dof']:.3g}, z {t['z']:.2g}"
+                if t.get("in_tension"):
+                    line += "  IN TENSION (> 3 sigma)"
+            lines.append(line)
             conv = d.summary.get("description", {}).get("conversion") if self.model == "nonlocal" else None
             if conv:
                 lines += [f"    units: {step}" for step in conv["steps"]]
