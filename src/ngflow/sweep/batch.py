@@ -73,6 +73,7 @@ class ChunkOutput:
     seconds: float
     pid: int
     started: float    # time.time() at the task's start, for time-to-first-result in the benchmark
+    cpu_seconds: float = float("nan")   # CPU time of the thread that ran the task (below ``seconds``: cores shared)
 
 
 def run_chunk(task: ChunkTask) -> ChunkOutput:
@@ -80,7 +81,7 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
     cut down to its record as soon as it is solved, so a chunk holds one full profile at a time."""
     from ..solvers import solve
 
-    wall0, t0 = time.time(), time.perf_counter()
+    wall0, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     records = _Records(len(task.cases), task.profiles) if task.reduce else None
     results = []
     for k, case in enumerate(task.cases):
@@ -98,7 +99,7 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
         else:
             results.append(_failed_result(case, r) if isinstance(r, tuple) else r)
     value = records.columns() if records is not None else results
-    return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0)
+    return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0, time.thread_time() - cpu0)
 
 
 def _one_line(exc) -> str:
