@@ -135,6 +135,19 @@ def test_recorded_exceptions_and_bad_arguments():
         solve_many([CASES[0], "annular"])
 
 
+def test_progress_bar_only_on_a_terminal(monkeypatch):
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    for stream, shown in ((Terminal(), True), (io.StringIO(), False)):
+        monkeypatch.setattr(sys, "stderr", stream)
+        solve_many(CASES[:3], points=POINTS, chunk_size=1, progress=True)
+        assert ("3/3" in stream.getvalue()) is shown, stream.getvalue()
+
+
 def test_chunks_are_at_least_50_ms_by_the_estimate_and_balance_the_workers():
     # 5 ms per case: >= 10 cases (50 ms) per task, <= 50 (250 ms), 4 tasks per worker in between
     assert chunk_size(10_000, 2, 5e-3) == 50
@@ -309,6 +322,8 @@ def test_a_sidecar_of_another_sweep_is_refused_unless_restart(tmp_path):
     fresh = _Counting()
     res = run_sweep(_design(12), out, points=POINTS + 1, engine=fresh, restart=True)
     assert res.resumed == 0 and fresh.cases == 12
+    os.mkdir(sidecar_path(out))          # left by a run interrupted before its first chunk: reused, not refused
+    assert run_sweep(_design(12), out, points=POINTS, force=True).resumed == 0
 
 
 # ---------------------------------------------------------------------------------------------------------

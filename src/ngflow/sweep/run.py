@@ -142,6 +142,8 @@ def _open_sidecar(side: str, fingerprint: str, n: int, restart: bool) -> dict:
             info = json.load(fh)
     except (OSError, ValueError):
         info = {}
+    if not info and not any(_CHUNK.match(name) for name in os.listdir(side)):
+        return {}       # interrupted before its first chunk: nothing to keep, nothing to refuse
     if info.get("fingerprint") != fingerprint:
         raise InputError(f"{side} holds the finished chunks of a different sweep (another configuration, "
                          f"points, profiles or ngflow version); remove it, or pass --restart to discard it")
