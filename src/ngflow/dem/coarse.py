@@ -11,6 +11,8 @@ in proportion to the area of its disk inside each one: a disk of radius ``r`` ce
     Pi^k_b  = (sum w m v v - M_b u_b u_b) / A_b       kinetic stress (fluctuations about u_b)
     Pi^c_b  = -sum w S_i / A_b                 contact stress (S_i: compute stress/atom virial, stress*area)
     P = tr(Pi) / 2,  tau = sqrt(((Pi_ff - Pi_gg)/2)^2 + Pi_fg^2),  mu = tau / P
+    shear_stress = -Pi_fg  (the traction along +f on a plane across g from the side of larger g: the
+                            moving wall's shear stress on the material, same sign as the time series')
     gamma_dot = d u_f / d g,  I = |gamma_dot| sqrt(m / P),  dv = sqrt(tr(Pi^k) A_b / M_b)
 
 (``f`` the flow and ``g`` the gradient direction; compressive stresses positive; 2D, so ``P`` is a force
@@ -257,7 +259,7 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
         with np.errstate(invalid="ignore", divide="ignore"):
             out = {
                 "velocity": u_f, "gradient_velocity": u_g, "packing_fraction": tot["V"] / (n * area),
-                "density": tot["M"] / (n * area), "pressure": p, "shear_stress": pfg, "tau": tau,
+                "density": tot["M"] / (n * area), "pressure": p, "shear_stress": -pfg, "tau": tau,
                 "normal_stress_flow": pff, "normal_stress_gradient": pgg, "kinetic_pressure": 0.5 * (kff + kgg),
                 "mu": tau / p, "mu_xy": np.abs(pfg) / p, "shear_rate": rate,
                 "inertial_number": np.abs(rate) * np.sqrt(1.0 / np.where(p > 0, p, np.nan)),
@@ -339,7 +341,8 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     prov = dict(provenance)
     prov["wall_slip"] = {"fixed": s["fixed_wall_slip"], "fixed_error": s["fixed_wall_slip_error"],
                          "moving": s["moving_wall_slip"], "moving_error": s["moving_wall_slip_error"]}
-    ok = np.isfinite(f["velocity"])
+    # a bin some block left empty has no error: left out (the format allows empty cells only in the stress)
+    ok = np.isfinite(f["velocity"]) & np.isfinite(e["velocity"]) & (e["velocity"] > 0)
     written = []
     if case.geometry in ("planar_shear", "planar_gravity"):
         depth = gap - x
@@ -370,7 +373,7 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
                                  description=desc)[1])
     if case.geometry == "planar_shear":
         inner = ok & (x > exclude_walls) & (x < gap - exclude_walls) & np.isfinite(f["mu"]) \
-            & (f["inertial_number"] > 0)
+            & (f["inertial_number"] > 0) & np.isfinite(e["mu"])
         if inner.any():
             cols = {"I": f["inertial_number"][inner], "mu": f["mu"][inner],
                     "mu_error": np.maximum(e["mu"][inner], 1e-12)}
