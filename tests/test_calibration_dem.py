@@ -287,3 +287,121 @@ def test_a_dataset_in_tension_is_flagged_in_the_report():
     assert res.summary().count("IN TENSION") == 1
     consistent = fit(out[:3], ["A", "alpha"], BASE, **QUIET)
     assert consistent.tension()["in_tension"] == []
+
+
+# -- 7. model forms, fitted with the same machinery ---------------------------------------------------------------
+@pytest.mark.parametrize("form", ["kk2012", "hk2013", "split", "dynamic"])
+def test_each_form_against_the_exact_creep_below_yield(form):
+    """Constant mu = 0.2 < mu_s on [0, 10], g(0) = g0, zero flux at 10: below yield g_loc = 0 and every form
+    reduces to xi**2 g'' = g, so g = g0 cosh((10 - x)/xi) / cosh(10/xi) with xi of the form: A (2/e)**alpha
+    (kk2012), A / e**alpha (hk2013), A_below / e**alpha (split), A / sqrt(e) (dynamic, whose b t_i mu g**2
+    term is 1e-9 of the linear one at g0 = 1e-9), e = mu_s - mu."""
+    from ngflow.analysis.calibration import form_material
+
+    mat = form_material(dataclasses.replace(TRUE, A_below=None), form)
+    e = mat.mu_s - 0.2
+    amplitude = mat.A_below if form == "split" else mat.A
+    xi = {"kk2012": amplitude * (2 / e) ** mat.alpha, "hk2013": amplitude / e ** mat.alpha,
+          "split": amplitude / e ** mat.alpha, "dynamic": amplitude / math.sqrt(e)}[form]
+    assert form != "split" or mat.A_below == pytest.approx(0.4 * 2 ** 0.5)
+    case = ngflow.StressField(a=0.0, b=10.0, mu=0.2, bc_a=1e-9, bc_b="zero_flux", material=mat)
+    res = ngflow.solve(case, method="dynamic-1d" if form == "dynamic" else None, points=400)
+    exact = 1e-9 * np.cosh((10.0 - res.x) / xi) / np.cosh(10.0 / xi)
+    np.testing.assert_allclose(res.fluidity, exact, rtol=2e-8)
+    lengths = ngflow.rheology.cooperativity_length(np.array([0.2]), mat)
+    if form != "dynamic":
+        assert lengths[0] == pytest.approx(xi, rel=1e-14)
+
+
+def test_split_form_validated_and_its_amplitudes_fitted_apart():
+    """Profiles made with A = 0.4 above yield and A_below = 0.9 below (alpha = 0.5): the split form recovers
+    both amplitudes; A_below without the form is refused."""
+    with pytest.raises(InputError, match=r'xi_form = "split" needs A_below'):
+        dataclasses.replace(BASE, xi_form="split")
+    with pytest.raises(InputError, match=r'A_below applies to xi_form = "split" only'):
+        dataclasses.replace(BASE, A_below=0.5)
+    split = dataclasses.replace(TRUE, xi_form="split", A_below=0.9)
+    data = _four_datasets(split)
+    res = fit(data, ["A", "alpha", "A_below"], dataclasses.replace(BASE, xi_form="split", A_below=0.5), **QUIET)
+    for name, truth in (("A", 0.4), ("alpha", 0.5), ("A_below", 0.9)):
+        p = res.parameters[name]
+        assert p.determined and abs(p.value / truth - 1) < 0.05 and abs(p.value - truth) < 4 * p.stderr
+    with pytest.raises(InputError, match=r'A_below belongs to xi_form = "split"'):
+        fit(data, ["A_below"], BASE, **QUIET)
+
+
+def test_dynamic_form_steady_states_fitted():
+    """Profiles of the dynamic form (A = 0.5): its steady states come from solve_dynamic and A is recovered."""
+    dyn = dataclasses.replace(TRUE, model="dynamic", A=0.5)
+    res = fit(_four_datasets(dyn), ["A"], dataclasses.replace(BASE, model="dynamic"), **QUIET)
+    p = res.parameters["A"]
+    assert res.success and abs(p.value / 0.5 - 1) < 0.02 and abs(p.value - 0.5) < 4 * p.stderr
+
+
+# -- 8. model selection by prediction ---------------------------------------------------------------------------
+def _four_datasets(material, seed=0):
+    """Two annuli, a chute and a planar layer with gravity, 2 % noise and its uncertainty."""
+    out = []
+    specs = [("annular", {"radius": 50.0, "wall_speed": 2.5}, np.linspace(50.5, 95, 40), "wall"),
+             ("chute", CHUTE, np.linspace(-19, 19, 40), "model"),
+             ("annular", {"radius": 25.0, "wall_speed": 1.0}, np.linspace(25.5, 45, 30), "wall"),
+             ("planar", {"height": 30.0, "weight": 0.02, "wall_speed": 1.0}, np.linspace(0.5, 29, 30), "wall")]
+    for k, (g, params, x, unit) in enumerate(specs):
+        ds, v = model_profile(g, params, x, unit, material=material)
+        v = v * (1 + 0.02 * np.random.default_rng(seed + k).standard_normal(v.size))
+        out.append(dataclasses.replace(ds, name=f"{g}-{k}", velocity=v, sigma=np.full(v.size, 0.02)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def kk_data():
+    return _four_datasets(TRUE)
+
+
+def test_leave_one_dataset_out_ranks_the_true_form_and_its_nesting_first(kk_data):
+    """Data of the kk2012 form: kk2012 and split (which nests it, A_below = A 2**alpha) predict each held-out
+    dataset at its noise (rms ~0.02 in ln v); hk2013 and the dynamic form predict worse and rank last; BIC,
+    which charges split's extra parameter, prefers kk2012."""
+    from ngflow.analysis.calibration import cross_validate
+
+    cv = cross_validate(kk_data, ["A", "alpha"], BASE, points=POINTS, progress=False)
+    assert set(cv.ranking()[:2]) == {"kk2012", "split"} and set(cv.ranking()[2:]) == {"hk2013", "dynamic"}
+    for form in ("kk2012", "split"):
+        assert 0.012 < cv.forms[form]["mean_prediction_rms"] < 0.03
+    assert cv.forms["hk2013"]["mean_prediction_rms"] > 1.5 * cv.forms["kk2012"]["mean_prediction_rms"]
+    assert min(cv.forms, key=lambda f: cv.forms[f]["bic"]) == "kk2012"
+    assert cv.forms["split"]["fitted"] == 3 and cv.forms["dynamic"]["fitted"] == 1
+    assert len(cv.predictions) == 16 and all(r["success"] for r in cv.predictions)
+    d = json.loads(cv.to_json())
+    assert d["ranking"] == cv.ranking() and d["forms"]["kk2012"]["rank"] in (1, 2)
+    lines = [ln for ln in cv.table_csv().splitlines() if not ln.startswith("#")]
+    assert lines[0] == "form,dataset,prediction_rms,rows,aic,bic,rank" and len(lines) == 17
+    assert "1. " in cv.summary() and "prediction rms" in cv.summary()
+
+
+def test_cross_validation_from_the_fit_config_and_the_cli(tmp_path, kk_data, capsys):
+    from ngflow.analysis.calibration import load_fit_config
+    from ngflow.cli import main
+    from ngflow.io.spec import write_dataset
+
+    for ds in kk_data[:3]:
+        write_dataset(ds, tmp_path / f"{ds.name}.toml")
+    body = "\n".join(f'[[dataset]]\npath = "{d.name}.toml"' for d in kk_data[:3])
+    cfg = tmp_path / "fit.toml"
+    cfg.write_text('parameters = ["A", "alpha"]\ncross_validate = "leave-one-dataset-out"\n'
+                   f'forms = ["kk2012", "hk2013"]\n[options]\npoints = {POINTS}\nlocal_fit = false\n' + body)
+    loaded = load_fit_config(cfg)
+    assert loaded["cross_validate"] == {"method": "leave-one-dataset-out", "forms": ["kk2012", "hk2013"]}
+    assert main(["fit", str(cfg), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "cross-validation (leave-one-dataset-out)" in out and "1. kk2012" in out
+    report = json.loads((tmp_path / "out" / "cross-validation.json").read_text())
+    assert report["ranking"] == ["kk2012", "hk2013"]
+    assert (tmp_path / "out" / "cross-validation.csv").exists() and (tmp_path / "out" / "cross-validation.png").exists()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('cross_validate = "k-fold"\n' + body)
+    with pytest.raises(InputError, match=r"cross_validate must be one of 'leave-one-dataset-out'"):
+        load_fit_config(bad)
+    bad.write_text('forms = ["kk2012", "xx"]\n' + body)
+    with pytest.raises(InputError, match=r"forms entry must be one of 'kk2012', 'hk2013', 'split', 'dynamic'"):
+        load_fit_config(bad)

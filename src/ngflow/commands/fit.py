@@ -38,14 +38,24 @@ def _run(args) -> int:
     out = args.out or os.path.splitext(os.path.basename(args.config))[0] + "-fit"
     _check_out(out, args.force)
     options = cfg.pop("options")
+    cv_spec = cfg.pop("cross_validate", None)
     if args.no_progress:
         import dataclasses
 
         options = dataclasses.replace(options, progress=False)
     result = fit(options=options, **cfg)
+    cv = None
+    if cv_spec is not None:    # the config's cross_validate = "leave-one-dataset-out" and forms = [...]
+        from ..analysis.calibration import cross_validate
+
+        cv = cross_validate(cfg["datasets"], cfg["parameters"], cfg["material"], forms=cv_spec["forms"],
+                            method=cv_spec["method"], initial=cfg["initial"], bounds=cfg["bounds"],
+                            options=options)
     files = write_outputs(result, out, plots=not args.no_plots, force=args.force,
-                          before_swap=check_not_interrupted)
+                          before_swap=check_not_interrupted, cross_validation=cv)
     print(result.summary())
+    if cv is not None:
+        print(cv.summary())
     print(f"wrote {len(files)} files to {out}")
     return 0 if result.success else 1
 
@@ -77,8 +87,10 @@ def _not_empty(out: str) -> InputError:
     return InputError(f"--out {out} exists and is not empty; choose another folder or pass --force")
 
 
-def write_outputs(result, out: str, plots: bool = True, force: bool = False, before_swap=None) -> list[str]:
-    """Write ``report.json``, ``<dataset>.csv``, ``<dataset>-curve.csv`` and the plots into folder ``out``.
+def write_outputs(result, out: str, plots: bool = True, force: bool = False, before_swap=None,
+                  cross_validation=None) -> list[str]:
+    """Write ``report.json``, ``<dataset>.csv``, ``<dataset>-curve.csv`` and the plots into folder ``out``
+    (with a ``cross_validation``: also ``cross-validation.json``, ``cross-validation.csv`` and its plot).
 
     Whole or not at all (:func:`ngflow.io.atomic.write_folder`): written to a temporary sibling folder, then
     swapped in (an existing empty ``out`` is replaced; a non-empty one only with ``force``, and restored if
@@ -94,8 +106,16 @@ def write_outputs(result, out: str, plots: bool = True, force: bool = False, bef
         files[f"{base}.csv"] = result.table_csv(d.name)
         if d.curve:
             files[f"{base}-curve.csv"] = result.curve_csv(d.name)
+    if cross_validation is not None:
+        files["cross-validation.json"] = cross_validation.to_json(indent=2) + "\n"
+        files["cross-validation.csv"] = cross_validation.table_csv()
     if plots:
         from ..plotting.calibration import plot_mu_i_fit, plot_profiles
+
+        if cross_validation is not None:
+            ax = cross_validation.plot()
+            ax.figure.tight_layout()
+            files["cross-validation.png"] = _png(ax.figure)
 
         if any(d.kind == "profile" for d in result.datasets):
             files["profiles.png"] = _png(plot_profiles(result))

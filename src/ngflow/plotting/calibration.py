@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_profile_fit", "plot_profiles", "plot_mu_i_fit"]
+__all__ = ["plot_profile_fit", "plot_profiles", "plot_mu_i_fit", "plot_cross_validation"]
 
 _VUNIT = {"model": "v (model units)", "wall": "v / V_wall", "centre": "v / v(0)"}
 
@@ -153,4 +153,35 @@ def plot_mu_i_fit(result, ax=None):
     ax.set_xlabel("inertial number I")
     ax.set_ylabel("mu")
     ax.legend(fontsize=7, loc="best")
+    return ax
+
+
+def plot_cross_validation(cv, ax=None):
+    """Model forms ranked by their mean leave-one-dataset-out prediction error (bars, best left), each held-out
+    dataset's error as a dot, AIC differences in the labels.
+
+    Parameters
+    ----------
+    cv : CrossValidation
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    if ax is None:
+        _, (ax,) = _figure(1, size=(5.0, 3.8))
+    order = cv.ranking()
+    aics = [cv.forms[f]["aic"] for f in order]
+    finite = [a for a in aics if a is not None and math.isfinite(a)]
+    best = min(finite) if finite else math.nan
+    for i, f in enumerate(order):
+        mean = cv.forms[f]["mean_prediction_rms"]
+        ax.bar(i, mean if math.isfinite(mean) else 0.0, color=f"C{i % 10}", alpha=0.6)
+        errs = [r["prediction_rms"] for r in cv.predictions if r["form"] == f and r["prediction_rms"] is not None]
+        ax.plot([i] * len(errs), errs, "o", color="k", ms=3)
+    labels = [f"{f}\ndAIC={a - best:.3g}" if a is not None and math.isfinite(a) else f for f, a in zip(order, aics)]
+    ax.set_xticks(range(len(order)), labels, fontsize=8)
+    ax.set_ylabel("held-out prediction rms")
+    ax.set_title(f"{cv.method}: forms ranked by prediction", fontsize=9)
     return ax

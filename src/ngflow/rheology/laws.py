@@ -96,7 +96,8 @@ def _local(m, p, e, material: Material, ops):
 
 
 def cooperativity_length(mu, material: Material):
-    """Eq. (4): ``xi = A d (c / |mu - mu_s|)**alpha`` with ``c = 1 + H(mu_s - mu)`` (kk2012) or 1 (hk2013).
+    """Eq. (4): ``xi = A d (c / |mu - mu_s|)**alpha`` with ``c = 1 + H(mu_s - mu)`` (kk2012) or 1 (hk2013);
+    ``A`` is ``A_below`` below yield for the ``"split"`` form.
 
     Infinite at ``mu = mu_s``; solvers use :func:`inverse_squared_cooperativity_length`, which is finite.
     """
@@ -132,8 +133,9 @@ def _cooperativity(e, material: Material, ops):
     """``(1/xi**2, d(1/xi**2)/dmu)`` from the excess friction ``e = mu - mu_s``."""
     two_alpha = 2.0 * material.alpha
     k = ops.abs(e) ** two_alpha * (1.0 / (material.A * material.d) ** 2)
-    if material.subyield_factor != 1.0:
-        k = k * (1.0 + (material.subyield_factor ** (-two_alpha) - 1.0) * ops.heaviside(-e))
+    below = material.subyield_scale   # 2**(-2 alpha) (kk2012), 1 (hk2013), (A / A_below)**2 (split)
+    if below != 1.0:
+        k = k * (1.0 + (below - 1.0) * ops.heaviside(-e))
     # at e = 0 exactly, k = 0 and the denominator is 1: the derivative is set to 0 there, without a branch
     dk = two_alpha * k / (e + (1.0 - ops.heaviside(ops.abs(e))))
     return k, dk

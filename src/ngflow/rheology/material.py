@@ -10,7 +10,7 @@ from ..errors import InputError, check_choice, check_real
 
 __all__ = ["Material", "MATERIALS", "get_material", "XiForm", "ModelForm"]
 
-XiForm = Literal["kk2012", "hk2013"]
+XiForm = Literal["kk2012", "hk2013", "split"]
 #: ``"kk2012"``: the paper's steady law relaxing in time; ``"dynamic"``: Henann & Kamrin (2014) (see
 #: :mod:`ngflow.rheology.dynamic`).
 ModelForm = Literal["kk2012", "dynamic"]
@@ -18,6 +18,8 @@ ModelForm = Literal["kk2012", "dynamic"]
 #: Fields of the time-dependent extension (issue 10) and their defaults; :meth:`Material.to_dict` leaves them
 #: out at these values, so steady outputs of existing materials are unchanged.
 _DYNAMIC_DEFAULTS = {"t0": 1.0, "model": "kk2012"}
+#: Fields of the cooperativity forms (issue 11) left out of :meth:`Material.to_dict` at these values likewise.
+_FORM_DEFAULTS = {"A_below": None}
 
 
 @dataclass(frozen=True)
@@ -48,9 +50,11 @@ class Material:
         in ``d sqrt(P_wall/m)`` (2D, ``m`` the mean disk mass) or ``sqrt(P_wall/rho_s)`` (3D), so they solve
         with :meth:`dimensionless` (``d = m = rho_s = 1``) and a polydisperse sample's scale is given with its
         data (a dataset's ``[units]``); :func:`ngflow.analysis.calibration.fit` refuses other values.
-    xi_form : {"kk2012", "hk2013"}
+    xi_form : {"kk2012", "hk2013", "split"}
         ``"kk2012"``: ``xi = A d ((1 + H(mu_s - mu)) / |mu - mu_s|)**alpha`` (eq. 4 of the paper, a
-        factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013).
+        factor 2 below yield); ``"hk2013"``: ``xi = A d / |mu - mu_s|**alpha`` (no factor, Henann & Kamrin 2013);
+        ``"split"``: ``xi = A d / |mu - mu_s|**alpha`` above yield and ``A_below d / |mu - mu_s|**alpha`` below
+        (separate amplitudes for the flowing and the creeping material).
     name : str
         A label; the preset's key for presets.
     t0 : float
@@ -63,6 +67,8 @@ class Material:
         ``t0 dg/dt = A**2 d**2 lap g - (mu_s - mu) g - b t_i(P) mu g**2``, for which ``g = 0`` is always a
         solution and flow needs a size-dependent threshold (``alpha`` and ``xi_form`` play no part in it:
         its cooperativity length is ``A d / sqrt|mu - mu_s|``).
+    A_below : float, optional
+        The amplitude below yield of the ``"split"`` form, > 0 [-] (required by it, refused by the others).
     """
 
     mu_s: float
@@ -77,6 +83,7 @@ class Material:
     name: str = ""
     t0: float = 1.0
     model: ModelForm = "kk2012"
+    A_below: float | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -86,7 +93,14 @@ class Material:
         set_(self, "alpha", check_real("alpha", self.alpha, low=0.0))
         set_(self, "d", check_real("d", self.d, low=0.0))
         check_choice("dimension", self.dimension, (2, 3))
-        check_choice("xi_form", self.xi_form, ("kk2012", "hk2013"))
+        check_choice("xi_form", self.xi_form, ("kk2012", "hk2013", "split"))
+        if self.xi_form == "split":
+            if self.A_below is None:
+                raise InputError('xi_form = "split" needs A_below, the amplitude of xi below yield (> 0)')
+            set_(self, "A_below", check_real("A_below", self.A_below, low=0.0))
+        elif self.A_below is not None:
+            raise InputError(f'A_below applies to xi_form = "split" only; this material has xi_form = '
+                             f'{self.xi_form!r}')
         set_(self, "t0", check_real("t0", self.t0, low=0.0))
         check_choice("model", self.model, ("kk2012", "dynamic"))
         if self.dimension == 2:
@@ -103,6 +117,14 @@ class Material:
         """The factor ``c`` multiplying ``1/|mu - mu_s|`` in xi below yield (2 for kk2012, 1 for hk2013)."""
         return 2.0 if self.xi_form == "kk2012" else 1.0
 
+    @property
+    def subyield_scale(self) -> float:
+        """The factor of ``1/xi**2`` below yield relative to ``|mu - mu_s|**(2 alpha) / (A d)**2``:
+        ``2**(-2 alpha)`` (kk2012), 1 (hk2013), ``(A / A_below)**2`` (split)."""
+        if self.xi_form == "split":
+            return (self.A / self.A_below) ** 2
+        return self.subyield_factor ** (-2.0 * self.alpha)
+
     def dimensionless(self) -> "Material":
         """The same material in units of grain size, wall pressure and inertial time (d = m = rho_s = 1)."""
         if self.d == 1.0 and (self.mass if self.dimension == 2 else self.density) == 1.0:
@@ -115,7 +137,7 @@ class Material:
         """Plain-data view, for JSON (``t0`` and ``model`` only where they differ from their defaults, so that
         ``Material(**m.to_dict()) == m`` and the records of steady kk2012 materials stay as they were)."""
         out = dataclasses.asdict(self)
-        for key, default in _DYNAMIC_DEFAULTS.items():
+        for key, default in {**_DYNAMIC_DEFAULTS, **_FORM_DEFAULTS}.items():
             if out[key] == default:
                 del out[key]
         return out

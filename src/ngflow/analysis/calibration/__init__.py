@@ -42,6 +42,7 @@ Reference: Kamrin & Koval, PRL 108, 178301 (2012): one parameter set, fitted to 
 from __future__ import annotations
 
 from .config import load_fit_config
+from .crossval import FORMS, CrossValidation, cross_validate, form_material
 from .fitting import fit, merge_local
 from .model import STATIC, failure_reason, fit_mesh, predict_profile
 from .options import BOUNDARY_VELOCITY_BOUNDS, DEFAULT_BOUNDS, PARAMETERS, FitOptions
@@ -49,4 +50,4 @@ from .result import CalibrationResult, DatasetFit, ParameterEstimate
 
 __all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "BOUNDARY_VELOCITY_BOUNDS", "FitOptions", "ParameterEstimate", "DatasetFit",
            "CalibrationResult", "fit", "predict_profile", "fit_mesh", "load_fit_config", "merge_local",
-           "failure_reason", "STATIC"]
+           "failure_reason", "STATIC", "FORMS", "CrossValidation", "cross_validate", "form_material"]

@@ -13,8 +13,9 @@ from .options import NUISANCE_BOUNDS, PARAMETERS, FitOptions, check_bounds
 
 __all__ = ["load_fit_config"]
 
-_CONFIG_KEYS = ("material", "parameters", "initial", "bounds", "options", "dataset")
-_MATERIAL_KEYS = ("preset", "mu_s", "b", "A", "alpha", "dimension", "xi_form", "density", "mass", "name")
+_CONFIG_KEYS = ("material", "parameters", "initial", "bounds", "options", "dataset", "cross_validate", "forms")
+_MATERIAL_KEYS = ("preset", "mu_s", "b", "A", "alpha", "A_below", "dimension", "xi_form", "model", "t0", "density",
+                  "mass", "name")
 
 
 def load_fit_config(path) -> dict:
@@ -25,7 +26,10 @@ def load_fit_config(path) -> dict:
     (fields of :class:`~ngflow.analysis.calibration.FitOptions`; booleans are TOML booleans, counts
     integers) and one ``[[dataset]]`` table per dataset: ``path`` to a sidecar and/or the sidecar's own keys
     inline (see :mod:`ngflow.io.spec`).
-    Relative paths are taken from the config's folder.
+    Relative paths are taken from the config's folder. ``cross_validate = "leave-one-dataset-out"`` and
+    ``forms = [...]`` (model forms among those of :data:`~ngflow.analysis.calibration.crossval.FORMS`, default all)
+    ask for a cross-validation (:func:`~ngflow.analysis.calibration.cross_validate`); they are returned as
+    ``cross_validate = {"method", "forms"}``, a key present only then.
 
     Raises
     ------
@@ -55,6 +59,18 @@ def load_fit_config(path) -> dict:
         bounds = table(cfg, "bounds")
         check_keys(bounds, PARAMETERS + NUISANCE_BOUNDS, "bounds")
         check_bounds(bounds)
+        cv = None
+        if "cross_validate" in cfg or "forms" in cfg:
+            from .crossval import CV_METHODS, FORMS
+
+            method = cfg.get("cross_validate", CV_METHODS[0])
+            check_choice("cross_validate", method, CV_METHODS)
+            forms = cfg.get("forms", list(FORMS))
+            if not isinstance(forms, list) or not forms or not all(isinstance(f, str) for f in forms):
+                raise InputError(f"forms must be a list of model forms among {', '.join(FORMS)}, got {forms!r}")
+            for f in forms:
+                check_choice("forms entry", f, FORMS)
+            cv = {"method": method, "forms": forms}
         entries = cfg.get("dataset")
         if not isinstance(entries, list) or not entries:
             raise InputError("the fit configuration needs at least one [[dataset]] table, got "
@@ -74,8 +90,11 @@ def load_fit_config(path) -> dict:
             datasets.append(dataset_from_spec(dict(entry), base_dir=base, dimension=material.dimension))
         except InputError as exc:
             raise InputError(f"{where}: {exc}") from None
-    return {"datasets": datasets, "parameters": params, "material": material, "initial": initial,
-            "bounds": bounds, "options": options}
+    out = {"datasets": datasets, "parameters": params, "material": material, "initial": initial,
+           "bounds": bounds, "options": options}
+    if cv is not None:   # only then: fit(**cfg) stays valid for a configuration without it
+        out["cross_validate"] = cv
+    return out
 
 
 def _config_material(spec) -> Material:
@@ -88,7 +107,7 @@ def _config_material(spec) -> Material:
     fields = {k: v for k, v in spec.items() if k != "preset"}
     if "preset" in spec:
         return dataclasses.replace(get_material(spec["preset"]), **fields)
-    missing = [k for k in PARAMETERS if k not in fields]
+    missing = [k for k in ("mu_s", "b", "A", "alpha") if k not in fields]
     if missing:
         raise InputError(f"material: give a preset or all of mu_s, b, A, alpha (missing {missing})")
     return Material(**fields)

@@ -104,7 +104,10 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
         if conv is not None and conv.dimension != base.dimension:
             raise InputError(f"dataset {d.name} was converted from dimensional data as {conv.dimension}D but the "
                              f"material is {base.dimension}D; read it with dimension={base.dimension}")
-    if all(isinstance(d, MuIDataset) for d in datasets) and set(parameters) & {"A", "alpha"}:
+    if "A_below" in parameters and base.xi_form != "split":
+        raise InputError(f'parameters: A_below belongs to xi_form = "split"; the material has xi_form = '
+                         f'{base.xi_form!r}')
+    if all(isinstance(d, MuIDataset) for d in datasets) and set(parameters) & {"A", "alpha", "A_below"}:
         raise InputError("mu-I data (homogeneous shear) cannot determine A or alpha: add velocity profiles "
                          "or fit only mu_s and b")
     main = _run(datasets, base, parameters, bounds, options, "nonlocal")
@@ -235,7 +238,7 @@ def _run(datasets, base, parameters, bounds, options, model) -> CalibrationResul
     mat = problem.material(theta)
     # the local law has no A or alpha
     fixed = {p: float(getattr(mat, p)) for p in (PARAMETERS if model == "nonlocal" else ("mu_s", "b"))
-             if p not in parameters}
+             if p not in parameters and getattr(mat, p) is not None}
     fits = _dataset_fits(datasets, kept, mat, r0, problem)
     _tension(fits, s2, options.absolute_sigma, m, n)
     name = f"{base.name}-fitted" if base.name else "fitted"

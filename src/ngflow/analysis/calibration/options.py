@@ -11,9 +11,10 @@ __all__ = ["PARAMETERS", "DEFAULT_BOUNDS", "BOUNDARY_VELOCITY_BOUNDS", "FIXED_WA
            "check_bounds"]
 
 #: The material parameters a fit may free.
-PARAMETERS = ("mu_s", "b", "A", "alpha")
-#: Default bounds of the material parameters.
-DEFAULT_BOUNDS = {"mu_s": (0.01, 2.0), "b": (0.01, 20.0), "A": (1e-3, 10.0), "alpha": (0.05, 3.0)}
+PARAMETERS = ("mu_s", "b", "A", "alpha", "A_below")
+#: Default bounds of the material parameters (``A_below``: the ``"split"`` form's amplitude below yield).
+DEFAULT_BOUNDS = {"mu_s": (0.01, 2.0), "b": (0.01, 20.0), "A": (1e-3, 10.0), "alpha": (0.05, 3.0),
+                  "A_below": (1e-3, 10.0)}
 #: Default bounds of a fitted boundary velocity, as multiples of the wall's own speed (slip: at most 1).
 BOUNDARY_VELOCITY_BOUNDS = (0.05, 1.0)
 #: Default bounds of a fitted slip at the fixed wall (the chute's walls), as multiples of the largest
