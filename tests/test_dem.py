@@ -267,6 +267,10 @@ def test_datasets_from_synthetic_profiles_read_back(tmp_path, geometry):
         assert ds.geometry == "planar" and ds.parameters["height"] == pytest.approx(8.0)
         assert np.allclose(ds.x, 8.0 - pr.position[::-1])
         assert np.allclose(ds.velocity, pr.fields["velocity"][::-1])
+        # the material's speed at the moving wall (no slip here: the extrapolated profile) and at the fixed wall
+        assert ds.boundary_velocity == pytest.approx(pr.scalars["moving_wall_velocity"]
+                                                     - pr.scalars["moving_wall_slip"])
+        assert ds.fixed_wall_velocity == pytest.approx(max(0.0, -pr.scalars["fixed_wall_slip"]))
         mui = read_dataset(written[1])
         assert mui.kind == "mu_I" and mui.inertial_number.size == 4       # bins 2 d from both walls
         assert np.allclose(mui.mu, pr.fields["mu"][2:6])
@@ -337,6 +341,26 @@ def test_packing_under_gravity_carries_its_weight(tmp_path):
     assert top == pytest.approx(1.0, abs=0.06)
 
 
+def test_chute_flows_down_and_balances_momentum(tmp_path):
+    """A gravity-driven chute (walls across x, gravity along -y): the grains flow down, fastest mid-way between
+    the walls, the profile symmetric within 4 standard errors; the shear stress grows linearly across the chute
+    at the weight density less the mean acceleration, d(shear)/dx = rho (g - a) within 20 % (a from the centre
+    velocity series: this short run still accelerates), and equals the walls' at the ends within 25 %."""
+    spec = _tiny("chute", gravity=0.15, wall_speed=0.0)
+    spec["contact"]["restitution"] = 0.5
+    case, _, pr, s = _run(spec, str(tmp_path / "run"))
+    down, err = -pr.fields["velocity"], pr.errors["velocity"]
+    mid = np.argmax(down)
+    assert down.min() > 0 and abs(pr.position[mid] - 0.5 * pr.scalars["gap"]) < 2.0
+    assert np.all(np.abs(down - down[::-1]) < 4 * np.hypot(err, err[::-1]) + 0.05)
+    accel = -np.polyfit(s["time"], s["centre_velocity"], 1)[0]
+    slope = np.polyfit(pr.position, pr.fields["shear_stress"], 1)[0]
+    rho = np.nanmean(pr.fields["density"])
+    assert slope == pytest.approx(rho * (case.gravity - accel), rel=0.2)
+    half_span = 0.5 * (pr.fields["shear_stress"][-1] - pr.fields["shear_stress"][0])
+    assert half_span == pytest.approx(s["wall_shear_stress"].mean(), rel=0.25)
+
+
 @pytest.fixture(scope="module")
 def sheared(tmp_path_factory):
     """One homogeneous shear, 200 grains, V = 2: 30 time units settling, 10 averaging (about 4 s)."""
@@ -390,6 +414,10 @@ def test_sheared_datasets_read_and_fit(sheared):
     assert prof.geometry == "planar" and prof.parameters["wall_speed"] == case.wall_speed
     assert prof.provenance["seed"] == case.seed and prof.provenance["lammps_version"].startswith("22 Jul 2025")
     assert prof.provenance["averaging"]["end"] > prof.provenance["averaging"]["start"]
+    sc = summary["scalars"]
+    assert prof.boundary_velocity == pytest.approx(case.wall_speed - sc["moving_wall_slip"])
+    assert prof.boundary_velocity_error == pytest.approx(sc["moving_wall_slip_error"])
+    assert prof.fixed_wall_velocity == pytest.approx(max(0.0, -sc["fixed_wall_slip"]))
     mui = read_dataset(str(base / "out" / "mu_I.toml"))
     assert mui.kind == "mu_I" and np.all((mui.mu > 0.05) & (mui.mu < 1.0))
     import ngflow
@@ -436,3 +464,33 @@ def test_lammps_error_is_reported(tmp_path):
         run_lammps("in.bad", str(tmp_path), "log.bad", lmp=_lmp())
     assert "log.bad" in str(info.value)
     shutil.rmtree(tmp_path)
+
+
+def test_calibrate_campaign_fits_the_datasets(sheared, tmp_path):
+    """ngflow dem calibrate: a case whose datasets exist is not run again; fit.toml lists its datasets and the
+    fit's report is written; a campaign with an unknown key or a [[fit.dataset]] is refused naming it."""
+    import json
+
+    from ngflow.cli import main
+
+    case, base, _ = sheared
+    (tmp_path / "shear.toml").write_text(case_to_toml(case))
+    (tmp_path / "camp.toml").write_text('cases = ["shear.toml"]\n[fit]\nparameters = ["mu_s", "b"]\n'
+                                        '[fit.options]\nprogress = false\nlocal_fit = false\n')
+    out = tmp_path / "camp-out"
+    (out / "data").mkdir(parents=True)
+    shutil.copytree(base / "out", out / "data" / case.name)
+    code = main(["dem", "calibrate", str(tmp_path / "camp.toml"), "--out", str(out), "--no-plots", "--quiet"])
+    assert code == 1            # the sheared run is not steady (30 time units): flagged by the status
+    fit_toml = (out / "fit.toml").read_text()
+    assert f'path = "data/{case.name}/profile.toml"' in fit_toml and "mu_I.toml" in fit_toml
+    report = json.loads((out / "fit" / "report.json").read_text())
+    assert "mu_s" in json.dumps(report) and not (out / "runs" / case.name).exists()
+    (tmp_path / "bad.toml").write_text('cases = ["shear.toml"]\ncolour = 1\n')
+    with pytest.raises(InputError, match="bad.toml: DEM campaign: unknown key"):
+        from ngflow.commands.dem import load_campaign
+
+        load_campaign(tmp_path / "bad.toml")
+    (tmp_path / "bad2.toml").write_text('cases = ["shear.toml"]\n[[fit.dataset]]\npath = "x.toml"\n')
+    with pytest.raises(InputError, match="fit.dataset"):
+        load_campaign(tmp_path / "bad2.toml")

@@ -1,10 +1,23 @@
-"""``ngflow dem run CASE.toml [--dir RUN] [--out DIR]``: a LAMMPS DEM case from grains to datasets.
+"""``ngflow dem run CASE.toml`` (a LAMMPS DEM case from grains to datasets) and ``ngflow dem calibrate
+CAMPAIGN.toml`` (every case of a campaign, then one joint fit of the model to their datasets).
 
 Runs the case (:mod:`ngflow.dem.run`: chunks of ``lmp`` until the time series is steady, then averaging
 with dumps), coarse-grains the dumps (:mod:`ngflow.dem.coarse`) and writes the output folder whole or not
 at all: ``profile.csv/.toml`` (and ``mu_I.csv/.toml`` for homogeneous shear), which ``ngflow fit`` reads,
 ``profiles.csv`` with every field and its error, ``series.csv`` and ``summary.json``. Exit status 1 when
 the run reached ``run.max_time`` without a steady state (the datasets are still written, flagged).
+
+A campaign file::
+
+    cases = ["planar.toml", "chute.toml"]   # DEM case files, relative to this file
+    [fit]                                   # a fit configuration without [[dataset]] (docs/calibration.md)
+    material = "kk2012-disks"
+    parameters = ["mu_s", "b", "A"]
+
+``calibrate`` runs each case into ``DIR/runs/<name>`` and writes its datasets to ``DIR/data/<name>`` (a case
+whose data folder exists is not run again; a run folder left by an interrupted campaign is resumed), then
+writes ``DIR/fit.toml`` (the ``[fit]`` keys and one ``[[dataset]]`` per dataset) and runs ``ngflow fit`` on
+it into ``DIR/fit``. Exit status 1 if a case was not steady or the fit did not converge.
 """
 
 from __future__ import annotations
@@ -14,7 +27,7 @@ import os
 from ..errors import InputError
 from . import check_not_interrupted
 
-__all__ = ["add_parser", "run_and_write"]
+__all__ = ["add_parser", "run_and_write", "load_campaign"]
 
 
 def add_parser(sub) -> None:
@@ -34,6 +47,18 @@ def add_parser(sub) -> None:
     r.add_argument("--lmp", metavar="PATH", help="the lmp executable (default: beside Python, else on PATH)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.set_defaults(run=_run)
+    c = dsub.add_parser("calibrate", help="run every case of CAMPAIGN.toml, then fit the model to all datasets",
+                        description="Run the DEM cases a campaign lists (each resumed or skipped if done) and fit "
+                                    "the model jointly to their datasets with the campaign's [fit] table (the "
+                                    "keys of a fit configuration, docs/calibration.md, without [[dataset]]).")
+    c.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (TOML): cases = [...] and [fit]")
+    c.add_argument("--out", metavar="DIR", help="campaign folder (default: <CAMPAIGN stem>-campaign); holds "
+                                                "runs/, data/, fit.toml and fit/")
+    c.add_argument("--ranks", type=int, default=1, help="MPI ranks per LAMMPS run (mpiexec -n)")
+    c.add_argument("--lmp", metavar="PATH", help="the lmp executable (default: beside Python, else on PATH)")
+    c.add_argument("--no-plots", action="store_true", help="skip the fit's PNG plots")
+    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.set_defaults(run=_calibrate)
 
 
 def _run(args) -> int:
@@ -139,3 +164,83 @@ def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=
         raise InputError(f"--out {out} exists and is not empty; choose another folder or pass --force") from None
     summary["files"] = list(files)
     return summary
+
+
+def load_campaign(path) -> dict:
+    """Read a campaign file: ``{"cases": [DemCase, ...], "fit": dict}``; :class:`InputError` names the key and
+    the file (a case file's own errors name that file)."""
+    from ..dem.cases import load_case
+    from ..io.toml import check_keys, load_toml
+
+    path = os.fspath(path)
+    spec = load_toml(path, "DEM campaign")
+    try:
+        check_keys(spec, ("cases", "fit"), "DEM campaign")
+        cases = spec.get("cases")
+        if not isinstance(cases, list) or not cases or not all(isinstance(c, str) for c in cases):
+            raise InputError(f"cases must be a non-empty list of case file names, got {cases!r}")
+        fit = spec.get("fit", {})
+        if not isinstance(fit, dict):
+            raise InputError(f"fit must be a table (the keys of a fit configuration), got {fit!r}")
+        if "dataset" in fit:
+            raise InputError("fit.dataset: the campaign's datasets are its cases'; leave [[fit.dataset]] out")
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    base = os.path.dirname(os.path.abspath(path))
+    loaded = [load_case(os.path.join(base, c)) for c in cases]
+    names = [c.name for c in loaded]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f"{path}: cases: two cases share the name {dup[0]!r}; each needs its own name")
+    return {"cases": loaded, "fit": fit}
+
+
+def _calibrate(args) -> int:
+    import json
+    import sys
+
+    from ..cli import build_parser
+    from ..io.atomic import write_atomic
+    from ..io.toml import dump_toml
+
+    campaign = load_campaign(args.campaign)
+    if args.ranks < 1:
+        raise InputError(f"--ranks must be an integer >= 1, got {args.ranks}")
+    stem = os.path.splitext(os.path.basename(args.campaign))[0]
+    out = os.path.abspath(args.out or f"{stem}-campaign")
+    for sub in ("runs", "data"):
+        os.makedirs(os.path.join(out, sub), exist_ok=True)
+
+    def progress(message, fraction=None):
+        if not args.quiet and fraction is None:
+            print(message, file=sys.stderr, flush=True)
+
+    steady, datasets = True, []
+    for case in campaign["cases"]:
+        data = os.path.join(out, "data", case.name)
+        run_dir = os.path.join(out, "runs", case.name)
+        if os.path.isfile(os.path.join(data, "profile.toml")):
+            progress(f"{case.name}: done before, datasets in {data}")
+            with open(os.path.join(data, "summary.json"), encoding="utf-8") as fh:
+                summary = json.load(fh)
+        else:
+            progress(f"{case.name}: running in {run_dir}")
+            summary = run_and_write(case, run_dir, data, lmp=args.lmp, ranks=args.ranks,
+                                    resume=os.path.isdir(run_dir) and bool(os.listdir(run_dir)),
+                                    progress=progress, before_swap=check_not_interrupted)
+        steady &= bool(summary.get("steady", {}).get("steady"))
+        datasets += [{"path": os.path.join("data", case.name, name)} for name in ("profile.toml", "mu_I.toml")
+                     if os.path.isfile(os.path.join(data, name))]
+    fit_path = os.path.join(out, "fit.toml")
+    # dump_toml writes tables, not arrays of them: the [[dataset]] entries (one key each) are added here
+    entries = "".join(f"\n[[dataset]]\npath = {json.dumps(d['path'])}\n" for d in datasets)
+    write_atomic(fit_path, f"# written by ngflow dem calibrate from {os.path.abspath(args.campaign)}\n"
+                 + (dump_toml(campaign["fit"]) if campaign["fit"] else "") + entries)
+    argv = ["fit", fit_path, "--out", os.path.join(out, "fit"), "--force", "--no-progress"]
+    if args.no_plots:
+        argv.append("--no-plots")
+    fit_args = build_parser().parse_args(argv)
+    code = int(fit_args.run(fit_args) or 0)
+    if not steady:
+        print("ngflow dem calibrate: at least one case was not steady (see its summary.json)", file=sys.stderr)
+    return code or (0 if steady else 1)

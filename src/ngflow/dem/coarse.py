@@ -309,6 +309,17 @@ def check_axis(axis) -> int:
 # ---------------------------------------------------------------------------------------------------------
 # datasets
 # ---------------------------------------------------------------------------------------------------------
+def _measured_wall(key: str, value, error) -> dict:
+    """``velocity.<key>`` (and its ``_error``) for a measured wall velocity: a slip the format takes as >= 0
+    (a small negative one, noise, is written as 0 without an error); nothing for a non-finite value."""
+    if isinstance(value, str) or not np.isfinite(value):
+        return {}
+    out = {} if key == "boundary_velocity" else {key: max(0.0, float(value))}
+    if value > 0 and np.isfinite(error) and error > 0:
+        out[f"{key}_error"] = float(error)
+    return out
+
+
 def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *, exclude_walls: float = 2.0) -> list:
     """Write the datasets of a case's profiles into ``folder`` (which must exist); return the TOML paths.
 
@@ -317,7 +328,9 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     below the moving wall surface; from the centre line), the velocity and its error, the measured ``mu``,
     ``P`` (stress source ``measured``, bins within ``exclude_walls`` of a wall left out of the stress field)
     and ``phi``; the planar boundary velocity is the material's at the moving wall (the wall speed less the
-    measured slip). ``mu_I`` (``planar_shear`` only): the bins further than ``exclude_walls`` from both walls
+    measured slip) and ``fixed_wall_velocity`` the material's at the fixed wall (the chute: the mean at its two
+    walls), each with its block error as ``_error`` (so the fit treats them as measured, with a prior).
+    ``mu_I`` (``planar_shear`` only): the bins further than ``exclude_walls`` from both walls
     as (I, mu) pairs for the local law. ``profiles.csv``: every field with its error.
 
     Parameters
@@ -352,12 +365,15 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
                 "phi": f["packing_fraction"][ok][order]}
         bv = max(0.0, s["moving_wall_velocity"] - s["moving_wall_slip"]) if np.isfinite(s["moving_wall_slip"]) \
             else "wall"
+        velocity = {"unit": "model", "boundary_velocity": bv,
+                    **_measured_wall("boundary_velocity", bv, s["moving_wall_slip_error"]),
+                    **_measured_wall("fixed_wall_velocity", -s["fixed_wall_slip"], s["fixed_wall_slip_error"])}
         desc = {"name": f"{case.name}-profile", "geometry": {"type": "planar", "height": gap,
                                                              "weight": rho * case.gravity,
                                                              "wall_speed": case.wall_speed},
                 "columns": {"position": "x", "velocity": "v", "velocity_error": "dv", "mu": "mu",
                             "pressure": "P", "packing_fraction": "phi"},
-                "velocity": {"unit": "model", "boundary_velocity": bv},
+                "velocity": velocity,
                 "stress": {"source": "measured", "exclude_walls": float(exclude_walls)}}
     else:
         centre = x - 0.5 * gap
@@ -367,7 +383,10 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
                                                              "weight": rho * case.gravity},
                 "columns": {"position": "x", "velocity": "v", "velocity_error": "dv", "mu": "mu",
                             "pressure": "P", "packing_fraction": "phi"},
-                "velocity": {"unit": "model"},
+                # the material's downward speed at the walls (both held along the flow): their mean slip
+                "velocity": {"unit": "model", **_measured_wall(
+                    "fixed_wall_velocity", 0.5 * (s["fixed_wall_slip"] + s["moving_wall_slip"]),
+                    0.5 * math.hypot(s["fixed_wall_slip_error"], s["moving_wall_slip_error"]))},
                 "stress": {"source": "measured", "exclude_walls": float(exclude_walls)}}
     written.append(write_dataset(cols, os.path.join(folder, "profile.toml"), provenance=prov,
                                  description=desc)[1])

@@ -323,12 +323,18 @@ def run_case(case: DemCase, folder, *, lmp: str | None = None, ranks: int = 1, r
     version = state.get("lammps_version", "")
 
     def elapsed() -> float:
-        return sum(c["steps"] for c in state["chunks"]) * dt
+        return steps_done() * dt
 
-    def run_chunk(phase: str, seconds_of: float):
+    def steps_done(phase=None) -> int:
+        return sum(c["steps"] for c in state["chunks"] if phase is None or c["phase"] == phase)
+
+    chunk, sample = chunk_steps(case, case.chunk_time)      # every count a whole number of samples
+    settle_target = chunk_steps(case, case.max_time)[0]
+    average_target = chunk_steps(case, case.average_time)[0]
+
+    def run_chunk(phase: str, steps: int):
         nonlocal version
         k = len(state["chunks"])
-        steps, sample = chunk_steps(case, seconds_of)
         restart_in = state["chunks"][-1]["restart"] if k else None
         dump = dump_every = None
         if phase == "average":
@@ -368,15 +374,14 @@ def run_case(case: DemCase, folder, *, lmp: str | None = None, ranks: int = 1, r
                 say(f"t = {elapsed():.6g}: {report.reason}")
                 if report.steady:
                     break
-            if elapsed() >= case.max_time * (1 - 1e-9):
+            if steps_done("settle") >= settle_target:
                 say(f"t = {elapsed():.6g} reached run.max_time = {case.max_time:g} without steady state; "
                     "averaging anyway (flagged in the provenance)")
                 break
-            run_chunk("settle", min(case.chunk_time, case.max_time - elapsed()))
-    settle = sum(c["steps"] for c in state["chunks"] if c["phase"] == "settle") * dt
-    while sum(c["steps"] for c in state["chunks"] if c["phase"] == "average") * dt < case.average_time * (1 - 1e-6):
-        done = sum(c["steps"] for c in state["chunks"] if c["phase"] == "average") * dt
-        run_chunk("average", min(case.chunk_time, case.average_time - done))
+            run_chunk("settle", min(chunk, settle_target - steps_done("settle")))
+    settle = steps_done("settle") * dt
+    while steps_done("average") < average_target:
+        run_chunk("average", min(chunk, average_target - steps_done("average")))
     return RunRecord(folder=folder, lammps_version=version, steady=state.get("steady") or {},
                      settle_time=settle, average_start=settle, average_end=elapsed(),
                      dumps=[c["dump"] for c in state["chunks"] if c["dump"]], chunks=list(state["chunks"]))
