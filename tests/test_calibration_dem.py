@@ -405,3 +405,22 @@ def test_cross_validation_from_the_fit_config_and_the_cli(tmp_path, kk_data, cap
     bad.write_text('forms = ["kk2012", "xx"]\n' + body)
     with pytest.raises(InputError, match=r"forms entry must be one of 'kk2012', 'hk2013', 'split', 'dynamic'"):
         load_fit_config(bad)
+
+
+# -- 9. the example ----------------------------------------------------------------------------------------------
+def test_synthetic_dem_example_prints_recovered_parameters_only_when_the_artefacts_are_described(capsys):
+    """examples/calibrate_synthetic_dem.py: the described fit recovers A, alpha within 5 %, the chute's wall slip
+    within 5 % and the annulus's boundary velocity within 2 %; the naive one misses A by more than 50 %; what
+    it prints are the numbers it returns."""
+    import pathlib
+    import runpy
+
+    path = pathlib.Path(__file__).resolve().parent.parent / "examples" / "calibrate_synthetic_dem.py"
+    (na, _), (ga, gal), u, bv = runpy.run_path(str(path))["main"]()
+    assert abs(ga / 0.4 - 1) < 0.05 and abs(gal / 0.5 - 1) < 0.05
+    assert abs(u / 0.02 - 1) < 0.05 and abs(bv / 0.85 - 1) < 0.02
+    assert abs(na / 0.4 - 1) > 0.5
+    out = capsys.readouterr().out
+    assert f"naive:     A = {na:.3f}" in out and f"described: A = {ga:.3f}" in out and f"alpha = {gal:.3f}" in out
+    assert f"chute wall slip u = {u:.4f}" in out and f"boundary velocity = {bv:.3f} V_wall" in out
+    assert "column 'txy_over_sxx' (mu) has 40 negative values" in out
