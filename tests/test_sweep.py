@@ -23,8 +23,8 @@ import ngflow
 from ngflow.cli import main
 from ngflow.errors import InputError
 from ngflow.sweep import Design, Parameter, load_sweep_config, run_sweep, solve_many
-from ngflow.sweep.batch import STATUS_INVALID, run_chunk
-from ngflow.sweep.engines import ProcessEngine, SerialEngine, chunk_bounds, chunk_size
+from ngflow.sweep.batch import STATUS_INVALID
+from ngflow.sweep.engines import ProcessEngine, chunk_bounds, chunk_size
 from ngflow.sweep.run import sidecar_path
 
 xr = pytest.importorskip("xarray", reason="sweep datasets need xarray (the test extra installs it)")
@@ -186,30 +186,32 @@ def test_random_and_lhs_designs_are_seeded_and_lhs_fills_every_stratum():
     assert cases[5].radius == t["radius"][5] and not any(invalid)
 
 
+_A = 'geometry = "annular"\n'
+_R = "[parameters.radius]\n"
+
+
 @pytest.mark.parametrize("text, match", [
-    ('design = "grid"\n[parameters.radius]\nvalues = [1]', "geometry is missing"),
-    ('geometry = "annulus"\n[parameters.radius]\nvalues = [1]', "geometry must be one of 'annular'"),
-    ('geometry = "annular"\n[parameters.radius]\nlow = 10\nhigh = 5\nnum = 3', r"parameters.radius.high must be > low"),
-    ('geometry = "annular"\n[parameters.radius]\nlow = "10"\nhigh = 50\nnum = 3', r"parameters.radius.low must be a real"),
-    ('geometry = "annular"\n[parameters.radius]\nlow = -1\nhigh = 50\nnum = 3\nscale = "log"',
-     r"parameters.radius.low must be > 0 for scale = 'log'"),
-    ('geometry = "annular"\n[parameters.radius]\nlow = 1\nhigh = 50\nnum = 2.5', r"parameters.radius.num must be an integer"),
-    ('geometry = "annular"\n[parameters.radius]\nlow = 1\nhigh = 50', r"parameters.radius: a grid design needs values"),
-    ('geometry = "annular"\ndesign = "lhs"\nsamples = 4\n[parameters.radius]\nvalues = [1, 2]',
-     r"radius: values applies to grid designs"),
-    ('geometry = "annular"\ndesign = "lhs"\n[parameters.radius]\nlow = 1\nhigh = 2', r"samples must be an integer in \[1, "),
-    ('geometry = "annular"\ndesign = "sobol"\n[parameters.radius]\nlow = 1\nhigh = 2', "design must be one of 'grid'"),
-    ('geometry = "annular"\n[parameters.radius]\nvalues = [1]\nstep = 2', r"unknown key 'step' in parameters.radius"),
-    ('geometry = "annular"\n[parameters.height]\nvalues = [1]', r"'height' is not a parameter of annular"),
-    ('geometry = "annular"\n[parameters.material.Z]\nvalues = [1]', r"'material.Z' names a material field"),
-    ('geometry = "annular"\n[fixed]\nradius = 5\n[parameters.radius]\nvalues = [1]', "'radius' is both fixed and varied"),
-    ('geometry = "annular"\n[fixed]\nwal_speed = 5\n[parameters.radius]\nvalues = [1]', "fixed.wal_speed is not a parameter"),
-    ('geometry = "annular"\n[fixed]\nmaterial = "sand"\n[parameters.radius]\nvalues = [1]', "material must be a Material or"),
-    ('geometry = "annular"\n[fixed]\nmaterial = {preset = "kk2012-disks", A = -1}\n[parameters.radius]\nvalues = [1]',
+    ('design = "grid"\n' + _R + "values = [1]", "geometry is missing"),
+    ('geometry = "annulus"\n' + _R + "values = [1]", "geometry must be one of 'annular'"),
+    (_A + _R + "low = 10\nhigh = 5\nnum = 3", r"parameters.radius.high must be > low"),
+    (_A + _R + 'low = "10"\nhigh = 50\nnum = 3', r"parameters.radius.low must be a real"),
+    (_A + _R + 'low = -1\nhigh = 50\nnum = 3\nscale = "log"', r"parameters.radius.low must be > 0 for scale = 'log'"),
+    (_A + _R + "low = 1\nhigh = 50\nnum = 2.5", r"parameters.radius.num must be an integer"),
+    (_A + _R + "low = 1\nhigh = 50", r"parameters.radius: a grid design needs values"),
+    (_A + 'design = "lhs"\nsamples = 4\n' + _R + "values = [1, 2]", r"radius: values applies to grid designs"),
+    (_A + 'design = "lhs"\n' + _R + "low = 1\nhigh = 2", r"samples must be an integer in \[1, "),
+    (_A + 'design = "sobol"\n' + _R + "low = 1\nhigh = 2", "design must be one of 'grid'"),
+    (_A + _R + "values = [1]\nstep = 2", r"unknown key 'step' in parameters.radius"),
+    (_A + "[parameters.height]\nvalues = [1]", r"'height' is not a parameter of annular"),
+    (_A + "[parameters.material.Z]\nvalues = [1]", r"'material.Z' names a material field"),
+    (_A + "[fixed]\nradius = 5\n" + _R + "values = [1]", "'radius' is both fixed and varied"),
+    (_A + "[fixed]\nwal_speed = 5\n" + _R + "values = [1]", "fixed.wal_speed is not a parameter"),
+    (_A + '[fixed]\nmaterial = "sand"\n' + _R + "values = [1]", "material must be a Material or"),
+    (_A + '[fixed]\nmaterial = {preset = "kk2012-disks", A = -1}\n' + _R + "values = [1]",
      r"fixed.material: A must be > 0"),
-    ('geometry = "annular"\npoints = 3\n[parameters.radius]\nvalues = [1]', r"points must be an integer in \[5, 200000\]"),
-    ('geometry = "annular"\n[parameters]', r"\[parameters\] is empty"),
-    ('geometry = "annular"\nseeds = 1\n[parameters.radius]\nvalues = [1]', "unknown key 'seeds' in the sweep configuration"),
+    (_A + "points = 3\n" + _R + "values = [1]", r"points must be an integer in \[5, 200000\]"),
+    (_A + "[parameters]", r"\[parameters\] is empty"),
+    (_A + "seeds = 1\n" + _R + "values = [1]", "unknown key 'seeds' in the sweep configuration"),
     ('geometry = "annular\n', "not valid TOML"),
 ])
 def test_config_errors_name_the_file_and_the_field(tmp_path, text, match):

@@ -191,7 +191,8 @@ def bootstrap_fit(datasets, parameters=("A", "alpha"), n: int = 200, *, material
     """Percentile intervals of fitted parameters from ``n`` refits to resampled data.
 
     The data as given is fitted first (:func:`ngflow.fit`; skipped when ``start`` gives its optimum); every
-    replicate (:func:`resample_dataset`) is refitted from that optimum. Samples and intervals do not depend on the engine.
+    replicate (:func:`resample_dataset`) is refitted from that optimum. Samples and intervals do not depend
+    on the engine.
 
     Parameters
     ----------
