@@ -132,6 +132,25 @@ def test_steady_detection_on_synthetic_series():
     assert detect_steady(t, {"v": np.zeros(t.size)}, window=50.0).steady
 
 
+def test_steady_detection_false_alarms_and_power():
+    """Over 100 stationary AR(1) series (correlation time 5 samples, blocks of 100) the test passes at least
+    95 % of them (tolerance 3: two-sided 0.3 % nominal), and it fails at least 90 % of the same series with a
+    linear drift of 10 standard errors of a window mean across the last windows."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(11)
+    t = np.arange(1501) * 1.0
+    passed_flat = passed_drift = 0
+    for _ in range(100):
+        y = lfilter([1.0], [1.0, -0.8], rng.normal(0, 1, t.size))
+        flat = detect_steady(t, {"y": y}, window=500.0, windows=3, tolerance=3.0, blocks=5)
+        se = flat.quantities["y"]["standard_error"]
+        drift = detect_steady(t, {"y": y + 10 * se * t / 1000.0}, window=500.0, windows=3, tolerance=3.0, blocks=5)
+        passed_flat += flat.steady
+        passed_drift += drift.steady
+    assert passed_flat >= 95 and passed_drift <= 10
+
+
 # ---------------------------------------------------------------------------------------------------------
 # coarse-graining on synthetic grains
 # ---------------------------------------------------------------------------------------------------------

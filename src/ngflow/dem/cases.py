@@ -49,7 +49,7 @@ A case file::
     [steady]
     window = 50.0                 # sqrt(m/P): windowed means of the time series
     windows = 3                   # the last this many windows must agree
-    tolerance = 2.0               # drift <= tolerance x the block-averaged standard error
+    tolerance = 3.0               # drift <= tolerance x the block-averaged standard error
     blocks = 5                    # blocks per window for the standard error
 
     [average]
@@ -91,7 +91,7 @@ _SECTIONS = {
                 "restitution": 0.5},
     "cell": {"length": 20.0, "wall_pressure": 1.0, "wall_speed": 0.5, "gravity": 0.0},
     "run": {"timestep_fraction": 0.02, "chunk_time": 100.0, "max_time": 3000.0, "sample_interval": 0.5},
-    "steady": {"window": 50.0, "windows": 3, "tolerance": 2.0, "blocks": 5},
+    "steady": {"window": 50.0, "windows": 3, "tolerance": 3.0, "blocks": 5},
     "average": {"time": 500.0, "dump_interval": 2.0, "blocks": 5, "bin_width": 1.0},
 }
 _UNITS = {
@@ -172,7 +172,7 @@ class DemCase:
     sample_interval: float = 0.5
     steady_window: float = 50.0
     steady_windows: int = 3
-    steady_tolerance: float = 2.0
+    steady_tolerance: float = 3.0
     steady_blocks: int = 5
     average_time: float = 500.0
     dump_interval: float = 2.0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import re
 import shutil
@@ -156,8 +157,8 @@ class SteadyReport:
     reason : str
         One line: why (not).
     quantities : dict
-        Per quantity: ``window_means``, ``standard_errors``, ``drift`` (largest difference of two window
-        means), ``allowed`` (tolerance times their combined standard error) and ``passed``.
+        Per quantity: ``window_means``, ``standard_error`` (of one window mean), ``drift`` (change of the
+        fitted line over the windows), ``allowed`` (tolerance times the drift's standard error), ``passed``.
     """
 
     steady: bool
@@ -169,14 +170,16 @@ class SteadyReport:
         return asdict(self)
 
 
-def detect_steady(time, series: dict, window: float, windows: int = 3, tolerance: float = 2.0,
+def detect_steady(time, series: dict, window: float, windows: int = 3, tolerance: float = 3.0,
                   blocks: int = 5) -> SteadyReport:
     """Whether a time series has reached a statistically steady state.
 
-    The last ``windows * window`` of the series is cut into ``windows`` windows. For each quantity, each
-    window's mean ``m_k`` gets a standard error ``s_k`` from ``blocks`` block means (the spread of the block
-    means over ``sqrt(blocks)``: blocks longer than the correlation time make it honest). The quantity is
-    steady when every pair of windows agrees, ``|m_j - m_k| <= tolerance sqrt(s_j^2 + s_k^2)``: the drift over
+    The last ``windows * window`` of the series is cut into ``windows`` windows of ``blocks`` blocks each.
+    For each quantity the drift is the change over the span of the least-squares line through the window
+    means ``m_k``, ``D = b (windows - 1)``; its standard error follows from that of a window mean,
+    ``s = sigma_B / sqrt(blocks)``, with ``sigma_B`` the spread of all ``windows * blocks`` block means about
+    their own window's mean (pooled, so that a few windows still give a usable spread; blocks longer than the
+    correlation time make it honest). The quantity is steady when ``|D| <= tolerance * se(D)``: the drift over
     the last windows is within the noise of their means. A quantity that does not vary at all (a static
     case's centre velocity, to 1e-12 of its scale) passes.
 
@@ -189,11 +192,11 @@ def detect_steady(time, series: dict, window: float, windows: int = 3, tolerance
     window : float
         Window length, same unit as ``time``.
     windows : int
-        Number of windows compared (>= 2).
+        Number of windows (>= 2).
     tolerance : float
-        Allowed drift in combined standard errors.
+        Allowed drift in standard errors.
     blocks : int
-        Blocks per window for its standard error (>= 2).
+        Blocks per window (>= 2).
 
     Returns
     -------
@@ -206,33 +209,36 @@ def detect_steady(time, series: dict, window: float, windows: int = 3, tolerance
                             {})
     start = t[-1] - windows * window
     edges = start + window * np.arange(windows + 1)
+    k = np.arange(windows, dtype=float)
+    lever = (windows - 1) / math.sqrt(np.sum((k - k.mean()) ** 2))   # se(D) = s * lever
     results, failed = {}, []
     for name, values in series.items():
         y = np.asarray(values, dtype=float)
-        means, errors = [], []
-        for k in range(windows):
-            sel = (t > edges[k]) & (t <= edges[k + 1] + 1e-12 * window)
-            yk = y[sel]
-            if yk.size < blocks:
-                return SteadyReport(False, None, f"window {k} has {yk.size} samples, fewer than {blocks} blocks "
+        means, deviations = [], []
+        for j in range(windows):
+            sel = (t > edges[j]) & (t <= edges[j + 1] + 1e-12 * window)
+            yj = y[sel]
+            if yj.size < blocks:
+                return SteadyReport(False, None, f"window {j} has {yj.size} samples, fewer than {blocks} blocks "
                                     f"(sample the series more often)", {})
-            bmeans = np.array([b.mean() for b in np.array_split(yk, blocks)])
-            means.append(float(yk.mean()))
-            errors.append(float(bmeans.std(ddof=1) / np.sqrt(blocks)))
-        m, s = np.array(means), np.array(errors)
-        diff = np.abs(m[:, None] - m[None, :])
-        allowed = tolerance * np.sqrt(s[:, None] ** 2 + s[None, :] ** 2)
-        scale = max(np.abs(m).max(), 1e-300)
-        ok = bool(np.all((diff <= allowed) | (diff <= 1e-12 * scale)))
-        j, k = np.unravel_index(np.argmax(diff - allowed), diff.shape)
-        results[name] = {"window_means": means, "standard_errors": errors, "drift": float(diff.max()),
-                         "allowed": float(allowed[j, k]), "passed": ok}
+            bmeans = np.array([b.mean() for b in np.array_split(yj, blocks)])
+            means.append(float(yj.mean()))
+            deviations.append(bmeans - bmeans.mean())
+        m = np.array(means)
+        sigma_b = float(np.sqrt(np.sum(np.concatenate(deviations) ** 2) / (windows * (blocks - 1))))
+        se = sigma_b / math.sqrt(blocks)
+        drift = float(np.polyfit(k, m, 1)[0] * (windows - 1))
+        allowed = tolerance * se * lever
+        scale = max(float(np.abs(m).max()), 1e-300)
+        ok = bool(abs(drift) <= allowed or abs(drift) <= 1e-12 * scale)
+        results[name] = {"window_means": means, "standard_error": se, "drift": drift, "allowed": allowed,
+                         "passed": ok}
         if not ok:
-            failed.append(f"{name} drifts {diff[j, k]:.3g} > {allowed[j, k]:.3g}")
+            failed.append(f"{name} drifts {drift:.3g} (allowed {allowed:.3g})")
     if failed:
         return SteadyReport(False, None, "not steady: " + "; ".join(failed), results)
-    return SteadyReport(True, float(start), f"steady since t = {start:.6g}: every quantity within "
-                        f"{tolerance:g} standard errors over the last {windows} windows of {window:g}", results)
+    return SteadyReport(True, float(start), f"steady since t = {start:.6g}: every drift within {tolerance:g} "
+                        f"standard errors over the last {windows} windows of {window:g}", results)
 
 
 # ---------------------------------------------------------------------------------------------------------
