@@ -216,6 +216,8 @@ def test_chute_walls_driven_refused_and_min_velocity_warns_min_deficit_drops_the
     assert set(plug.exclusion) - {""} == {"deficit 1 - v/v_max below exclude.min_deficit"}
     fixed = dataset_from_spec({"file": f, "geometry": geo, "walls": {"fixed": "zero_flux"}})
     assert fixed.case(TRUE).wall.kind == "zero_flux"
+    with pytest.raises(InputError, match=r"walls.driven \(bc\[0\] = 'zero_flux'\) does not apply to chute"):
+        ProfileDataset(name="c", geometry="chute", parameters=CHUTE, x=x, velocity=v, bc=("zero_flux", "local"))
 
 
 def test_mu_I_without_errors_warns_and_rms_is_reported_by_kind():

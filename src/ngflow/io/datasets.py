@@ -298,6 +298,9 @@ class ProfileDataset:
             if not value > 0:
                 raise InputError(f"velocity.{name} = {value:g} with an uncertainty is fitted in ln u: it "
                                  "must be > 0")
+        if cls.mirrored and tuple(self.bc)[0] != "local":
+            raise InputError(f"walls.driven (bc[0] = {tuple(self.bc)[0]!r}) does not apply to {self.geometry}: it "
+                             "has no driving wall; its walls take walls.fixed (bc[1])")
         if self.residual is not None:
             check_choice("velocity.residual", self.residual, ("log", "linear", "deficit"))
             if self.residual == "deficit" and not cls.mirrored:
@@ -358,10 +361,18 @@ class ProfileDataset:
         """True when the fixed wall's slip speed is fitted ("fit", or given with an error)."""
         return self.fixed_wall_velocity == "fit" or self.fixed_wall_velocity_error is not None
 
+    def fixed_end(self) -> str:
+        """``"a"`` or ``"b"``: the end of the solved interval where the velocity is zero (the fixed wall): the
+        ``fixed_end`` parameter where the case has one, else the end opposite the class's ``drive_end``."""
+        if "fixed_end" in self.parameters:
+            return self.parameters["fixed_end"]
+        drive = getattr(self.case_class, "drive_end", "a")
+        return "a" if drive == "b" else "b"
+
     def fixed_position(self) -> float:
         """The model coordinate of the fixed wall on the solved interval (the chute's: ``W/2``)."""
         a, b = self.interval()
-        return a if self.parameters.get("fixed_end", "b") == "a" else b
+        return a if self.fixed_end() == "a" else b
 
     def rigid_factor(self, x) -> np.ndarray:
         """``factor(x) / factor(x_fixed)``: the profile of a speed 1 at the fixed wall carried rigidly (1 in
@@ -395,7 +406,7 @@ class ProfileDataset:
             raise InputError(f"{self.name}: the fixed wall's velocity is fitted; pass its value")
         if u:
             a, b = self.interval()
-            drive = b if self.parameters.get("fixed_end", "b") == "a" else a
+            drive = b if self.fixed_end() == "a" else a
             speed -= float(u) * self.velocity_scale() * float(self.rigid_factor(np.array([drive]))[0])
             if not speed > 0:
                 raise InputError(f"{self.name}: the fixed wall's slip ({float(u):g}) reaches the boundary "

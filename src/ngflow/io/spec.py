@@ -27,7 +27,11 @@ column names, then numbers) described by a TOML table: a *sidecar* file next to 
                                    #  | chute: centre, wall
     [velocity]
     unit = "model"                 # model | wall (v / V_wall) | centre (v / v(0)) | m/s, cm/s, mm/s
-    boundary_velocity = "wall"     # "wall" | a number (velocity unit above) | "fit"
+    boundary_velocity = "wall"     # "wall" | a number (velocity unit above) | "fit" | "measured" (wall bin)
+    boundary_velocity_error = 0.03 # optional: fitted with the prior (u - given) / error
+    fixed_wall_velocity = 0.0      # slip at the fixed wall (chute: both walls): number | "fit" | "measured"
+    fixed_wall_velocity_error = .. # as boundary_velocity_error
+    residual = "deficit"           # optional: "log" | "linear" | "deficit" (chute: ln of 1 - v/v_cen)
     relative_error = 0.02          # instead of an error column (default: unweighted, 1)
 
     [stress]
@@ -36,11 +40,15 @@ column names, then numbers) described by a TOML table: a *sidecar* file next to 
 
     [exclude]                      # rows left out of the fit (they stay in the exported table)
     walls = 0.0                    # within this many d of either wall; or driven_wall / fixed_wall
-    min_velocity = 0.0             # creep slower than this (velocity unit above) is left out
+    min_velocity = 0.0             # creep slower than this (velocity unit above) is left out (a chute: the
+                                   # rows next to its walls, with a warning)
+    min_deficit = 0.0              # chute: plug rows with 1 - v/v_max below this are left out
     range = [lo, hi]               # keep only model coordinates in [lo, hi]
 
+    [walls]                        # fluidity conditions: driven, fixed (the chute: fixed only)
+
     [units]                        # only for dimensional data; numbers are SI, strings carry a unit
-    grain_diameter = "2 mm"
+    grain_diameter = "2 mm"        # the mean diameter (model units are per mean grain)
     wall_pressure = "1600 Pa"      # N/m for 2D
     density = "2500 kg/m^3"        # 3D solid density (or grain_mass = "..." for 2D disks)
     gravity = "9.81 m/s^2"         # with packing_fraction or bulk_density, gives the weight w_g
@@ -51,7 +59,9 @@ column names, then numbers) described by a TOML table: a *sidecar* file next to 
 
 Model coordinates are those of :mod:`ngflow.cases`: annular ``x = r/d``, planar ``x = y/d`` the depth below
 the moving wall, chute ``x/d`` from the centre line. Velocities are in ``d sqrt(P_wall/m)`` (2D) or
-``sqrt(P_wall/rho_s)`` (3D); dimensional data is converted by :class:`~ngflow.io.units.Conversion`.
+``sqrt(P_wall/rho_s)`` (3D); dimensional data is converted by :class:`~ngflow.io.units.Conversion`. A ``mu``
+column is ``|tau| / P``: negative values (a signed ``tau_xy / sigma_xx``) are taken in magnitude, with a warning.
+``kind = "mu_I"`` accepts ``[units]`` with columns ``shear_rate`` (1/s) and ``pressure`` (Pa, N/m in 2D).
 
 What a geometry takes is read from its case class (:data:`ngflow.cases.GEOMETRIES`): the ``[geometry]`` keys
 are the class's fields (less the material, the wall conditions, which are ``[walls]``, and the fields filled

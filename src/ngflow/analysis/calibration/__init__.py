@@ -12,7 +12,10 @@ velocity, which keeps the local law's zero velocity below yield finite (it then 
 ``ln(1/velocity_floor)`` per row) and changes a nonlocal residual by at most ``velocity_floor``. Log residuals
 weigh every decade of a creep tail alike and make multiplicative (relative) noise uniform. ``"linear"``
 residuals are ``(v_model - v_data) / (sigma v_data)`` when uncertainties are given, otherwise divided by the
-largest measured velocity. Homogeneous mu-I pairs contribute ``sqrt(W w) (mu_s + b I - mu_data) / sigma``.
+largest measured velocity. Homogeneous mu-I pairs contribute ``sqrt(W w) (mu_s + b I - mu_data) / sigma``. A dataset may choose its own
+form (``residual``); ``"deficit"``, for a chute, compares ``ln(delta + f)`` with ``delta = 1 - v/v_cen`` the
+velocity deficit from the centre line (see :func:`~.model.profile_residual`). Fitted boundary velocities given
+with an uncertainty add the prior residuals ``(u - u_given) / error`` at the end of the vector.
 
 The parameters are fitted in ``ln p`` (all are positive) with :func:`scipy.optimize.least_squares` (trust-region
 reflective, bounds respected). At the optimum the Jacobian ``J`` is recomputed by central differences and the
@@ -31,10 +34,17 @@ local-law comparison, a failed ``local`` result); one that fails at the optimum 
 ``success = False`` with the reason in ``message`` (``raise_for_status`` raises
 :class:`~ngflow.errors.ConvergenceError`).
 
+After the fit each dataset reports its standardised residuals, ``chi2`` per degree of freedom and whether it is
+in tension with the others (``z > 3``); the rms of profiles and of mu-I rows are reported apart.
+
+Model units are per mean grain (``d = m = rho_s = 1``): a material with another grain scale is refused; the
+scale of dimensional data is its ``[units]``.
+
 Modules: :mod:`~.options` (what may be fitted, :class:`FitOptions`, bounds), :mod:`~.model` (a dataset's flow
 solved and predicted at its rows, the residuals), :mod:`~.problem` (the residual vector as plain, picklable
-data; Jacobian and covariance), :mod:`~.fitting` (:func:`fit`), :mod:`~.result` (:class:`CalibrationResult`)
-and :mod:`~.config` (:func:`load_fit_config`). Everything public is importable from this package.
+data; Jacobian and covariance), :mod:`~.fitting` (:func:`fit`), :mod:`~.result` (:class:`CalibrationResult`),
+:mod:`~.config` (:func:`load_fit_config`) and :mod:`~.crossval` (:func:`cross_validate`: model forms ranked by
+leave-one-dataset-out prediction, with AIC and BIC). Everything public is importable from this package.
 
 Reference: Kamrin & Koval, PRL 108, 178301 (2012): one parameter set, fitted to DEM data, for all geometries.
 """

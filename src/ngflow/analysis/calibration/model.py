@@ -94,8 +94,8 @@ def predict_profile(dataset: ProfileDataset, material: Material, boundary_veloci
     opts = {}
     method = MODELS[model]
     if model == "nonlocal":
-        if material.model == "dynamic":
-            method = "dynamic-1d"
+        if material.model == "dynamic" or getattr(case, "solver", None) == "dynamic-1d":
+            method = "dynamic-1d"   # the dynamic form's steady states, or a case solved only that way
         elif initial_stress is not None and initial_stress > case.yield_stress() * (1.0 + 1e-12) \
                 and case.drive().kind == "speed":
             opts["initial_stress"] = initial_stress
