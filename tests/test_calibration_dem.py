@@ -426,3 +426,18 @@ def test_synthetic_dem_example_prints_recovered_parameters_only_when_the_artefac
     assert f"naive:     A = {na:.3f}" in out and f"described: A = {ga:.3f}" in out and f"alpha = {gal:.3f}" in out
     assert f"chute wall slip u = {u:.4f}" in out and f"boundary velocity = {bv:.3f} V_wall" in out
     assert "column 'txy_over_sxx' (mu) has 40 negative values" in out
+
+
+def test_slip_residual_and_errors_round_trip_through_the_file_format(tmp_path):
+    """write_dataset writes the new velocity keys; read_dataset reads the same dataset back."""
+    from ngflow.io.spec import read_dataset, write_dataset
+
+    x = np.linspace(-19.0, 19.0, 20)
+    ds, v = model_profile("chute", CHUTE, x, "centre")
+    ds = dataclasses.replace(ds, velocity=v, residual="deficit", fixed_wall_velocity=0.01,
+                             fixed_wall_velocity_error=0.002)
+    write_dataset(ds, tmp_path / "c.toml")
+    back = read_dataset(tmp_path / "c.toml")
+    for key in ("residual", "fixed_wall_velocity", "fixed_wall_velocity_error", "boundary_velocity"):
+        assert getattr(back, key) == getattr(ds, key), key
+    assert back.fits_fixed_wall_velocity and not back.fits_boundary_velocity

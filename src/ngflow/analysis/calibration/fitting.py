@@ -40,15 +40,17 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
     datasets : ProfileDataset or MuIDataset, or a sequence of them
         The data (see :mod:`ngflow.datasets`); each dataset's ``fit_weight`` weighs it in the joint fit.
     parameters : sequence of str
-        The material parameters to fit, a subset of ``("mu_s", "b", "A", "alpha")`` (may be empty when only
-        boundary velocities are fitted).
+        The material parameters to fit, a subset of ``("mu_s", "b", "A", "alpha", "A_below")`` (``A_below``
+        for ``xi_form = "split"`` only; may be empty when only boundary velocities are fitted).
     material : Material or str, optional
-        Starting values and fixed parameters (default: ``"kk2012-disks"``).
+        Starting values and fixed parameters (default: ``"kk2012-disks"``); its ``xi_form`` and ``model``
+        choose the model form. Its grain scale must be the model's unit (``d``, ``mass`` or ``density`` 1).
     initial : dict, optional
         Starting values overriding the material's, by parameter name.
     bounds : dict, optional
-        ``name -> (low, high)`` for material parameters (defaults :data:`DEFAULT_BOUNDS`), and
-        ``"boundary_velocity" -> (low, high)`` as multiples of each wall's own speed.
+        ``name -> (low, high)`` for material parameters (defaults :data:`DEFAULT_BOUNDS`),
+        ``"boundary_velocity" -> (low, high)`` as multiples of each wall's own speed and
+        ``"fixed_wall_velocity"`` as multiples of the largest measured speed.
     options : FitOptions, optional
         Numerical options; keyword arguments (``points=...``, ``progress=False``) are accepted instead.
 
@@ -57,6 +59,13 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
     CalibrationResult
         Best values, standard errors, correlations, per-dataset residuals and tables, and ``local`` (the local
         law fitted to the same data) unless ``local_fit`` is False.
+
+    Raises
+    ------
+    InputError
+        For a bad dataset, parameter, bound or material (naming it), a grain scale other than the model's
+        unit, or a model that cannot be evaluated at the starting parameters. Warns (``UserWarning``) when
+        mu-I rows without uncertainties are fitted with profiles.
 
     References
     ----------

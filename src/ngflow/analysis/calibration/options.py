@@ -33,7 +33,8 @@ class FitOptions:
     points : int
         Mesh nodes per solve (>= 50; 300-500 gives velocities to about 1e-5).
     residual : {"log", "linear"}
-        Residual form (see :mod:`ngflow.analysis.calibration`).
+        Residual form (see :mod:`ngflow.analysis.calibration`) of every profile that does not choose its own
+        (``ProfileDataset.residual``, which may also be ``"deficit"`` for a chute).
     velocity_floor : float
         Floor of the log residuals as a fraction of the smallest included measured velocity, in (0, 1).
     absolute_sigma : bool
