@@ -35,7 +35,7 @@ from ..errors import InputError, check_int, check_real
 from ..rheology import get_material
 
 __all__ = ["EigenProblem", "smallest_eigenvalue", "growth_rate", "critical_value", "stopping_height",
-           "stopping_height_formula", "critical_weight", "critical_wall_friction", "ThresholdCurve",
+           "stopping_height_formula", "arrests", "stopping_height_by_arrest", "critical_weight", "critical_wall_friction", "ThresholdCurve",
            "threshold_curve", "DEFAULT_POINTS"]
 
 #: nodes of the coarser of the two meshes of the Richardson pair (lambda_1 relative error ~1e-10)
@@ -219,6 +219,60 @@ def stopping_height_formula(angle: float, material="glass-beads-dynamic", base=0
     c = {("zero", "flux"): 0.5 * math.pi, ("flux", "zero"): 0.5 * math.pi, ("zero", "zero"): math.pi,
          ("flux", "flux"): 0.0}[ends]
     return c * mat.A * mat.d / math.sqrt(excess)
+
+
+def arrests(case: FlowCase, t_end: float = 100.0, *, seed: float = 1e-8, points: int = 40, rtol: float = 1e-6) -> bool:
+    """Whether a small fluidity perturbation of rest decays in a transient run of ``case`` (dynamic form).
+
+    The run starts at rest in static equilibrium with ``g = seed * s (2 - s)``, ``s`` the distance from the
+    first ``g = 0`` wall over the cell size (zero flux at the far end; ``g = seed`` if no wall fixes g), and the
+    fluidity's largest value at ``t_end`` is compared with that at ``t_end / 2``, when the slowest mode leads:
+    growth means the layer starts to flow (H > H_stop), decay that it arrests.
+    """
+    from ..solvers.transient import TransientState, solve_transient
+    from ..solvers.dynamic import case_mesh
+
+    x = case_mesh(case, check_int("points", points, low=5), 0.05)
+    a, b = case.interval()
+    kinds = [_end_kind(bc) for bc in case.boundary_conditions()]
+    if kinds[0] == "zero":
+        s = (x - a) / (b - a)
+    elif kinds[1] == "zero":
+        s = (b - x) / (b - a)
+    else:
+        s = np.ones_like(x)
+    g0 = seed * s * (2.0 - s) if kinds != ["flux", "flux"] else seed * np.ones_like(x)
+    rest = TransientState(0.0, np.zeros(x.size), g0, np.ones(x.size - 1))
+    res = solve_transient(case, t_end, mesh=x, initial=rest, rtol=rtol, save_times=[0.0, 0.5 * t_end, t_end],
+                          atol={"fluidity": 1e-6 * seed})
+    if not res.success:
+        raise InputError(f"the transient run of the arrest test failed: {res.message}")
+    return bool(np.max(res.fluidity[-1]) < np.max(res.fluidity[1]))
+
+
+def stopping_height_by_arrest(angle: float, material="glass-beads-dynamic", base=0.0, surface="zero_flux", *,
+                              bracket=(1.0, 10.0), tol: float = 1e-3, t_end: float = 200.0, points: int = 40) -> float:
+    """``H_stop`` by bisection on arrest in transient runs (:func:`arrests` on an :class:`InclinedLayer`), to a
+    relative ``tol``: an independent check of :func:`stopping_height` through the full transient solver."""
+    from ..cases.incline import InclinedLayer
+
+    lo, hi = (check_real("bracket[0]", bracket[0], low=0.0), check_real("bracket[1]", bracket[1], low=0.0))
+    mat = get_material(material)
+
+    def stops(height):
+        return arrests(InclinedLayer(thickness=height, angle=angle, material=mat, base=base, surface=surface),
+                       t_end, points=points)
+
+    if not (stops(lo) and not stops(hi)):
+        raise InputError(f"bracket [{lo:g}, {hi:g}] d does not contain H_stop (the thin end must arrest, the "
+                         f"thick end flow)")
+    while hi - lo > tol * hi:
+        mid = 0.5 * (lo + hi)
+        if stops(mid):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def critical_weight(width: float, material="glass-beads-dynamic", wall=0.0, *,

@@ -13,6 +13,7 @@ from .local import solve_local
 from .steady import solve_steady
 from ..fem.methods import FEM_METHODS   # entries that import NGSolve only when called (issue 9)
 from .dynamic import solve_dynamic
+from .transient import solve_transient
 
 __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", "DEFAULT_POINTS"]
 
@@ -21,6 +22,7 @@ __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", 
 METHODS = {"steady-1d": solve_steady, "local-1d": solve_local}
 METHODS.update(FEM_METHODS)   # finite elements on 2D/3D meshes, ngflow.fem (optional NGSolve)
 METHODS["dynamic-1d"] = solve_dynamic   # steady states of either model form by Newton (issue 10)
+METHODS["transient-1d"] = solve_transient   # time-dependent runs: solve(case, method="transient-1d", t_end=...)
 
 
 def solve(case, method=None, **options):
