@@ -32,6 +32,18 @@ def test_example_case_reads_and_round_trips(tmp_path):
     assert load_case(path) == case
 
 
+def test_every_example_case_and_the_campaign_load():
+    """examples/dem: each case file is a valid case (and a different one), the campaign names them all."""
+    from ngflow.commands.dem import load_campaign
+
+    folder = os.path.join(ROOT, "examples", "dem")
+    campaign = load_campaign(os.path.join(folder, "campaign.toml"))
+    cases = sorted(f for f in os.listdir(folder) if f.endswith(".toml") and f != "campaign.toml")
+    assert len(campaign["cases"]) == len(cases) == 3
+    assert {c.geometry for c in campaign["cases"]} == {"planar_shear", "planar_gravity", "chute"}
+    assert campaign["fit"]["parameters"] == ["mu_s", "b", "A"]
+
+
 @pytest.mark.parametrize("spec, field", [
     ({"geometry": "annulus"}, "geometry"),
     ({"geometry": "planar_shear", "grains": {"count": 5}}, "grains.count"),
@@ -260,6 +272,11 @@ def test_read_dump_round_trip(tmp_path):
     for b, fr in zip(back, frames):
         for c in names:
             assert np.array_equal(b.columns[c], fr.columns[c])
+    # coarse-graining from the file (read in two passes) is that of the frames in memory
+    from_file = coarse_grain([str(path)], 0, blocks=2)
+    in_memory = coarse_grain(frames, 0, blocks=2)
+    for name in ("velocity", "pressure", "fluctuation"):
+        assert np.array_equal(from_file.fields[name], in_memory.fields[name])
     path.write_text("\n".join(lines[:-3]) + "\n")
     with pytest.raises(InputError, match="dump.txt: malformed dump frame 1"):
         read_dump(path)

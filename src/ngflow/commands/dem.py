@@ -112,15 +112,13 @@ def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=
     import numpy as np
 
     from ..dem.cases import case_to_toml
-    from ..dem.coarse import coarse_grain, read_dump, write_profile_datasets
+    from ..dem.coarse import coarse_grain, write_profile_datasets
     from ..dem.run import read_series, run_case
     from ..io.atomic import write_folder
     from ..io.tables import write_csv
 
     record = run_case(case, run_dir, lmp=lmp, ranks=ranks, resume=resume, progress=progress)
-    frames = []
-    for name in record.dumps:
-        frames.extend(read_dump(os.path.join(record.folder, name)))
+    frames = [os.path.join(record.folder, name) for name in record.dumps]     # read one file at a time
     profiles = coarse_grain(frames, case.flow_axis, bin_width=case.bin_width, blocks=case.average_blocks,
                             pressure_unit=case.wall_pressure)
     steady = record.steady or {}

@@ -160,9 +160,10 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
 
     Parameters
     ----------
-    frames : sequence of Frame
+    frames : sequence of Frame, or of dump file paths
         With columns ``type diameter mass x y vx vy sxx syy sxy`` (LAMMPS units); frames of the same step
-        (a chunk boundary) are counted once.
+        (a chunk boundary) are counted once. Files are read one at a time, twice (wall positions, then sums),
+        so the dumps of a long run need not fit in memory together.
     flow_axis : {0, 1}
         The periodic flow direction (0 = x); the other is the gradient direction.
     bin_width : float
@@ -184,22 +185,30 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
     -------
     Profiles
     """
-    seen, unique = set(), []
-    for fr in frames:
-        if fr.step not in seen:
-            seen.add(fr.step)
-            unique.append(fr)
-    frames = unique
-    if len(frames) < blocks or blocks < 2:
-        raise InputError(f"average.blocks must be in [2, number of frames = {len(frames)}], got {blocks}")
+    sources = list(frames)
+    if sources and not all(isinstance(f, Frame) for f in sources):
+        if not all(isinstance(f, (str, os.PathLike)) for f in sources):
+            raise InputError("frames must be Frame objects or dump file paths, not a mix")
+
+    def each_frame():
+        """Every distinct step once, in order; dump files read one at a time (two passes, little memory)."""
+        seen = set()
+        for src in sources:
+            for fr in ([src] if isinstance(src, Frame) else read_dump(src)):
+                if fr.step not in seen:
+                    seen.add(fr.step)
+                    yield fr
+
     fa = check_axis(flow_axis)
     ga = 1 - fa
     fk, gk = "xy"[fa], "xy"[ga]
     sv = math.sqrt(pressure_unit)
 
     # wall surfaces (gradient coordinate), time-averaged
-    lo_s, hi_s, vwall = [], [], []
-    for fr in frames:
+    lo_s, hi_s, vwall, steps, box = [], [], [], [], None
+    for fr in each_frame():
+        steps.append(fr.step)
+        box = fr.box if box is None else box
         c = fr.columns
         t = c["type"].astype(int)
         r = 0.5 * c["diameter"]
@@ -208,8 +217,11 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
         hi_s.append(np.mean(c[gk][t == moving_type] - r[t == moving_type]) if np.any(t == moving_type)
                     else fr.box[ga, 1])
         vwall.append(np.mean(c["v" + fk][t == moving_type]) / sv if np.any(t == moving_type) else 0.0)
+    n_frames = len(steps)
+    if n_frames < blocks or blocks < 2:
+        raise InputError(f"average.blocks must be in [2, number of frames = {n_frames}], got {blocks}")
     lo, hi = float(np.mean(lo_s)), float(np.mean(hi_s))
-    L = float(frames[0].box[fa, 1] - frames[0].box[fa, 0])
+    L = float(box[fa, 1] - box[fa, 0])
     nb = max(1, int(round((hi - lo) / bin_width)))
     edges = lo + (hi - lo) * np.arange(nb + 1) / nb
     width = (hi - lo) / nb
@@ -217,9 +229,9 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
 
     # per-frame sums in each bin
     keys = ("M", "V", "Mf", "Mg", "Kff", "Kgg", "Kfg", "Cff", "Cgg", "Cfg")
-    sums = {k: np.zeros((len(frames), nb)) for k in keys}
+    sums = {k: np.zeros((n_frames, nb)) for k in keys}
     mass_binned, mass_total = [], []
-    for i, fr in enumerate(frames):
+    for i, fr in enumerate(each_frame()):
         c = fr.columns
         sel = c["type"].astype(int) == flow_type
         m = c["mass"][sel]
@@ -267,8 +279,8 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
             }
         return out
 
-    total = derive({k: v.sum(0) for k, v in sums.items()}, len(frames))
-    parts = np.array_split(np.arange(len(frames)), blocks)
+    total = derive({k: v.sum(0) for k, v in sums.items()}, n_frames)
+    parts = np.array_split(np.arange(n_frames), blocks)
     block_values = [derive({k: v[idx].sum(0) for k, v in sums.items()}, idx.size) for idx in parts]
     errors = {k: np.std([b[k] for b in block_values], axis=0, ddof=1) / math.sqrt(blocks) for k in total}
 
@@ -293,7 +305,7 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
         "moving_wall_slip": slip_at(hi, vw, total["velocity"]),
         "moving_wall_slip_error": float(np.std(moving_slip, ddof=1) / math.sqrt(blocks)),
         "mass_binned": float(np.mean(mass_binned)), "mass_total": float(np.mean(mass_total)),
-        "frames": len(frames), "blocks": blocks, "steps": [int(frames[0].step), int(frames[-1].step)],
+        "frames": n_frames, "blocks": blocks, "steps": [int(steps[0]), int(steps[-1])],
         "length": L, "bin_width": width,
     }
     return Profiles(position=centres - lo, edges=edges - lo, fields=total, errors=errors, scalars=scalars,
