@@ -116,7 +116,7 @@ def test_fixed_wall_slip_in_the_annulus_is_a_rigid_rotation_and_planar_slip_is_a
     velocity, and the model shears the difference (v = v_sheared + u r / 2R)."""
     R, x = 20.0, np.linspace(20.0, 40.0, 41)
     params = {"radius": R, "wall_speed": 1.0}
-    ds, v = model_profile("annular", params, x, boundary_velocity=0.9, fixed_wall_velocity=0.05)
+    _, v = model_profile("annular", params, x, boundary_velocity=0.9, fixed_wall_velocity=0.05)
     assert v[0] == pytest.approx(0.9, rel=1e-6) and v[-1] == pytest.approx(0.05, rel=1e-9)
     _, sheared = model_profile("annular", {"radius": R, "wall_speed": 0.9 - 0.05 / 2}, x)
     np.testing.assert_allclose(v, sheared + 0.05 * x / (2 * R), rtol=1e-9)
@@ -441,3 +441,24 @@ def test_slip_residual_and_errors_round_trip_through_the_file_format(tmp_path):
     for key in ("residual", "fixed_wall_velocity", "fixed_wall_velocity_error", "boundary_velocity"):
         assert getattr(back, key) == getattr(ds, key), key
     assert back.fits_fixed_wall_velocity and not back.fits_boundary_velocity
+
+
+def test_fit_config_takes_the_form_keys_and_the_fixed_wall_bounds(tmp_path):
+    """A [material] table with xi_form = "split" and A_below, A_below among the parameters, a fixed-wall bound;
+    a bad bound key names the allowed ones."""
+    from ngflow.analysis.calibration import load_fit_config
+    from ngflow.io.spec import write_dataset
+
+    x = np.linspace(-19.0, 19.0, 20)
+    ds, v = model_profile("chute", CHUTE, x)
+    write_dataset(dataclasses.replace(ds, velocity=v, fixed_wall_velocity="fit"), tmp_path / "c.toml")
+    cfg = tmp_path / "f.toml"
+    cfg.write_text('parameters = ["A", "A_below"]\n[material]\npreset = "kk2012-disks"\nxi_form = "split"\n'
+                   'A_below = 0.6\n[bounds]\nfixed_wall_velocity = [1e-4, 0.5]\n[[dataset]]\npath = "c.toml"\n')
+    loaded = load_fit_config(cfg)
+    assert loaded["material"].xi_form == "split" and loaded["material"].A_below == 0.6
+    assert loaded["bounds"]["fixed_wall_velocity"] == [1e-4, 0.5] and "cross_validate" not in loaded
+    assert loaded["datasets"][0].fits_fixed_wall_velocity
+    cfg.write_text('[bounds]\nwall_velocity = [0.1, 1]\n[[dataset]]\npath = "c.toml"\n')
+    with pytest.raises(InputError, match=r"bounds.* boundary_velocity, fixed_wall_velocity"):
+        load_fit_config(cfg)

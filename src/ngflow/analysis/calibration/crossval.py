@@ -44,12 +44,12 @@ def form_material(base, form: str):
     yield, ``A 2**alpha``, unless ``base`` has one)."""
     check_choice("forms entry", form, FORMS)
     base = get_material(base)
-    common = dict(model="kk2012", A_below=None)
+    common = {"model": "kk2012", "A_below": None}
     if form == "split":
         below = base.A_below if base.A_below is not None else base.A * 2.0 ** base.alpha
         return dataclasses.replace(base, xi_form="split", model="kk2012", A_below=min(below, 9.0))
     if form == "dynamic":
-        return dataclasses.replace(base, **{**common, "model": "dynamic"},
+        return dataclasses.replace(base, model="dynamic", A_below=None,
                                    xi_form=base.xi_form if base.xi_form != "split" else "hk2013")
     return dataclasses.replace(base, xi_form=form, **common)
 
