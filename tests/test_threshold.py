@@ -119,3 +119,49 @@ def test_threshold_against_cell_size_tends_to_yield():
 def test_bad_requests_are_refused_by_name(call, words):
     with pytest.raises(ValueError, match=words):
         call()
+
+
+# --- the command line -------------------------------------------------------------------------------------
+
+def test_cli_threshold_incline_prints_and_writes_the_table(capsys, tmp_path):
+    import xarray as xr
+
+    from ngflow.cli import main
+
+    csv, nc = tmp_path / "hstop.csv", tmp_path / "hstop.nc"
+    code = main(["threshold", "incline", "--angles", "22", "25", "30", "--csv", str(csv), "--netcdf", str(nc)])
+    out = capsys.readouterr().out
+    assert code == 0 and "H_stop" in out and "closed form" in out
+    rows = np.genfromtxt([l for l in csv.read_text().splitlines() if not l.startswith("#")], delimiter=",",
+                         names=True)
+    np.testing.assert_allclose(rows["H_stop"], [th.stopping_height(a) for a in (22, 25, 30)], rtol=1e-12)
+    with xr.open_dataset(nc, engine="scipy") as ds:
+        np.testing.assert_allclose(ds["H_stop"].values, rows["H_stop"], rtol=1e-15)
+        assert ds.attrs["geometry"] == "incline"
+
+
+def test_cli_threshold_chute_and_planar(capsys):
+    from ngflow.cli import main
+
+    assert main(["threshold", "chute", "--widths", "20", "--wall", "zero-flux"]) == 0
+    assert f"{th.critical_weight(20, BEADS, 'zero_flux'):.12g}" in capsys.readouterr().out
+    assert main(["threshold", "planar", "--heights", "10", "--weight", "0.05", "--top-wall", "zero-flux"]) == 0
+    out = capsys.readouterr().out
+    assert f"{th.critical_wall_friction(10, 0.05, BEADS, 'zero_flux', 0.0):.12g}" in out
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["threshold", "incline", "--angles", "10"], "angle must exceed atan(mu_s)"),
+    (["threshold", "incline", "--angles", "25", "--points", "3"], "points must be an integer in [5, 100000]"),
+    (["threshold", "chute", "--widths", "20", "--wall", "local"], "invalid choice"),
+    (["threshold", "planar", "--heights", "10", "--material", "sand"], "material must be a Material or one of"),
+])
+def test_cli_threshold_bad_input_is_one_line_and_status_2(capsys, argv, words):
+    from ngflow.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as exc:        # argparse's own refusals
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and err.count("\n") == 1

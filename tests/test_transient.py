@@ -236,3 +236,37 @@ def test_wall_drives_are_refused_on_gravity_cases_and_unbalanced_fields():
     field = ngflow.StressField(a=0.0, b=10.0, mu=lambda x: 0.3 + 0.01 * x, wall_speed=1.0)
     with pytest.raises(ValueError, match="stress field in equilibrium without a body force"):
         tr.solve_transient(field, 1.0, points=20)
+
+
+# --- the command line ------------------------------------------------------------------------------------------
+
+def test_cli_transient_runs_writes_and_stops(capsys, tmp_path):
+    import xarray as xr
+
+    from ngflow.cli import main
+
+    nc, csv = tmp_path / "run.nc", tmp_path / "run.csv"
+    code = main(["transient", "annular", "--radius", "10", "--wall-speed", "1", "--material", "kk2012-disks",
+                 "--t-end", "20", "--ramp", "1", "--stop-at", "10", "--points", "30", "--save-every", "5",
+                 "--netcdf", str(nc), "--csv", str(csv)])
+    out = capsys.readouterr().out
+    assert code == 0 and "integrated to the final time" in out and str(nc) in out
+    with xr.open_dataset(nc, engine="scipy") as ds:
+        np.testing.assert_allclose(ds["time"].values, [0, 5, 10, 15, 20])
+        assert ds["drive_velocity"].values[1] == pytest.approx(1.0, rel=1e-10)
+        assert ds["drive_velocity"].values[-1] == 0.0
+    assert csv.read_text().startswith("# ngflow transient run: annular")
+    code = main(["transient", "incline", "--thickness", "6", "--angle", "25", "--t-end", "5", "--seed", "1e-3",
+                 "--points", "30"])
+    assert code == 0 and "model dynamic" in capsys.readouterr().out
+
+
+def test_cli_transient_bad_input_is_one_line_and_status_2(capsys):
+    from ngflow.cli import main
+
+    assert main(["transient", "annular", "--radius", "10", "--wall-speed", "1", "--t-end", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "t_end must be > 0" in err and err.count("\n") == 1
+    with pytest.raises(SystemExit):
+        main(["transient", "chute", "--width", "20", "--weight", "0.05", "--t-end", "1", "--ramp", "1"])
+    assert "unrecognized arguments: --ramp" in capsys.readouterr().err

@@ -63,7 +63,7 @@ from ..results.transient import TransientResult
 from .dynamic import CompactRows, PressureWeight, case_mesh, node_pressure
 
 __all__ = ["solve_transient", "TransientProblem", "TransientState", "BDF2Stepper", "StopWhenSteady",
-           "Progress", "StepChange", "DEFAULT_POINTS", "DENSITY", "SHEAR_MODULUS"]
+           "Progress", "StepChange", "Schedule", "DEFAULT_POINTS", "DENSITY", "SHEAR_MODULUS"]
 
 log = logging.getLogger(__name__)
 
@@ -94,6 +94,27 @@ class StepChange:
 
     def __call__(self, t):
         return self.before if t < self.at else self.after
+
+
+class Schedule:
+    """``value * r(t)`` switched off at ``stop``: ``r = 1 - exp(-(t/ramp)**2)`` (smooth start; 1 with no ramp).
+
+    A drive for the command line and for scripts: a wall speed, wall stress or gravity factor that starts
+    smoothly and stops at a time (a breakpoint, where the integrator restarts).
+    """
+
+    def __init__(self, value: float, ramp: float = 0.0, stop: float | None = None):
+        self.value = check_real("value", value)
+        self.ramp = check_real("ramp", ramp, low=0.0, low_open=False)
+        self.stop = None if stop is None else check_real("stop", stop, low=0.0)
+        self.breakpoints = () if self.stop is None else (self.stop,)
+
+    def __call__(self, t):
+        if self.stop is not None and t >= self.stop:
+            return 0.0
+        if self.ramp == 0.0:
+            return self.value
+        return -self.value * math.expm1(-(t / self.ramp) ** 2)
 
 
 class _Constant:
