@@ -199,7 +199,7 @@ def _synthetic_frames(n_frames=10, gamma=0.1, p0=2.0, t0=0.6, a=0.3, seed=0):
                 "vy": np.zeros(n), "sxx": np.full(n, -p0 * area_each), "syy": np.full(n, -p0 * area_each),
                 "sxy": np.full(n, t0 * area_each)}
         frames.append(Frame(step=100 * k, box=np.array([[0.0, L], [0.0, H]]), columns=cols))
-    return frames, offsets, dict(L=L, H=H, n=n, r=r, gamma=gamma, p0=p0, t0=t0, a=a)
+    return frames, offsets, {"L": L, "H": H, "n": n, "r": r, "gamma": gamma, "p0": p0, "t0": t0, "a": a}
 
 
 def test_coarse_grain_known_answers():

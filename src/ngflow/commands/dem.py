@@ -62,8 +62,6 @@ def add_parser(sub) -> None:
 
 
 def _run(args) -> int:
-    import sys
-
     from ..dem.cases import load_case
 
     case = load_case(args.case)
@@ -75,10 +73,7 @@ def _run(args) -> int:
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InputError(f"--out {out} exists and is not empty; choose another folder or pass --force")
 
-    def progress(message, fraction=None):
-        if args.quiet or fraction is not None:
-            return
-        print(message, file=sys.stderr, flush=True)
+    progress = _progress_printer(args.quiet)
 
     summary = run_and_write(case, run_dir, out, lmp=args.lmp, ranks=args.ranks, resume=args.resume,
                             force=args.force, progress=progress, before_swap=check_not_interrupted,
@@ -86,6 +81,30 @@ def _run(args) -> int:
     print(f"wrote {len(summary['files'])} files to {out}: {', '.join(summary['files'])}")
     print(summary["steady"]["reason"] if summary["steady"] else "no steady-state test was made")
     return 0 if summary["steady"].get("steady") else 1
+
+
+def _progress_printer(quiet: bool):
+    """Progress on stderr: one line per chunk; on a terminal also the running chunk's percentage in place."""
+    import sys
+
+    tty = sys.stderr.isatty()
+    shown = {"pct": None}
+
+    def progress(message, fraction=None):
+        if quiet:
+            return
+        if fraction is None:
+            if shown["pct"] is not None:
+                print(file=sys.stderr)
+                shown["pct"] = None
+            print(message, file=sys.stderr, flush=True)
+        elif tty:
+            pct = int(100 * fraction)
+            if pct != shown["pct"]:
+                shown["pct"] = pct
+                print(f"\r{message}: {pct:3d} %", end="", file=sys.stderr, flush=True)
+
+    return progress
 
 
 def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=False, progress=None,
@@ -151,7 +170,10 @@ def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=
                    "lammps_version": record.lammps_version, "chunks": record.chunks,
                    "atom_steps_per_second": float(np.median(rates)) if rates else None,
                    "scalars": profiles.scalars}
-        files = {name: open(os.path.join(tmp, name), "rb").read() for name in sorted(os.listdir(tmp))}
+        files = {}
+        for name in sorted(os.listdir(tmp)):
+            with open(os.path.join(tmp, name), "rb") as fh:
+                files[name] = fh.read()
         files["summary.json"] = json.dumps(summary, indent=1, default=float) + "\n"
         files["case.toml"] = case_to_toml(case)
     finally:
@@ -209,9 +231,7 @@ def _calibrate(args) -> int:
     for sub in ("runs", "data"):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
 
-    def progress(message, fraction=None):
-        if not args.quiet and fraction is None:
-            print(message, file=sys.stderr, flush=True)
+    progress = _progress_printer(args.quiet)
 
     steady, datasets = True, []
     for case in campaign["cases"]:

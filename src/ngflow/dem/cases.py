@@ -181,7 +181,9 @@ class DemCase:
     source: str = field(default="", compare=False)
 
     def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        def set_(k, v):
+            object.__setattr__(self, k, v)
+
         w = self._where
         if not isinstance(self.name, str) or not self.name.strip():
             raise InputError(f"{w('name')} must be a non-empty string, got {self.name!r}")

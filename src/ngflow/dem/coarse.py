@@ -336,7 +336,7 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     """Write the datasets of a case's profiles into ``folder`` (which must exist); return the TOML paths.
 
     ``profile`` (every case): the model's geometry (``planar`` for both planar cases, with ``weight``
-    ``= rho g d / P`` from the mean measured density; ``chute``), positions in the model coordinate (depth
+    ``= rho g d / P``, ``rho`` the binned mass over the cell's area; ``chute``), positions in the model coordinate (depth
     below the moving wall surface; from the centre line), the velocity and its error, the measured ``mu``,
     ``P`` (stress source ``measured``, bins within ``exclude_walls`` of a wall left out of the stress field)
     and ``phi``; the planar boundary velocity is the material's at the moving wall (the wall speed less the
@@ -362,7 +362,7 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     f, e, s = profiles.fields, profiles.errors, profiles.scalars
     x = profiles.position
     gap = s["gap"]
-    rho = float(np.nanmean(f["density"]))
+    rho = s["mass_binned"] / (s["length"] * gap)     # the column's weight per area: every grain in the bins
     prov = dict(provenance)
     prov["wall_slip"] = {"fixed": s["fixed_wall_slip"], "fixed_error": s["fixed_wall_slip_error"],
                          "moving": s["moving_wall_slip"], "moving_error": s["moving_wall_slip_error"]}
