@@ -400,6 +400,14 @@ def test_cross_validation_from_the_fit_config_and_the_cli(tmp_path, kk_data, cap
     report = json.loads((tmp_path / "out" / "cross-validation.json").read_text())
     assert report["ranking"] == ["kk2012", "hk2013"]
     assert (tmp_path / "out" / "cross-validation.csv").exists() and (tmp_path / "out" / "cross-validation.png").exists()
+    plain = tmp_path / "plain.toml"
+    plain.write_text(f'parameters = ["A", "alpha"]\n[options]\npoints = {POINTS}\nlocal_fit = false\n' + body)
+    assert main(["fit", str(plain), "--out", str(tmp_path / "o2"), "--no-progress", "--no-plots",
+                 "--cross-validate", "hk2013,kk2012"]) == 0
+    assert json.loads((tmp_path / "o2" / "cross-validation.json").read_text())["ranking"] == ["kk2012", "hk2013"]
+    capsys.readouterr()
+    assert main(["fit", str(plain), "--out", str(tmp_path / "o3"), "--cross-validate", "kk"]) == 2
+    assert "--cross-validate form must be one of 'kk2012'" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text('cross_validate = "k-fold"\n' + body)
     with pytest.raises(InputError, match=r"cross_validate must be one of 'leave-one-dataset-out'"):

@@ -28,6 +28,9 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--cross-validate", metavar="FORMS", nargs="?", const="all",
+                   help="also rank model forms by leave-one-dataset-out prediction: comma-separated among "
+                        "kk2012, hk2013, split, dynamic (default all; overrides the config's forms)")
     p.set_defaults(run=_run)
 
 
@@ -39,6 +42,14 @@ def _run(args) -> int:
     _check_out(out, args.force)
     options = cfg.pop("options")
     cv_spec = cfg.pop("cross_validate", None)
+    if args.cross_validate is not None:
+        from ..analysis.calibration.crossval import CV_METHODS, FORMS
+        from ..errors import check_choice
+
+        forms = list(FORMS) if args.cross_validate == "all" else [f.strip() for f in args.cross_validate.split(",")]
+        for f in forms:
+            check_choice("--cross-validate form", f, FORMS)
+        cv_spec = {"method": (cv_spec or {}).get("method", CV_METHODS[0]), "forms": forms}
     if args.no_progress:
         import dataclasses
 
