@@ -68,6 +68,21 @@ def test_deficit_residual_recovers_A_alpha_from_the_chute_plug_where_log_v_canno
     assert 0.02 < deficit.datasets[0].rms < 0.06
 
 
+def test_with_uncertainties_given_the_deficit_and_ln_v_agree():
+    """0.3 % noise on v with its uncertainty: the deficit's propagated errors weigh the rows as ln v does (to first
+    order), so both give A within 1 % and within 2 standard errors of each other (alpha held)."""
+    x = np.linspace(-19.75, 19.75, 80)
+    ds, v = model_profile("chute", CHUTE, x, "centre")
+    noisy = v * (1 + 0.003 * np.random.default_rng(0).standard_normal(v.size))
+    out = {}
+    for form in ("log", "deficit"):
+        data = dataclasses.replace(ds, velocity=noisy, included=None, exclusion=(), point_weight=None,
+                                   sigma=np.full(v.size, 0.003), residual=form)
+        out[form] = fit(data, ["A"], BASE, initial={"alpha": 0.5}, **QUIET).parameters["A"]
+        assert abs(out[form].value / 0.4 - 1) < 0.01
+    assert abs(out["log"].value - out["deficit"].value) < 2 * out["log"].stderr
+
+
 def test_deficit_residual_from_the_file_format_and_refused_without_a_centre_line(tmp_path):
     x = np.linspace(-19.0, 19.0, 20)
     _, v = model_profile("chute", CHUTE, x, "centre")
