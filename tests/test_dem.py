@@ -4,6 +4,7 @@ tens of time units; skipped without ``lmp``): a static packing's stress against 
 packing under gravity, a sheared cell's profile and balances, and the datasets through ``read_dataset``.
 """
 
+import json
 import math
 import os
 import shutil
@@ -417,8 +418,6 @@ def test_sheared_profile_and_balances(sheared):
     degree of freedom of a straight line < 3 with the block errors), increasing towards the moving wall; the
     shear stress is uniform across the cell to its noise and equals the wall's; no mean flow across
     (mass balance: |v_g| < 0.05, against speeds up to 2); both walls slip less than the wall speed."""
-    import json
-
     from ngflow.io.tables import read_table
 
     case, base, summary = sheared
@@ -505,8 +504,6 @@ def test_lammps_error_is_reported(tmp_path):
 def test_calibrate_campaign_fits_the_datasets(sheared, tmp_path):
     """ngflow dem calibrate: a case whose datasets exist is not run again; fit.toml lists its datasets and the
     fit's report is written; a campaign with an unknown key or a [[fit.dataset]] is refused naming it."""
-    import json
-
     from ngflow.cli import main
 
     case, base, _ = sheared
@@ -530,3 +527,32 @@ def test_calibrate_campaign_fits_the_datasets(sheared, tmp_path):
     (tmp_path / "bad2.toml").write_text('cases = ["shear.toml"]\n[[fit.dataset]]\npath = "x.toml"\n')
     with pytest.raises(InputError, match="fit.dataset"):
         load_campaign(tmp_path / "bad2.toml")
+
+
+def test_interrupted_run_resumes_to_the_same_series(tmp_path):
+    """An interrupt half-way through the second chunk stops lmp and keeps the first chunk; resuming runs that
+    chunk again from the state the first saved, and the finished run's time series is the uninterrupted run's,
+    row for row (one rank is deterministic); the series' steps run on without gaps or repeats."""
+    from ngflow.dem.run import read_series, run_case
+
+    spec = {"geometry": "planar_shear", "grains": {"count": 60}, "cell": {"length": 8.0, "wall_speed": 1.0},
+            "run": {"chunk_time": 2.0, "max_time": 4.0, "sample_interval": 0.2}, "steady": {"window": 1.0},
+            "average": {"time": 2.0, "dump_interval": 0.5, "blocks": 2}}
+    case = case_from_dict(spec)
+    lmp = _lmp()
+    run_case(case, tmp_path / "whole", lmp=lmp)
+
+    def interrupt(message, fraction=None):
+        if message.startswith("chunk 1") and fraction is not None and fraction > 0.5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_case(case, tmp_path / "cut", lmp=lmp, progress=interrupt)
+    state = json.loads((tmp_path / "cut" / "state.json").read_text())
+    assert len(state["chunks"]) == 1
+    rec = run_case(case, tmp_path / "cut", lmp=lmp, resume=True)
+    whole, cut = read_series(tmp_path / "whole"), read_series(tmp_path / "cut")
+    for name in whole:
+        assert np.array_equal(whole[name], cut[name]), name
+    assert np.all(np.diff(whole["step"]) == whole["step"][1] - whole["step"][0])
+    assert len(rec.chunks) == 3 and rec.average_end > rec.average_start
