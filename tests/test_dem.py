@@ -556,3 +556,19 @@ def test_interrupted_run_resumes_to_the_same_series(tmp_path):
         assert np.array_equal(whole[name], cut[name]), name
     assert np.all(np.diff(whole["step"]) == whole["step"][1] - whole["step"][0])
     assert len(rec.chunks) == 3 and rec.average_end > rec.average_start
+
+
+def test_hertz_contacts_hold_the_wall_pressure(tmp_path):
+    """The Hertz law runs (its time step from the stiffness at a 1 % overlap) and the pressure-controlled wall
+    settles at P: the wall's normal stress over the last time unit is 1 within 5 %."""
+    from ngflow.dem.run import read_series, run_case
+
+    spec = {"geometry": "planar_shear", "grains": {"count": 60}, "contact": {"model": "hertz"},
+            "cell": {"length": 8.0, "wall_speed": 1.0}, "run": {"chunk_time": 4.0, "max_time": 4.0,
+                                                                "sample_interval": 0.2},
+            "steady": {"window": 1.0}, "average": {"time": 1.0, "dump_interval": 0.5, "blocks": 2}}
+    case = case_from_dict(spec)
+    assert case.timestep > 2 * case_from_dict({**spec, "contact": {"model": "hooke"}}).timestep
+    run_case(case, tmp_path / "run", lmp=_lmp())
+    s = read_series(tmp_path / "run")
+    assert s["wall_normal_stress"][s["time"] > s["time"][-1] - 1.0].mean() == pytest.approx(1.0, rel=0.05)
