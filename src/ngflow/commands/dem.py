@@ -25,7 +25,7 @@ from __future__ import annotations
 import os
 
 from ..errors import InputError
-from . import check_not_interrupted
+from . import check_not_interrupted, int_in
 
 __all__ = ["add_parser", "run_and_write", "load_campaign"]
 
@@ -43,7 +43,8 @@ def add_parser(sub) -> None:
     r.add_argument("--out", metavar="DIR", help="output folder (default: <CASE stem>-dem)")
     r.add_argument("--resume", action="store_true", help="go on with an existing run folder")
     r.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
-    r.add_argument("--ranks", type=int, default=1, help="MPI ranks per LAMMPS run (mpiexec -n)")
+    r.add_argument("--ranks", type=int_in("--ranks", 1, 4096), default=1,
+                   help="MPI ranks per LAMMPS run (mpiexec -n)")
     r.add_argument("--lmp", metavar="PATH", help="the lmp executable (default: beside Python, else on PATH)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.set_defaults(run=_run)
@@ -54,7 +55,8 @@ def add_parser(sub) -> None:
     c.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (TOML): cases = [...] and [fit]")
     c.add_argument("--out", metavar="DIR", help="campaign folder (default: <CAMPAIGN stem>-campaign); holds "
                                                 "runs/, data/, fit.toml and fit/")
-    c.add_argument("--ranks", type=int, default=1, help="MPI ranks per LAMMPS run (mpiexec -n)")
+    c.add_argument("--ranks", type=int_in("--ranks", 1, 4096), default=1,
+                   help="MPI ranks per LAMMPS run (mpiexec -n)")
     c.add_argument("--lmp", metavar="PATH", help="the lmp executable (default: beside Python, else on PATH)")
     c.add_argument("--no-plots", action="store_true", help="skip the fit's PNG plots")
     c.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -68,8 +70,6 @@ def _run(args) -> int:
     stem = os.path.splitext(os.path.basename(args.case))[0]
     out = args.out or f"{stem}-dem"
     run_dir = args.dir or f"{stem}-run"
-    if args.ranks < 1:
-        raise InputError(f"--ranks must be an integer >= 1, got {args.ranks}")
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InputError(f"--out {out} exists and is not empty; choose another folder or pass --force")
 
@@ -224,8 +224,6 @@ def _calibrate(args) -> int:
     from ..io.toml import dump_toml
 
     campaign = load_campaign(args.campaign)
-    if args.ranks < 1:
-        raise InputError(f"--ranks must be an integer >= 1, got {args.ranks}")
     stem = os.path.splitext(os.path.basename(args.campaign))[0]
     out = os.path.abspath(args.out or f"{stem}-campaign")
     for sub in ("runs", "data"):

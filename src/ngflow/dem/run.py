@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..errors import InputError, NgflowError
+from ..errors import InputError, NgflowError, check_int
 from .cases import DemCase
 from .lammps_input import SERIES_COLUMNS, chunk_steps, input_script, write_inputs
 
@@ -312,6 +312,7 @@ def run_case(case: DemCase, folder, *, lmp: str | None = None, ranks: int = 1, r
     from .cases import case_to_toml, load_case
 
     folder = os.path.abspath(os.fspath(folder))
+    ranks = check_int("ranks", ranks, low=1)
     exe = find_lmp(lmp)
     if os.path.isdir(folder) and os.listdir(folder):
         if not resume:
