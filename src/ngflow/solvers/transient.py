@@ -177,6 +177,10 @@ class TransientProblem:
         self.op = SteadyOperator(x, polar, tuple(bc.is_dirichlet for bc in self.bcs))
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
         self.p, singular = node_pressure(case, x)
+        self.end_nodes = np.array([0, n - 1])
+        self.end_pressure = self.p[[0, -1]]
+        self.local_ends = np.array([j for j, bc in enumerate(self.bcs) if bc.kind == "local"], dtype=np.int64)
+        self.wall_values = np.array([bc.value if bc.kind == "value" else 0.0 for bc in self.bcs])
         self.exponent = rh.fluidity_terms_split(0.0, 0.0, self.material)[2]
         weight = PressureWeight(case, self.exponent)
         self.rows = CompactRows(self.op, None, weight, singular)
@@ -345,16 +349,39 @@ class TransientProblem:
 
     def _wall_g(self, mu_nodes):
         """Dirichlet values of g and their derivative in mu at the two ends."""
-        vals, dvals = np.zeros(2), np.zeros(2)
-        for j, (bc, i) in enumerate(zip(self.bcs, (0, self.n - 1))):
-            if bc.kind == "local":
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    gl, dgl, _ = rh.local_fluidity_derivatives(abs(mu_nodes[i]), self.p[i], self.material)
-                vals[j] = float(gl)
-                dvals[j] = float(dgl) * (1.0 if mu_nodes[i] >= 0 else -1.0)
-            elif bc.kind == "value":
-                vals[j] = bc.value
+        vals, dvals = self.wall_values.copy(), np.zeros(2)
+        if self.local_ends.size:
+            ends = self.local_ends
+            m = mu_nodes[self.end_nodes[ends]]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gl, dgl, _ = rh.local_fluidity_derivatives(np.abs(m), self.end_pressure[ends], self.material)
+            vals[ends] = gl
+            dvals[ends] = dgl * np.where(m >= 0.0, 1.0, -1.0)
         return vals, dvals
+
+    def apply_mass(self, y, e):
+        """``dR/dy' e`` (``R`` is linear in ``y'``): the filter of the error estimate needs it."""
+        op = self.op
+        ev, eg, er = e[self.iv], e[self.ig], e[self.ir]
+        out = np.zeros(self.size)
+        damp = self.torque_mid * (self.damping * er)
+        left = np.concatenate([[0.0], damp])
+        right = np.concatenate([damp, [0.0]])
+        mom = self.density * self.dual * ev - self.sign * (right - left)
+        mom[self.dirichlet_v] = 0.0
+        out[self.iv] = mom
+        out[self.ir] = self.elastic_mass * er
+        _, _, _, _, mu = self.fields(y)
+        reg, _, _ = rh.fluidity_terms_split(y[self.ig], mu, self.material)
+        mass, _ = self._mass(reg)
+        rate = mass * op.sqrtJ * eg
+        fl = np.zeros(self.n)
+        if self.lump:
+            fl[self.fluid_rows] = -self.lumped[self.fluid_rows] * rate[self.fluid_rows]
+        else:
+            fl = -self.rows.apply_w(rate)
+        out[self.ig] = fl
+        return out
 
     def _mass(self, reg):
         """The factor of dg/dt and its mu-derivative, floored at ``t0 / xi_max**2`` (kk2012 only: its
@@ -545,6 +572,7 @@ class BDF2Stepper:
         self.max_newton = max_newton
         self.newton_iterations = 0
         self.factorizations = 0
+        self._matrix = None           # (LU, pivots, alpha) of the last iteration matrix
         self.scale = dict(problem.units)
 
     def weights(self, y_old, y_new):
@@ -580,14 +608,21 @@ class BDF2Stepper:
         w = self.weights(yn, y)
         converged, norm = False, math.inf
         ydot = lambda z: alpha * z + beta
-        for _ in range(3):
-            # simplified Newton with a Jacobian frozen for the sweep, damped by the natural monotonicity test
-            # (the next update must shrink); refreshed at the current iterate when it stalls
-            ab = p.banded_jacobian(t1, y, ydot(y), alpha)
-            lu, piv, info = lapack.dgbtrf(ab, p.lower, p.upper)
-            self.factorizations += 1
-            if info != 0:
-                return y, math.inf, False, math.inf
+        for sweep in range(3):
+            # simplified Newton with a frozen iteration matrix, damped by the natural monotonicity test (the next
+            # update must shrink); the previous step's matrix is kept while alpha stays within 20 % and Newton
+            # converged fast with it, and refreshed at the current iterate when it stalls
+            saved = self._matrix
+            if sweep == 0 and saved is not None and abs(alpha / saved[2] - 1.0) <= 0.2:
+                lu, piv = saved[0], saved[1]
+            else:
+                ab = p.banded_jacobian(t1, y, ydot(y), alpha)
+                lu, piv, info = lapack.dgbtrf(ab, p.lower, p.upper)
+                self.factorizations += 1
+                if info != 0:
+                    self._matrix = None
+                    return y, math.inf, False, math.inf
+                self._matrix = (lu, piv, alpha)
             dy, info = lapack.dgbtrs(lu, p.lower, p.upper, -p.residual(t1, y, ydot(y)), piv)
             self.newton_iterations += 1
             if info != 0 or not np.all(np.isfinite(dy)):
@@ -620,6 +655,7 @@ class BDF2Stepper:
                 dy, norm = step, trial_norm
             if converged:
                 break
+            self._matrix = None
         if not converged:
             return y, math.inf, False, norm
         g = y[p.ig]
@@ -637,9 +673,7 @@ class BDF2Stepper:
             # Shampine's filter: (dR/dy + alpha dR/dy')^-1 alpha dR/dy' err; R is linear in y', so dR/dy' err is a
             # difference of residuals. Stiff components (fast decay, kk2012's vanishing dg/dt factor at yield)
             # and algebraic ones are damped out of the estimate; smooth ones keep it.
-            ydot = alpha * y + beta
-            mass_err = p.residual(t1, y, ydot + err) - p.residual(t1, y, ydot)
-            filtered, info = lapack.dgbtrs(lu, p.lower, p.upper, alpha * mass_err, piv)
+            filtered, info = lapack.dgbtrs(lu, p.lower, p.upper, alpha * p.apply_mass(y, err), piv)
             if info == 0 and np.all(np.isfinite(filtered)):
                 err = filtered
         error = float(np.sqrt(np.mean((err * w) ** 2)))
