@@ -64,3 +64,33 @@ def test_constant_stress_field_pickles():
     case = ngflow.StressField(a=0, b=10, mu=0.3, pressure_field=2.0)
     again = pickle.loads(pickle.dumps(case))
     assert ngflow.solve(again).scalars == ngflow.solve(case).scalars
+
+
+def test_a_grain_scale_in_a_case_is_refused_not_dropped():
+    """Cases are in units of the mean grain; a mass of 2 used to be accepted and silently reset to 1."""
+    import dataclasses
+
+    heavy = dataclasses.replace(ngflow.MATERIALS["kk2012-disks"], mass=2.0)
+    with pytest.raises(ngflow.InputError, match="units of the mean grain.*mass = 2"):
+        ngflow.VerticalChute(width=40, weight=0.02, material=heavy)
+    big = dataclasses.replace(ngflow.MATERIALS["hk2013-glass-beads"], d=2e-3)
+    with pytest.raises(ngflow.InputError, match="d = 0.002"):
+        ngflow.AnnularShear(radius=50, wall_speed=1.0, material=big)
+
+
+def test_a_dynamic_material_is_never_solved_by_the_steady_law():
+    """The dynamic form's steady state differs from the paper's form: solve() must route it, and the
+    steady solver must refuse it rather than answer with the wrong law."""
+    import dataclasses
+
+    from ngflow.solvers import solve_dynamic, solve_steady
+
+    mat = dataclasses.replace(ngflow.MATERIALS["hk2013-glass-beads"], model="dynamic")
+    case = ngflow.PlanarShear(height=20, weight=0.04, wall_speed=0.5, material=mat)
+    routed = ngflow.solve(case, points=400)
+    direct = solve_dynamic(case, points=400)
+    assert routed.success and routed.scalars["mu_wall"] == direct.scalars["mu_wall"]
+    steady = ngflow.solve(dataclasses.replace(case, material=ngflow.MATERIALS["hk2013-glass-beads"]), points=400)
+    assert abs(routed.scalars["mu_wall"] - steady.scalars["mu_wall"]) > 1e-6   # the two laws differ here
+    with pytest.raises(ngflow.InputError, match="material.model must be 'kk2012' for the steady solver"):
+        solve_steady(case)

@@ -244,7 +244,15 @@ def _sheared_drive(case) -> Drive:
 
 
 def _resolve_material(case) -> None:
-    object.__setattr__(case, "material", get_material(case.material))
+    mat = get_material(case.material)
+    scale = mat.mass if mat.dimension == 2 else mat.density
+    if mat.d != 1.0 or scale != 1.0:
+        # a case is in units of the mean grain; a grain scale here would be silently dropped by the solver
+        which = "mass" if mat.dimension == 2 else "density"
+        raise InputError(f"material: the flow cases are in units of the mean grain (d = 1, {which} = 1: lengths "
+                         f"in d, speeds in d sqrt(P_wall/m)); got d = {mat.d:g}, {which} = {scale:g}. Convert "
+                         f"lengths and speeds instead (ngflow.io converts dimensional datasets)")
+    object.__setattr__(case, "material", mat)
 
 
 def _parse_bcs(case, *names) -> None:

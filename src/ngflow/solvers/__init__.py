@@ -32,6 +32,8 @@ def solve(case, method=None, **options):
         return method(case, **options)
     if method is None:
         method = getattr(case, "solver", None)
+        if method == "steady-1d" and getattr(case.material, "model", None) == "dynamic":
+            method = "dynamic-1d"   # the dynamic form's steady states: nonlinear in g, solved by Newton
         if method is None:
             raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear) or name its solver, got "
                              f"{type(case).__name__}")

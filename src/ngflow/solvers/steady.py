@@ -273,6 +273,9 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
     """
     if not isinstance(case, FlowCase):
         raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear), got {type(case).__name__}")
+    if getattr(case.material, "model", "kk2012") != "kk2012":
+        raise InputError(f"material.model must be 'kk2012' for the steady solver (its law is linear in g); got "
+                         f"{case.material.model!r}: use ngflow.solve(case), which picks method='dynamic-1d'")
     rtol = check_real("rtol", rtol, low=0.0, high=1e-2, high_open=False)
     maxiter = check_int("maxiter", maxiter, low=1)
     a, b = case.interval()
