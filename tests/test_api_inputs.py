@@ -94,3 +94,11 @@ def test_a_dynamic_material_is_never_solved_by_the_steady_law():
     assert abs(routed.scalars["mu_wall"] - steady.scalars["mu_wall"]) > 1e-6   # the two laws differ here
     with pytest.raises(ngflow.InputError, match="material.model must be 'kk2012' for the steady solver"):
         solve_steady(case)
+
+
+def test_a_half_chute_given_as_a_stress_field_reports_its_centre_velocity():
+    chute = ngflow.VerticalChute(width=40, weight=0.02)
+    half = ngflow.StressField(a=0, b=20, mu=chute.friction_shape, bc_a="symmetry")
+    got = ngflow.solve(half).scalars["center_velocity"]
+    assert got == pytest.approx(ngflow.solve(chute).scalars["center_velocity"], rel=1e-12)
+    assert ngflow.solve(ngflow.StressField(a=0, b=20, mu=0.3)).scalars["center_velocity"] is None

@@ -465,7 +465,10 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     i_drive = 0 if case.drive_end == "a" else -1
     mu_wall = float(mu[i_wall])
     wall_stress = float(mu[i_wall] * p[i_wall])
-    center = float(v[i_drive]) if case.mirrored else None
+    # the centre-line speed of any flow whose free end is a mirror plane (the chute, or a measured half-chute
+    # given as a StressField with a symmetry condition there)
+    on_centre = case.mirrored or ev.bcs[0 if case.drive_end == "a" else 1].kind == "symmetry"
+    center = float(v[i_drive]) if on_centre else None
     coord = np.asarray(case.output_coordinate(x), dtype=float)
     if case.mirrored:
         centre = coord[0]
