@@ -572,3 +572,22 @@ def test_hertz_contacts_hold_the_wall_pressure(tmp_path):
     run_case(case, tmp_path / "run", lmp=_lmp())
     s = read_series(tmp_path / "run")
     assert s["wall_normal_stress"][s["time"] > s["time"][-1] - 1.0].mean() == pytest.approx(1.0, rel=0.05)
+
+
+def test_wall_pressure_is_only_the_force_scale(tmp_path):
+    """The same case with cell.wall_pressure = 4 instead of 1 (stiffness, gravity, velocities and times scaled
+    in LAMMPS's units by powers of two) gives the same time series in the case's units, to the last of the six
+    digits written (a unit slip would be an O(1) change), while the grains fall, collide and meet the walls."""
+    from ngflow.dem.run import read_series, run_case
+
+    series = []
+    for p in (1.0, 4.0):
+        spec = {"geometry": "planar_gravity", "grains": {"count": 60},
+                "cell": {"length": 8.0, "wall_speed": 1.0, "wall_pressure": p, "gravity": 0.1},
+                "run": {"chunk_time": 3.0, "max_time": 3.0, "sample_interval": 0.1}, "steady": {"window": 0.5},
+                "average": {"time": 0.2, "dump_interval": 0.1, "blocks": 2}}
+        run_case(case_from_dict(spec), tmp_path / f"p{p:g}", lmp=_lmp())
+        series.append(read_series(tmp_path / f"p{p:g}"))
+    assert np.any(series[0]["wall_normal_stress"] > 0)          # the walls are reached
+    for name in series[0]:
+        assert np.allclose(series[0][name], series[1][name], rtol=5e-6, atol=2e-6), name
