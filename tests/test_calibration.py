@@ -361,3 +361,27 @@ def test_dimension_mismatch_of_converted_data(tmp_path):
                            dimension=3)
     with pytest.raises(InputError, match="converted from dimensional data as 3D but the material is 2D"):
         fit(ds, ["A"], BASE, progress=False)
+
+
+def test_cli_fit_bootstrap_writes_intervals_that_match_the_library(annular, tmp_path):
+    """``ngflow fit --bootstrap N`` runs :func:`ngflow.sweep.bootstrap_fit` from the fit's optimum and writes its
+    samples into the same folder; the samples equal the library's for the same seed."""
+    from ngflow.sweep.bootstrap import bootstrap_fit
+
+    cfg = _write_case(tmp_path, annular)
+    out = tmp_path / "out"
+    code = main(["fit", str(cfg), "--out", str(out), "--no-progress", "--no-plots", "--bootstrap", "4",
+                 "--seed", "3", "--workers", "1"])
+    assert code == 0
+    assert {"bootstrap.json", "bootstrap.csv", "report.json"} <= set(os.listdir(out))
+    boot = json.loads((out / "bootstrap.json").read_text())
+    report = json.loads((out / "report.json").read_text())
+    kw = load_fit_config(cfg)
+    options = dataclasses.replace(kw.pop("options"), progress=False, local_fit=False)
+    start = {p: report["parameters"][p]["value"] for p in ("A", "alpha")}
+    ref = bootstrap_fit(kw["datasets"], kw["parameters"], 4, material=kw["material"], initial=kw["initial"],
+                        bounds=kw["bounds"], options=options, seed=3, start=start)
+    assert boot == json.loads(json.dumps(ref.to_dict()))
+    with pytest.raises(SystemExit) as stop:   # argparse's own exit, with one line
+        main(["fit", str(cfg), "--out", str(tmp_path / "o2"), "--bootstrap", "1"])
+    assert stop.value.code == 2 and not (tmp_path / "o2").exists()

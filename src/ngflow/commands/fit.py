@@ -14,7 +14,7 @@ import os
 import re
 
 from ..errors import InputError
-from . import check_not_interrupted
+from . import check_not_interrupted, int_in
 
 __all__ = ["add_parser", "write_outputs"]
 
@@ -31,6 +31,12 @@ def add_parser(sub) -> None:
     p.add_argument("--cross-validate", metavar="FORMS", nargs="?", const="all",
                    help="also rank model forms by leave-one-dataset-out prediction: comma-separated among "
                         "kk2012, hk2013, split, dynamic (default all; overrides the config's forms)")
+    p.add_argument("--bootstrap", metavar="N", type=int_in("--bootstrap", 2, 100_000),
+                   help="also refit N resampled copies of the data and report percentile intervals")
+    p.add_argument("--seed", type=int_in("--seed", 0, 2**31 - 1), default=0,
+                   help="seed of the bootstrap resampling (default 0)")
+    p.add_argument("--workers", type=int_in("--workers", 1, 4096),
+                   help="processes for the bootstrap refits (default: the machine's cores)")
     p.set_defaults(run=_run)
 
 
@@ -62,11 +68,30 @@ def _run(args) -> int:
         cv = cross_validate(cfg["datasets"], cfg["parameters"], cfg["material"], forms=cv_spec["forms"],
                             method=cv_spec["method"], initial=cfg["initial"], bounds=cfg["bounds"],
                             options=options)
+    boot, extra = None, {}
+    if args.bootstrap and result.success:
+        import dataclasses
+        import json
+
+        from ..sweep.bootstrap import bootstrap_fit
+        from ..sweep.engines import default_workers
+
+        workers = args.workers or default_workers()
+        boot = bootstrap_fit(cfg["datasets"], cfg["parameters"], args.bootstrap, material=cfg["material"],
+                             initial=cfg["initial"], bounds=cfg["bounds"],
+                             options=dataclasses.replace(options, local_fit=False), seed=args.seed,
+                             start={p: result.parameters[p].value for p in cfg["parameters"]},
+                             engine="process" if workers > 1 else "serial",
+                             workers=workers if workers > 1 else None, progress=not args.no_progress)
+        extra = {"bootstrap.json": json.dumps(boot.to_dict(), indent=2) + "\n",
+                 "bootstrap.csv": boot.samples_csv()}
     files = write_outputs(result, out, plots=not args.no_plots, force=args.force,
-                          before_swap=check_not_interrupted, cross_validation=cv)
+                          before_swap=check_not_interrupted, cross_validation=cv, extra=extra)
     print(result.summary())
     if cv is not None:
         print(cv.summary())
+    if boot is not None:
+        print(boot.summary())
     print(f"wrote {len(files)} files to {out}")
     return 0 if result.success else 1
 
@@ -99,7 +124,7 @@ def _not_empty(out: str) -> InputError:
 
 
 def write_outputs(result, out: str, plots: bool = True, force: bool = False, before_swap=None,
-                  cross_validation=None) -> list[str]:
+                  cross_validation=None, extra=None) -> list[str]:
     """Write ``report.json``, ``<dataset>.csv``, ``<dataset>-curve.csv`` and the plots into folder ``out``
     (with a ``cross_validation``: also ``cross-validation.json``, ``cross-validation.csv`` and its plot).
 
@@ -133,6 +158,7 @@ def write_outputs(result, out: str, plots: bool = True, force: bool = False, bef
         ax = plot_mu_i_fit(result)
         ax.figure.tight_layout()
         files["mu_I.png"] = _png(ax.figure)
+    files.update(extra or {})   # e.g. the bootstrap's files, in the same swap
     try:
         write_folder(os.path.abspath(out), files, replace=force, before_swap=before_swap)
     except FileExistsError as exc:     # filled since the check (e.g. by another fit to the same folder)
