@@ -263,7 +263,7 @@ def test_to_vtu_writes_the_fields_whole(tmp_path):
         res.to_vtu(tmp_path / "nowhere" / "a.vtu")
 
 
-def test_a_given_mesh_is_copied_not_refined_in_place():
+def test_a_given_mesh_is_copied_when_refined_never_refined_in_place():
     mesh = ngsolve.Mesh(fem.geometry.annulus(R, 2 * R).GenerateMesh(maxh=3.0))
     nv = mesh.nv
     res = ngflow.solve(fem.FluidityProblem(mesh, mu=lambda x, y: S * R * R / (x * x + y * y),
@@ -272,6 +272,26 @@ def test_a_given_mesh_is_copied_not_refined_in_place():
     r = np.hypot(res.x, res.y)
     assert r.min() > R - 1e-9 and r.max() < 2 * R + 1e-9   # new boundary vertices lie on the circles
     assert res.conditions["outer"].kind == "zero_flux"       # the default for unlisted boundaries
+
+
+def test_a_stress_field_given_as_grid_functions_on_the_mesh(annular_1d):
+    """mu = |grad psi| with psi = -S R^2/r in P3 on the given mesh: the solve uses that mesh itself (a copy
+    would not carry psi), and the wall's g_loc sees the full gradient (a boundary element alone has only its
+    tangential part, which is zero here)."""
+    mesh = ngsolve.Mesh(fem.geometry.annulus(R, 2 * R).GenerateMesh(maxh=1.0))
+    mesh.Curve(3)
+    psi = ngsolve.GridFunction(ngsolve.H1(mesh, order=3))
+    psi.Set(-S * R * R / ngsolve.sqrt(ngsolve.x ** 2 + ngsolve.y ** 2))
+    mu = ngsolve.Norm(ngsolve.grad(psi))
+    problem = fem.FluidityProblem(mesh, mu=mu, boundary={"inner": "local", "outer": "zero_flux"})
+    res = ngflow.solve(problem, order=2)
+    assert res.mesh is mesh
+    # measured 3.7e-4 (2.7e-4 with the exact mu on this mesh; 0.71 when the wall saw only the boundary gradient)
+    assert res.compare(_radial(annular_1d["zero_flux"]))["relative_l2"] < 1e-3
+    with pytest.raises(InputError, match="mu contains a grid function"):
+        ngflow.solve(problem, order=2, refinements=1)
+    with pytest.raises(InputError, match="mu contains a grid function"):
+        ngflow.solve(problem.replace(geometry=fem.geometry.annulus(R, 2 * R)), maxh=2.0)
 
 
 # -- bad input is refused by name -------------------------------------------------------------------------

@@ -30,7 +30,7 @@ from ngsolve.krylovspace import CGSolver
 from .. import errors
 from .. import rheology as rh
 from ..errors import InputError, check_bool, check_choice, check_int, check_real
-from .meshing import check_mesh_options, coarse_mesh, curve, refine
+from .meshing import check_mesh_options, coarse_mesh, curve, on_a_mesh, refine
 from .problem import FluidityProblem, dirichlet_pattern
 from .result import FluidityResult
 
@@ -116,13 +116,18 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
 
     timings = {}
     t0 = time.perf_counter()
-    mesh = coarse_mesh(problem.geometry, maxh)
+    mesh, owned = coarse_mesh(problem.geometry, maxh, refinements)
     dim = mesh.dim
     if problem.coordinates == "axisymmetric":
         _check_meridian(mesh)
     conditions = problem.conditions_on(mesh)
-    curve(mesh, order)
+    if owned:
+        curve(mesh, order)
     mu, pressure = problem.fields(dim)
+    for name, cf in (("mu", mu), ("pressure", pressure)):
+        if on_a_mesh(cf) and owned:
+            raise InputError(f"{name} contains a grid function, which lives on its own mesh: give that "
+                             f"ngsolve.Mesh as the problem's geometry and solve with refinements=0")
     _check_fields(mesh, mu, pressure)
     k, g_loc = law_coefficients(mu, pressure, problem.material)
     weight = problem.radial_weight()
@@ -154,7 +159,8 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         t0 = time.perf_counter()
         gf = ngsolve.GridFunction(fes, name="fluidity")
         if dirichlet:
-            walls = {n: (g_loc if conditions[n].kind == "local" else conditions[n].value) for n in dirichlet}
+            wall_g_loc = _wall_local_fluidity(mesh, order, mu, pressure, problem.material, g_loc)
+            walls = {n: (wall_g_loc if conditions[n].kind == "local" else conditions[n].value) for n in dirichlet}
             gf.Set(mesh.BoundaryCF(walls, default=0.0), BND,
                    definedon=mesh.Boundaries(dirichlet_pattern(dirichlet)))
         r = f.vec.CreateVector()
@@ -191,6 +197,22 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
                           niter=int(niter), residual=float(residual),
                           extra={"timings": timings, "preconditioner": preconditioner,
                                  "refinements": refinements})
+
+
+def _wall_local_fluidity(mesh, order, mu, pressure, material, g_loc):
+    """``g_loc`` for the walls' Dirichlet data. A field holding grid functions is first projected (on the
+    volume) into H1 of the solve's order: on a boundary element a grid function's gradient has no normal
+    part, so a friction computed from a velocity gradient would be wrong there (measured: half its value)."""
+    if not (on_a_mesh(mu) or on_a_mesh(pressure)):
+        return g_loc
+    fields = []
+    for cf in (mu, pressure):
+        if on_a_mesh(cf):
+            projected = ngsolve.GridFunction(ngsolve.H1(mesh, order=order))
+            projected.Set(cf)
+            cf = projected
+        fields.append(cf)
+    return rh.local_fluidity(fields[0], fields[1], material)
 
 
 def _weighted(weight, cf):

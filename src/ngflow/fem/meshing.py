@@ -14,7 +14,7 @@ import ngsolve
 
 from ..errors import InputError, check_int, check_real
 
-__all__ = ["coarse_mesh", "refine", "curve", "check_mesh_options"]
+__all__ = ["coarse_mesh", "refine", "curve", "check_mesh_options", "on_a_mesh"]
 
 
 def check_mesh_options(geometry, maxh, refinements, order):
@@ -29,15 +29,27 @@ def check_mesh_options(geometry, maxh, refinements, order):
     return maxh, refinements, order
 
 
-def coarse_mesh(geometry, maxh) -> ngsolve.Mesh:
-    """A new ``ngsolve.Mesh``: ``geometry`` meshed with ``maxh``, or a copy of a given mesh (the solver
-    refines and curves its own copy, never the caller's mesh)."""
+def coarse_mesh(geometry, maxh, refinements: int = 0) -> tuple[ngsolve.Mesh, bool]:
+    """The mesh to solve on, and whether the solver owns it (may refine and curve it).
+
+    A geometry is meshed with ``maxh``. A given ``ngsolve.Mesh`` is used as it is, curvature included, when it
+    is not to be refined (so that grid functions on it, e.g. a stress field computed there, stay valid);
+    a mesh to be refined, or a ``netgen.meshing.Mesh``, is copied: the caller's mesh is never changed.
+    """
     if isinstance(geometry, ngsolve.Mesh):
-        return ngsolve.Mesh(geometry.ngmesh.Copy())
+        if refinements == 0:
+            return geometry, False
+        return ngsolve.Mesh(geometry.ngmesh.Copy()), True
     if isinstance(geometry, netgen.meshing.Mesh):
-        return ngsolve.Mesh(geometry.Copy())
+        return ngsolve.Mesh(geometry.Copy()), True
     ngmesh = geometry.GenerateMesh() if maxh is None else geometry.GenerateMesh(maxh=maxh)
-    return ngsolve.Mesh(ngmesh)
+    return ngsolve.Mesh(ngmesh), True
+
+
+def on_a_mesh(cf) -> bool:
+    """True if the coefficient function contains a grid function (it then lives on that grid function's
+    mesh and means nothing on another one, nor after a refinement)."""
+    return "gridfunction" in str(cf).lower()
 
 
 def curve(mesh: ngsolve.Mesh, order: int) -> None:

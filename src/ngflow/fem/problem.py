@@ -34,7 +34,9 @@ class FluidityProblem:
     ----------
     geometry : netgen geometry, netgen.meshing.Mesh or ngsolve.Mesh
         The domain, lengths in grain diameters: a geometry (meshed by the solver with ``maxh=``; see
-        :mod:`ngflow.fem.geometry`) or a mesh (copied, never modified). 2D or 3D.
+        :mod:`ngflow.fem.geometry`) or a mesh. A given ``ngsolve.Mesh`` is used as it is when it is not
+        refined (curvature included; so a stress field given as grid functions on it is valid) and copied
+        when it is (the caller's mesh is never changed). 2D or 3D.
     mu : CoefficientFunction, callable or float
         Friction ``mu = |tau| / P >= 0``. A callable is called with the coordinate functions ``(x, y)`` in
         2D, ``(r, z)`` axisymmetric or ``(x, y, z)`` in 3D (NGSolve ``x, y, z``) and must return a
