@@ -6,14 +6,14 @@
 
 from __future__ import annotations
 
+import importlib
+
 from ..defaults import POINTS as DEFAULT_POINTS
 from ..errors import InputError
 from ..numerics.compact import solve_fluidity
 from .local import solve_local
 from .steady import solve_steady
 from ..fem.methods import FEM_METHODS   # entries that import NGSolve only when called (issue 9)
-from .dynamic import solve_dynamic
-from .transient import solve_transient
 
 __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", "DEFAULT_POINTS"]
 
@@ -21,8 +21,32 @@ __all__ = ["METHODS", "solve", "solve_steady", "solve_local", "solve_fluidity", 
 #: ``"steady-1d"`` is the nonlocal model; ``"local-1d"`` the local mu(I) law alone, for comparison.
 METHODS = {"steady-1d": solve_steady, "local-1d": solve_local}
 METHODS.update(FEM_METHODS)   # finite elements on 2D/3D meshes, ngflow.fem (optional NGSolve)
-METHODS["dynamic-1d"] = solve_dynamic   # steady states of either model form by Newton (issue 10)
-METHODS["transient-1d"] = solve_transient   # time-dependent runs: solve(case, method="transient-1d", t_end=...)
+
+
+class _Registry(dict):
+    """Methods by name; an entry given as ``"module:function"`` is imported on first look-up (the dynamic and
+    transient solvers need scipy.linalg, whose import would double the cost of a first steady solve in a
+    fresh process)."""
+
+    def __getitem__(self, name):
+        value = super().__getitem__(name)
+        if isinstance(value, str):
+            module, attr = value.split(":")
+            value = getattr(importlib.import_module(module, __name__), attr)
+            self[name] = value
+        return value
+
+
+METHODS = _Registry(METHODS)
+METHODS["dynamic-1d"] = ".dynamic:solve_dynamic"   # steady states of either model form (issue 10)
+METHODS["transient-1d"] = ".transient:solve_transient"   # solve(case, method="transient-1d", t_end=...)
+
+
+def __getattr__(name: str):
+    if name in ("solve_dynamic", "solve_transient"):
+        module = importlib.import_module(f".{name.split('_')[1]}", __name__)
+        return getattr(module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def solve(case, method=None, **options):
