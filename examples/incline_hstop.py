@@ -23,8 +23,6 @@ Reference: K. Kamrin and D. L. Henann, "Nonlocal modeling of granular flows down
 
 from __future__ import annotations
 
-import numpy as np
-
 import ngflow
 from ngflow.analysis import threshold as th
 from ngflow.cases import InclinedLayer

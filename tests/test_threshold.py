@@ -132,7 +132,7 @@ def test_cli_threshold_incline_prints_and_writes_the_table(capsys, tmp_path):
     code = main(["threshold", "incline", "--angles", "22", "25", "30", "--csv", str(csv), "--netcdf", str(nc)])
     out = capsys.readouterr().out
     assert code == 0 and "H_stop" in out and "closed form" in out
-    rows = np.genfromtxt([l for l in csv.read_text().splitlines() if not l.startswith("#")], delimiter=",",
+    rows = np.genfromtxt([row for row in csv.read_text().splitlines() if not row.startswith("#")], delimiter=",",
                          names=True)
     np.testing.assert_allclose(rows["H_stop"], [th.stopping_height(a) for a in (22, 25, 30)], rtol=1e-12)
     with xr.open_dataset(nc, engine="scipy") as ds:

@@ -204,7 +204,8 @@ def test_result_exports_fields_series_and_units(tmp_path):
 def test_observers_limits_and_registration():
     case = ngflow.AnnularShear(radius=10, wall_speed=1.0, material=DISKS_DYNAMIC)
     seen = []
-    res = tr.solve_transient(case, 2.0, points=20, wall_speed=ramp, observers=[tr.Progress(lambda t, s: seen.append(t))])
+    res = tr.solve_transient(case, 2.0, points=20, wall_speed=ramp,
+                             observers=[tr.Progress(lambda t, s: seen.append(t))])
     assert seen and seen[0] > 0.0 and isinstance(res, ngflow.results.transient.TransientResult)
     stop = tr.solve_transient(case, 2.0, points=20, wall_speed=ramp, observers=[lambda p, t, h, a, b: t > 0.5])
     assert stop.success and stop.status == 27 and 0.5 < stop.scalars["t_final"] < 2.0

@@ -35,7 +35,8 @@ from ..errors import InputError, check_int, check_real
 from ..rheology import get_material
 
 __all__ = ["EigenProblem", "smallest_eigenvalue", "growth_rate", "critical_value", "stopping_height",
-           "stopping_height_formula", "arrests", "stopping_height_by_arrest", "critical_weight", "critical_wall_friction", "ThresholdCurve",
+           "stopping_height_formula", "arrests", "stopping_height_by_arrest", "critical_weight",
+           "critical_wall_friction", "ThresholdCurve",
            "threshold_curve", "DEFAULT_POINTS"]
 
 #: nodes of the coarser of the two meshes of the Richardson pair (lambda_1 relative error ~1e-10)

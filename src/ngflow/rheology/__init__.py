@@ -21,5 +21,6 @@ from .dynamic import (FluidityTerms, diffusivity, dynamic_fluidity_rate, fluidit
 __all__ = ["Material", "MATERIALS", "get_material", "XiForm", "inertial_time", "inertial_number", "local_friction",
            "local_inertial_number", "local_fluidity", "local_fluidity_derivatives", "cooperativity_length",
            "inverse_squared_cooperativity_length", "inverse_squared_cooperativity_length_derivative",
-           "nonlocal_coefficients", "ModelForm", "FluidityTerms", "fluidity_terms", "fluidity_terms_split", "diffusivity",
-           "g_squared_coefficient", "dynamic_fluidity_rate", "homogeneous_fluidity", "linear_growth_rate"]
+           "nonlocal_coefficients", "ModelForm", "FluidityTerms", "fluidity_terms", "fluidity_terms_split",
+           "diffusivity", "g_squared_coefficient", "dynamic_fluidity_rate", "homogeneous_fluidity",
+           "linear_growth_rate"]

@@ -47,7 +47,8 @@ from ._ops import ops_for
 from .laws import inertial_time, nonlocal_coefficients
 from .material import Material
 
-__all__ = ["FluidityTerms", "fluidity_terms", "fluidity_terms_split", "diffusivity", "g_squared_coefficient", "dynamic_fluidity_rate",
+__all__ = ["FluidityTerms", "fluidity_terms", "fluidity_terms_split", "diffusivity", "g_squared_coefficient",
+           "dynamic_fluidity_rate",
            "homogeneous_fluidity", "linear_growth_rate"]
 
 

@@ -227,8 +227,9 @@ class TransientProblem:
         x, n, jac = self.x, self.n, self.jac
         xm = 0.5 * (x[1:] + x[:-1])
         self.xm = xm
-        shape_p = lambda pts: (np.asarray(case.friction_shape(pts), dtype=float)
-                               * np.asarray(case.pressure(pts), dtype=float))
+        def shape_p(pts):
+            return np.asarray(case.friction_shape(pts), dtype=float) * np.asarray(case.pressure(pts), dtype=float)
+
         polar = case.metric == "polar"
         jm = xm if polar else np.ones(n - 1)
         self.tau_s_nodes = shape_p(x)
@@ -400,7 +401,7 @@ class TransientProblem:
 
     def residual(self, t, y, ydot):
         """``R(t, y, dy/dt)``: momentum (v rows), fluidity (g rows), elastic relaxation (rho rows)."""
-        n, x, jac = self.n, self.x, self.jac
+        n, jac = self.n, self.jac
         v, g, rho, rho_n, mu = self.fields(y)
         vdot, gdot, rdot = ydot[self.iv], ydot[self.ig], ydot[self.ir]
         out = np.empty(self.size)
@@ -607,7 +608,10 @@ class BDF2Stepper:
         y = p.consistent_walls(t1, pred)
         w = self.weights(yn, y)
         converged, norm = False, math.inf
-        ydot = lambda z: alpha * z + beta
+
+        def ydot(z):
+            return alpha * z + beta
+
         for sweep in range(3):
             # simplified Newton with a frozen iteration matrix, damped by the natural monotonicity test (the next
             # update must shrink); the previous step's matrix is kept while alpha stays within 20 % and Newton
@@ -902,12 +906,11 @@ def _steady_state(problem: TransientProblem):
 def _from_steady(problem: TransientProblem, res):
     x = np.asarray(res.x, dtype=float)
     coord = np.asarray(problem.case.output_coordinate(problem.x), dtype=float)
-    if problem.case.mirrored:
-        keep = x >= coord[0] - 1e-12
-        x = x[keep]
-        take = lambda f: np.asarray(f, dtype=float)[keep]
-    else:
-        take = lambda f: np.asarray(f, dtype=float)
+    keep = x >= coord[0] - 1e-12 if problem.case.mirrored else np.ones(x.size, dtype=bool)
+    x = x[keep]
+
+    def take(f):
+        return np.asarray(f, dtype=float)[keep]
     v = np.interp(coord, x, take(res.velocity))
     g = np.interp(coord, x, take(res.fluidity))
     level = res.scalars.get("drive_stress")
