@@ -103,6 +103,16 @@ def test_annular_start_up_ends_on_the_steady_solution():
     assert res.series["drive_velocity"][-1] == 1.0
 
 
+def test_planar_start_up_with_gravity_ends_on_the_steady_solution():
+    """kk2012 disks, planar shear with gravity (P grows with depth), wall speed ramped to 1."""
+    case = ngflow.PlanarShear(height=20, weight=0.05, wall_speed=1.0)
+    res = tr.solve_transient(case, 2000.0, points=100, wall_speed=ramp, stop_when_steady=1e-9, rtol=1e-5)
+    assert res.success and res.status == 24, res.message
+    ref = solve_steady(case, mesh=res.x)
+    assert np.max(np.abs(res.velocity[-1] - ref.velocity)) < 1e-5 * ref.velocity.max()
+    np.testing.assert_allclose(res.pressure[-1], 1.0 + 0.05 * res.x, rtol=1e-14)
+
+
 def test_chute_switched_on_from_rest_ends_on_the_steady_solution():
     """kk2012 disks, gravity on at t = 0 on a chute at rest: the centre velocity is the steady solver's."""
     case = ngflow.VerticalChute(width=20, weight=0.05)
