@@ -363,7 +363,7 @@ def test_cli_sweep_and_plot(tmp_path, monkeypatch, capsys):
                         (["sweep", "plot", "s.nc", "--workers", "2"], "--workers is for running a sweep"),
                         (["sweep", "s.toml", "--out", "t.nc", "--engine", "serial", "--workers", "2"],
                          "--workers applies to the process and dask"),
-                        (["sweep", "nope.toml"], "nope.toml: no such file")]:
+                        (["sweep", "nope.toml"], "sweep configuration not found: nope.toml")]:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert err.startswith("ngflow: error: ") and match in err and err.count("\n") == 1, (argv, err)

@@ -285,24 +285,11 @@ def load_sweep_config(path) -> SweepConfig:
         For a missing or malformed file and for every unknown key or bad value, naming the file and the
         field (``sweep.toml: parameters.radius.low must be a real number ...``).
     """
+    from ..io.toml import tomllib
+    from ..io.text import read_text
+
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise InputError(f"sweep configuration {path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"sweep configuration {path}: is a folder, not a file") from None
-    except OSError as exc:
-        raise InputError(f"sweep configuration {path}: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text") from None
-    try:
-        import tomllib
-    except ModuleNotFoundError:     # Python < 3.11
-        import tomli as tomllib
+    text = read_text(path, "sweep configuration")   # names the file; UTF-8 with a BOM allowed
     try:
         cfg = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
