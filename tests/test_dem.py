@@ -311,6 +311,12 @@ def test_datasets_from_synthetic_profiles_read_back(tmp_path, geometry):
         mui = read_dataset(written[1])
         assert mui.kind == "mu_I" and mui.inertial_number.size == 4       # bins 2 d from both walls
         assert np.allclose(mui.mu, pr.fields["mu"][2:6])
+        # a static cell: profiles.csv only (the model's planar shear needs a wall speed)
+        static = case_from_dict({"geometry": geometry, "cell": {"wall_speed": 0.0}})
+        (tmp_path / "static").mkdir()
+        out = write_profile_datasets(pr, static, str(tmp_path / "static"), {})
+        assert [os.path.basename(p) for p in out] == ["mu_I.toml"]
+        assert (tmp_path / "static" / "profiles.csv").exists() and not (tmp_path / "static" / "profile.toml").exists()
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -162,7 +162,7 @@ def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=
     tmp = tempfile.mkdtemp(prefix=".ngflow-dem-", dir=os.path.dirname(os.path.abspath(out)) or ".")
     try:
         write_profile_datasets(profiles, case, tmp, provenance)
-        series = read_series(record.folder)
+        series = read_series(record.folder, chunks=len(record.chunks))
         write_csv(os.path.join(tmp, "series.csv"), series,
                   [f"# {case.name}: time series (ngflow.dem.run), time in sqrt(m/P), stresses in P"])
         summary = {"case": case.name, "steady": steady, "settle_time": record.settle_time,

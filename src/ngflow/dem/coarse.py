@@ -343,7 +343,8 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     measured slip) and ``fixed_wall_velocity`` the material's at the fixed wall (the chute: the mean at its two
     walls), each with its block error as ``_error`` (so the fit treats them as measured, with a prior).
     ``mu_I`` (``planar_shear`` only): the bins further than ``exclude_walls`` from both walls
-    as (I, mu) pairs for the local law. ``profiles.csv``: every field with its error.
+    as (I, mu) pairs for the local law. ``profiles.csv``: every field with its error. A planar case at wall
+    speed 0 (a static packing) writes ``profiles.csv`` only.
 
     Parameters
     ----------
@@ -375,8 +376,8 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
         cols = {"x": depth[ok][order], "v": f["velocity"][ok][order], "dv": e["velocity"][ok][order],
                 "mu": f["mu"][ok][order], "P": f["pressure"][ok][order],
                 "phi": f["packing_fraction"][ok][order]}
-        bv = max(0.0, s["moving_wall_velocity"] - s["moving_wall_slip"]) if np.isfinite(s["moving_wall_slip"]) \
-            else "wall"
+        bv = s["moving_wall_velocity"] - s["moving_wall_slip"]
+        bv = float(bv) if np.isfinite(bv) and bv > 0 else "wall"    # the format takes a speed > 0 or "wall"
         velocity = {"unit": "model", "boundary_velocity": bv,
                     **_measured_wall("boundary_velocity", bv, s["moving_wall_slip_error"]),
                     **_measured_wall("fixed_wall_velocity", -s["fixed_wall_slip"], s["fixed_wall_slip_error"])}
@@ -400,8 +401,10 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
                     "fixed_wall_velocity", 0.5 * (s["fixed_wall_slip"] + s["moving_wall_slip"]),
                     0.5 * math.hypot(s["fixed_wall_slip_error"], s["moving_wall_slip_error"]))},
                 "stress": {"source": "measured", "exclude_walls": float(exclude_walls)}}
-    written.append(write_dataset(cols, os.path.join(folder, "profile.toml"), provenance=prov,
-                                 description=desc)[1])
+    # a static cell (planar at wall speed 0) has no profile to fit: the model's planar case needs a speed
+    if case.geometry == "chute" or case.wall_speed > 0:
+        written.append(write_dataset(cols, os.path.join(folder, "profile.toml"), provenance=prov,
+                                     description=desc)[1])
     if case.geometry == "planar_shear":
         inner = ok & (x > exclude_walls) & (x < gap - exclude_walls) & np.isfinite(f["mu"]) \
             & (f["inertial_number"] > 0) & np.isfinite(e["mu"])

@@ -121,19 +121,38 @@ def run_lammps(script: str, folder: str, log_name: str, *, lmp: str | None = Non
 # ---------------------------------------------------------------------------------------------------------
 # time series and steady state
 # ---------------------------------------------------------------------------------------------------------
-def read_series(folder) -> dict:
-    """The time series of every chunk of a run folder, concatenated in step order (a chunk run again after an
-    interruption replaces the rows of its steps). Returns column name -> array (``step`` and
-    :data:`SERIES_COLUMNS`)."""
+def read_series(folder, chunks: int | None = None) -> dict:
+    """The time series of a run folder's chunks, concatenated in step order.
+
+    Parameters
+    ----------
+    folder : str or path
+    chunks : int, optional
+        Read only ``series-000.txt`` .. ``series-<chunks - 1>.txt`` (the chunks ``state.json`` records as done:
+        the file of a chunk interrupted half-way is left out until that chunk is run again); default all.
+
+    Returns
+    -------
+    dict
+        Column name -> array: ``step`` and :data:`SERIES_COLUMNS`.
+    """
     folder = os.fspath(folder)
     rows: dict = {}
-    for name in sorted(f for f in os.listdir(folder) if re.fullmatch(r"series-\d{3}\.txt", f)):
-        data = np.loadtxt(os.path.join(folder, name), comments="#", ndmin=2)
-        if data.size == 0:
+    names = sorted(f for f in os.listdir(folder) if re.fullmatch(r"series-\d{3}\.txt", f))
+    if chunks is not None:
+        names = [n for n in names if int(n[7:10]) < chunks]
+    for name in names:
+        path = os.path.join(folder, name)
+        with open(path, encoding="utf-8") as fh:
+            lines = [ln for ln in fh if ln.strip() and not ln.startswith("#")]
+        if not lines:
             continue
-        if data.shape[1] != 1 + len(SERIES_COLUMNS):
-            raise InputError(f"{os.path.join(folder, name)}: expected {1 + len(SERIES_COLUMNS)} columns, got "
-                             f"{data.shape[1]}")
+        try:
+            data = np.array([[float(v) for v in ln.split()] for ln in lines])
+        except ValueError:
+            raise InputError(f"{path}: a row of the time series is not numbers (a truncated file?)") from None
+        if data.ndim != 2 or data.shape[1] != 1 + len(SERIES_COLUMNS):
+            raise InputError(f"{path}: expected {1 + len(SERIES_COLUMNS)} columns in every row")
         for r in data:
             rows[int(r[0])] = r
     if not rows:
@@ -371,7 +390,7 @@ def run_case(case: DemCase, folder, *, lmp: str | None = None, ranks: int = 1, r
     report = None
     if not any(c["phase"] == "average" for c in state["chunks"]):
         while True:
-            series = read_series(folder)
+            series = read_series(folder, chunks=len(state["chunks"]))
             if series["time"].size:
                 report = detect_steady(series["time"], {q: series[q] for q in STEADY_QUANTITIES},
                                        case.steady_window, case.steady_windows, case.steady_tolerance,
