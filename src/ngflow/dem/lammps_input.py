@@ -13,8 +13,9 @@ in the case's units (``d``, ``m``, ``P``; LAMMPS's own force unit is ``P`` times
 
 Chunk ``0`` reads the data file; every later chunk reads the restart file the previous one wrote (grains,
 velocities, masses, groups, the step count); the pair style, fixes, computes and neighbour settings are
-issued again (LAMMPS 2025.7 does not restore ``pair granular`` from a restart file, so the tangential
-contact history starts afresh at each chunk boundary: a small perturbation every ``run.chunk_time``).
+issued again (after ``read_restart`` the granular pair style was not in effect with LAMMPS 2025.7: a zero
+pair cutoff and lost atoms), so the tangential contact history starts afresh at each chunk boundary: a small
+perturbation every ``run.chunk_time``.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def input_script(case: DemCase, chunk: int, steps: int, *, restart_in: str | Non
                   f"set type {MOVING_WALL} mass 1.0"]
     else:
         lines += [f"read_restart {restart_in}"]
-    # issued again after read_restart too: LAMMPS 2025.7 does not restore pair granular's coefficients
+    # issued again after read_restart too: with LAMMPS 2025.7 the granular pair style was not in effect after it
     lines += ["pair_style granular",
               f"pair_coeff * * {case.contact_model} {k_n:.12g} {case.restitution:.12g} "
               f"damping coeff_restitution tangential linear_history {k_t:.12g} 1.0 {case.friction:.12g}"]
