@@ -264,3 +264,14 @@ def test_library_input_errors_from_the_console_are_one_line():
                            "--wall-speed", "1"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("ngflow: error: weight must be")
+
+
+def test_a_case_with_its_own_default_material_keeps_it_on_the_command_line(capsys):
+    """An inclined layer defaults to the dynamic form's glass beads; the CLI must not swap in the package
+    default (a kk2012 layer has no stopping height)."""
+    from ngflow.cases import InclinedLayer
+
+    code, out, _ = run(capsys, "solve", "incline", "--thickness", "10", "--angle", "25", "--points", "200",
+                       "--json")
+    assert code == 0
+    assert json.loads(out)["material"]["name"] == InclinedLayer.__dataclass_fields__["material"].default

@@ -20,7 +20,7 @@ _EXPORTS = {
                      "local_inertial_number", "local_fluidity", "cooperativity_length",
                      "inverse_squared_cooperativity_length"), ".rheology"),
     **dict.fromkeys(("FlowCase", "FluidityBC", "AnnularShear", "PlanarShear", "VerticalChute", "StressField",
-                     "GEOMETRIES", "register_geometry"), ".cases"),
+                     "InclinedLayer", "GEOMETRIES", "register_geometry"), ".cases"),
     **dict.fromkeys(("solve", "solve_steady", "solve_local", "METHODS"), ".solvers"),
     "solve_many": ".sweep.batch",
     "solve_fluidity": ".numerics",

@@ -12,4 +12,4 @@ from .stress_field import StressField
 from .incline import InclinedLayer
 
 __all__ = ["FlowCase", "FluidityBC", "Drive", "Kinematics", "GEOMETRIES", "register_geometry",
-           "AnnularShear", "PlanarShear", "VerticalChute", "StressField"]
+           "AnnularShear", "PlanarShear", "VerticalChute", "StressField", "InclinedLayer"]

@@ -12,105 +12,19 @@ from __future__ import annotations
 
 from .. import defaults
 from . import check_not_interrupted, int_in
+from ._cases import add_geometries, case_from_args, defer, offered  # noqa: F401 (offered: public)
 
 POINTS_RANGE = (5, 200_000)
-_DRIVES = {"wall_speed": "driving wall speed (> 0)",
-           "wall_stress": "driving wall shear stress S/P_wall (> mu_s)"}
-_PREFIX = "case__"     # namespace attributes of the case's own parameters (never clash with the options)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("solve", help="solve one steady flow of the paper's geometries",
                        description="Solve one steady flow in the paper's dimensionless units "
                                    "(lengths in d, stresses in P_wall, velocities in d sqrt(P_wall/m)).")
-    _defer(p, _add_geometries)
+    defer(p, lambda parser: add_geometries(parser, _add_options))
 
 
-def _defer(parser, populate) -> None:
-    """Make ``parser`` call ``populate(parser)`` once, just before it first parses or formats help."""
-    base = type(parser)
-
-    class _Deferred(base):
-        def _populate(self):
-            todo = self.__dict__.pop("_ngflow_populate", None)
-            if todo is not None:
-                todo(self)
-
-        def parse_known_args(self, *args, **kwargs):
-            self._populate()
-            return super().parse_known_args(*args, **kwargs)
-
-        def _parse_known_args2(self, *args, **kwargs):    # newer argparse may enter here
-            self._populate()
-            return super()._parse_known_args2(*args, **kwargs)
-
-        def format_help(self):
-            self._populate()
-            return super().format_help()
-
-        def format_usage(self):
-            self._populate()
-            return super().format_usage()
-
-    _Deferred.__name__ = base.__name__
-    _Deferred.plain_class = base
-    parser.__class__ = _Deferred
-    parser._ngflow_populate = populate
-
-
-def offered(cls) -> bool:
-    """Whether a case class can be given entirely by flags (its required fields are all parameters)."""
-    import dataclasses
-
-    if not dataclasses.is_dataclass(cls) or not cls.parameter_help:
-        return False
-    for f in dataclasses.fields(cls):
-        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-        if required and f.name not in cls.parameter_help and f.name not in _DRIVES:
-            return False
-    return True
-
-
-def _add_geometries(p) -> None:
-    from ..cases import GEOMETRIES
-
-    geo = p.add_subparsers(dest="geometry", metavar="GEOMETRY", parser_class=getattr(type(p), "plain_class", type(p)))
-    geo.required = True
-    for name, cls in GEOMETRIES.items():
-        if offered(cls):
-            _add_geometry(geo, name, cls)
-
-
-def _add_geometry(geo, name, cls) -> None:
-    import dataclasses
-
-    from ..rheology import MATERIALS
-
-    summary = cls.summary or name
-    g = geo.add_parser(name, help=summary, description=f"{summary}.")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for field_name, text in cls.parameter_help.items():
-        f = fields[field_name]
-        if f.default is not dataclasses.MISSING:
-            kwargs = {"default": f.default}
-        elif f.default_factory is not dataclasses.MISSING:
-            kwargs = {"default": f.default_factory()}
-        else:
-            kwargs = {"required": True}
-        g.add_argument(_flag(field_name), type=float, dest=_PREFIX + field_name, metavar=field_name.upper(),
-                       help=text, **kwargs)
-    drives = [d for d in _DRIVES if d in fields]
-    if len(drives) == 2:
-        group = g.add_mutually_exclusive_group(required=True)
-    else:
-        group = g
-    for d in drives:
-        required = len(drives) == 1 and fields[d].default is dataclasses.MISSING
-        group.add_argument(_flag(d), type=float, dest=_PREFIX + d, metavar=d.split("_")[1].upper(),
-                           help=_DRIVES[d], **({"required": True} if required else {}))
-    if "material" in fields:
-        g.add_argument("--material", default=defaults.MATERIAL, choices=sorted(MATERIALS),
-                       help=f"material preset (default {defaults.MATERIAL})")
+def _add_options(g, cls, drives) -> None:
     low, high = POINTS_RANGE
     g.add_argument("--points", type=int_in("points", low, high), default=defaults.POINTS,
                    help=f"mesh nodes on the solved interval (integer in [{low}, {high}], default {defaults.POINTS})")
@@ -120,18 +34,6 @@ def _add_geometry(geo, name, cls) -> None:
                    help="write --csv even when the solve does not converge (its header says so)")
     g.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     g.set_defaults(run=_run, case_class=cls)
-
-
-def _flag(field_name: str) -> str:
-    return "--" + field_name.replace("_", "-")
-
-
-def case_from_args(args):
-    """The case the parsed ``args`` describe."""
-    params = {k[len(_PREFIX):]: v for k, v in vars(args).items() if k.startswith(_PREFIX)}
-    if getattr(args, "material", None) is not None:
-        params["material"] = args.material
-    return args.case_class(**params)
 
 
 def _run(args) -> int:

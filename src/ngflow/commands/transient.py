@@ -10,50 +10,21 @@ unless ``--write-failed``.
 from __future__ import annotations
 
 from . import check_not_interrupted, int_in
-from .solve import _DRIVES, _PREFIX, _defer, _flag, case_from_args, offered
+from ._cases import add_geometries, case_from_args, defer
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("transient", help="integrate a flow in time (start-up, cessation)",
                        description="Integrate momentum, elastic relaxation and the material's fluidity equation "
                                    "in time (units: lengths d, stresses the reference pressure, times t_i).")
-    _defer(p, _add_geometries)
+    defer(p, lambda parser: add_geometries(parser, _add_options, description="; integrated in time",
+                                           drive_required=False, material_help="; its model and t0 give the "
+                                           "fluidity equation"))
 
 
-def _add_geometries(p) -> None:
-    from ..cases import GEOMETRIES
-
-    geo = p.add_subparsers(dest="geometry", metavar="GEOMETRY", parser_class=getattr(type(p), "plain_class", type(p)))
-    geo.required = True
-    for name, cls in GEOMETRIES.items():
-        if offered(cls):
-            _add_geometry(geo, name, cls)
-
-
-def _add_geometry(geo, name, cls) -> None:
-    import dataclasses
-
-    from .. import defaults
-    from ..rheology import MATERIALS
+def _add_options(g, cls, drives) -> None:
     from ..solvers.transient import DEFAULT_POINTS, DENSITY, SHEAR_MODULUS
 
-    summary = cls.summary or name
-    g = geo.add_parser(name, help=summary, description=f"{summary}; integrated in time.")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for field_name, text in cls.parameter_help.items():
-        f = fields[field_name]
-        kwargs = {"required": True} if f.default is dataclasses.MISSING else {"default": f.default}
-        g.add_argument(_flag(field_name), type=float, dest=_PREFIX + field_name, metavar=field_name.upper(),
-                       help=text, **kwargs)
-    drives = [d for d in _DRIVES if d in fields]
-    group = g.add_mutually_exclusive_group(required=True) if len(drives) == 2 else g
-    for d in drives:
-        group.add_argument(_flag(d), type=float, dest=_PREFIX + d, metavar=d.split("_")[1].upper(), help=_DRIVES[d])
-    if "material" in fields:
-        default = fields["material"].default
-        default = default if isinstance(default, str) else defaults.MATERIAL
-        g.add_argument("--material", default=default, choices=sorted(MATERIALS),
-                       help=f"material preset (default {default}); its model and t0 give the fluidity equation")
     g.add_argument("--t-end", type=float, required=True, metavar="T", help="final time (> 0, units of t_i)")
     g.add_argument("--points", type=int_in("points", 5, 100_000), default=DEFAULT_POINTS,
                    help=f"mesh nodes (integer in [5, 100000], default {DEFAULT_POINTS})")
