@@ -9,7 +9,7 @@ serial run in the tests). A task is a chunk of cases (:func:`ngflow.sweep.engine
 from __future__ import annotations
 
 from ..errors import InputError, check_int, check_real
-from .engines import sigint_held_for_children
+from ._workers import sigint_held_for_children
 
 __all__ = ["DaskEngine"]
 
@@ -38,7 +38,7 @@ class DaskEngine:
             import distributed  # noqa: F401
         except ImportError:
             raise InputError("the 'dask' engine needs dask distributed: pip install 'ngflow[dask]'") from None
-        from .engines import default_workers
+        from ._workers import default_workers
 
         if scheduler is not None and workers is not None:
             raise InputError("workers applies to a local Dask cluster; with a scheduler the cluster decides")

@@ -25,13 +25,10 @@ of a second, measured by ``benchmarks/sweep.py``. Tasks are therefore chunks of 
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import signal
-import threading
 
 from ..errors import InputError, check_choice, check_int
+from ._workers import default_workers, sigint_held_for_children
 
 __all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "default_workers", "chunk_size",
            "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS"]
@@ -44,14 +41,6 @@ MIN_TASK_SECONDS = 0.05
 TARGET_TASK_SECONDS = 0.25
 #: Tasks per worker aimed at when a sweep is too small for :data:`TARGET_TASK_SECONDS` tasks.
 TASKS_PER_WORKER = 4
-
-
-def default_workers() -> int:
-    """The CPUs this process may use (its affinity mask where the platform reports one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def estimated_solve_seconds(points: int) -> float:
@@ -113,37 +102,6 @@ class SerialEngine:
     def map_unordered(self, fn, tasks):
         for i, task in enumerate(tasks):
             yield i, fn(task)
-
-
-@contextlib.contextmanager
-def sigint_held_for_children():
-    """Start worker processes under this block: Ctrl-C stays this process's to handle, and is not lost.
-
-    Ctrl-C in a terminal reaches the whole process group; it is the parent's to handle (cancel what has not
-    started, keep what has finished), not each booting worker's to print a traceback for. Inside the block
-    SIGINT is blocked in this thread, so children started from it (or from threads started inside it)
-    inherit the blocked mask, which survives fork and exec where a Python handler does not; and an interrupt
-    that arrives meanwhile (the kernel hands it to another thread) is only recorded, then passed to the
-    previous handler when the block ends, so it is raised here, after the workers exist, never halfway
-    through starting them. Main thread on POSIX only; elsewhere a no-op. An ignored SIGINT stays ignored.
-    """
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    seen = []
-    previous_mask = mask(signal.SIG_BLOCK, {signal.SIGINT})
-    previous = signal.getsignal(signal.SIGINT)
-    if callable(previous):
-        signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
-    try:
-        yield
-    finally:
-        if callable(previous):
-            signal.signal(signal.SIGINT, previous)
-        mask(signal.SIG_SETMASK, previous_mask)
-        if seen:
-            previous(signal.SIGINT, None)      # Python's default handler (or the CLI's) raises KeyboardInterrupt
 
 
 def _worker_init() -> None:
