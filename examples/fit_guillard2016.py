@@ -56,7 +56,7 @@ def load():
 
 def dataset_for(spec: dict, hd: float, **changes):
     """The Guillard dataset with grain diameter H/hd (and any other sidecar keys changed)."""
-    from ngflow.io.datasets import dataset_from_spec
+    from ngflow.io.spec import dataset_from_spec
 
     spec = copy.deepcopy(spec)
     spec["units"]["grain_diameter"] = f"{H_METRES / hd!r} m"

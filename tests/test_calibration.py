@@ -353,7 +353,7 @@ def test_exact_data_has_zero_residual_at_the_true_parameters(residual):
 def test_dimension_mismatch_of_converted_data(tmp_path):
     f = tmp_path / "d.csv"
     f.write_text("x,v\n0.01,0.1\n0.02,0.05\n")
-    from ngflow.io.datasets import dataset_from_spec
+    from ngflow.io.spec import dataset_from_spec
 
     ds = dataset_from_spec({"file": str(f), "geometry": {"type": "planar", "height": "5 cm", "wall_speed": "1 m/s"},
                             "position": {"unit": "m"}, "velocity": {"unit": "m/s"},

@@ -17,7 +17,8 @@ import pytest
 import ngflow
 from ngflow.analysis.calibration import fit, predict_profile
 from ngflow.errors import InputError
-from ngflow.io.datasets import MuIDataset, ProfileDataset, dataset_from_spec
+from ngflow.io.datasets import MuIDataset, ProfileDataset
+from ngflow.io.spec import dataset_from_spec
 
 BASE = ngflow.get_material("kk2012-disks")
 TRUE = dataclasses.replace(BASE, A=0.4, alpha=0.5)

@@ -9,8 +9,8 @@ import os
 import numpy as np
 import pytest
 
-from ngflow.io.datasets import (Conversion, MuIDataset, ProfileDataset, dataset_from_spec, parse_quantity,
-                             read_dataset, read_table)
+from ngflow.io.datasets import Conversion, MuIDataset, ProfileDataset, parse_quantity, read_table
+from ngflow.io.spec import dataset_from_spec, read_dataset
 from ngflow.errors import InputError
 
 DATA = os.path.join(os.path.dirname(__file__), "data")

@@ -11,7 +11,8 @@ import pytest
 
 import ngflow
 from ngflow.errors import InputError
-from ngflow.io.datasets import MuIDataset, ProfileDataset, dataset_from_spec, read_dataset, write_dataset
+from ngflow.io.datasets import MuIDataset, ProfileDataset
+from ngflow.io.spec import dataset_from_spec, read_dataset, write_dataset
 from ngflow.io.tables import read_table, write_csv
 from ngflow.io.toml import dump_toml, tomllib
 

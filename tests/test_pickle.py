@@ -22,7 +22,8 @@ import pytest
 import ngflow
 from ngflow.analysis.calibration import fit, predict_profile
 from ngflow.analysis.locus import locus_from_result
-from ngflow.io.datasets import MuIDataset, ProfileDataset, dataset_from_spec
+from ngflow.io.datasets import MuIDataset, ProfileDataset
+from ngflow.io.spec import dataset_from_spec
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 GUILLARD = os.path.join(DATA, "guillard2016-planar-shear-gravity-dem.csv")

@@ -10,6 +10,12 @@
 * :mod:`~ngflow.io.spec` -- the dataset format (CSV + TOML sidecar): read, build from keys, write.
 """
 
-from .atomic import current_umask, write_atomic, write_files, write_folder
+from .._lazy import lazy_namespace
 
-__all__ = ["write_atomic", "write_files", "write_folder", "current_umask"]
+_EXPORTS = {
+    **dict.fromkeys(("write_atomic", "write_files", "write_folder", "current_umask"), ".atomic"),
+    **dict.fromkeys(("read_dataset", "dataset_from_spec", "write_dataset"), ".spec"),
+    **dict.fromkeys(("ProfileDataset", "MuIDataset"), ".datasets"),
+}
+__all__ = list(_EXPORTS)
+__getattr__, __dir__ = lazy_namespace(__name__, _EXPORTS)

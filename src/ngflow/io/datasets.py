@@ -6,9 +6,9 @@ The flow's facts (its interval, mirror symmetry, wall fields, how a case is buil
 class registered in :data:`ngflow.cases.GEOMETRIES` under the dataset's ``geometry`` (``"stress_field"`` and
 ``"stress-field"`` name the same class). A :class:`MuIDataset` holds pairs ``(I, mu)``.
 
-Reading and writing the file format (CSV + TOML sidecar) is :mod:`ngflow.io.spec`; its names
-(:func:`read_dataset`, :func:`dataset_from_spec`, :func:`write_dataset`) and :class:`Conversion`,
-:func:`parse_quantity`, :func:`read_table` and ``tomllib`` stay importable from here.
+Reading and writing the file format (CSV + TOML sidecar) is :mod:`ngflow.io.spec` (its functions are also
+in :mod:`ngflow.io`); :class:`Conversion`, :func:`parse_quantity`, :func:`read_table` and ``tomllib`` stay
+importable from here.
 
 Reference: Kamrin & Koval, PRL 108, 178301 (2012): boundary values use the velocity of the material next to
 the driving wall, not the wall's own.
@@ -33,27 +33,12 @@ __all__ = [
     "Conversion",
     "ProfileDataset",
     "MuIDataset",
-    "read_dataset",
-    "dataset_from_spec",
-    "write_dataset",
     "parse_quantity",
     "read_table",
     "geometry_class",
     "geometry_types",
     "tomllib",
 ]
-
-#: Names defined in :mod:`ngflow.io.spec`, re-exported here on first use (spec imports this module).
-_FROM_SPEC = ("read_dataset", "dataset_from_spec", "write_dataset")
-
-
-def __getattr__(name: str):
-    if name in _FROM_SPEC:
-        from . import spec
-
-        return getattr(spec, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 # ---------------------------------------------------------------------------------------------------------
 # the flow a dataset was measured in
