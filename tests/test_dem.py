@@ -300,6 +300,7 @@ def test_datasets_from_synthetic_profiles_read_back(tmp_path, geometry):
     if geometry == "chute":
         assert ds.geometry == "chute" and ds.parameters["width"] == pytest.approx(8.0)
         assert np.allclose(np.sort(ds.x), pr.position - 4.0)
+        assert np.array_equal(np.sort(ds.x), -np.sort(ds.x)[::-1])       # exactly symmetric (folded in fits)
     else:
         assert ds.geometry == "planar" and ds.parameters["height"] == pytest.approx(8.0)
         assert np.allclose(ds.x, 8.0 - pr.position[::-1])

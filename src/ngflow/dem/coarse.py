@@ -389,7 +389,10 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
                 "velocity": velocity,
                 "stress": {"source": "measured", "exclude_walls": float(exclude_walls)}}
     else:
-        centre = x - 0.5 * gap
+        raw = x - 0.5 * gap
+        # exactly antisymmetric about the centre line (the bins are symmetric but their centres only to rounding):
+        # a fit folds a chute's measured stress to |x|, where positions 1e-15 apart would be distinct samples
+        centre = 0.5 * (raw - raw[::-1])
         cols = {"x": centre[ok], "v": -f["velocity"][ok], "dv": e["velocity"][ok], "mu": f["mu"][ok],
                 "P": f["pressure"][ok], "phi": f["packing_fraction"][ok]}
         desc = {"name": f"{case.name}-profile", "geometry": {"type": "chute", "width": gap,
