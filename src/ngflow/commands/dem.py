@@ -219,7 +219,9 @@ def _calibrate(args) -> int:
     import json
     import sys
 
-    from ..cli import build_parser
+    import argparse
+
+    from . import fit as fit_command
     from ..io.atomic import write_atomic
     from ..io.toml import dump_toml
 
@@ -255,7 +257,10 @@ def _calibrate(args) -> int:
     argv = ["fit", fit_path, "--out", os.path.join(out, "fit"), "--force", "--no-progress"]
     if args.no_plots:
         argv.append("--no-plots")
-    fit_args = build_parser().parse_args(argv)
+    # the fit command's own parser (a sibling command, not the whole CLI above this module)
+    parser = argparse.ArgumentParser(prog="ngflow")
+    fit_command.add_parser(parser.add_subparsers())
+    fit_args = parser.parse_args(argv)
     code = int(fit_args.run(fit_args) or 0)
     if not steady:
         print("ngflow dem calibrate: at least one case was not steady (see its summary.json)", file=sys.stderr)
