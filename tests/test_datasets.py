@@ -258,3 +258,18 @@ def test_missing_files_and_bad_toml(tmp_path):
     bad = _write(tmp_path, "bad.toml", "file = \n")
     with pytest.raises(InputError, match="not valid TOML"):
         read_dataset(bad)
+
+
+def test_measured_stress_positions_equal_to_rounding_are_one_sample():
+    """A chute's bins at -x and x, folded to |x|, differ by rounding; kept apart they wreck the interpolant."""
+    from ngflow.io.datasets import ProfileDataset
+
+    x = np.linspace(1.0, 19.0, 10)
+    xs = np.concatenate([-x[::-1] * (1 + 1e-15), x])
+    mu = 0.02 * np.abs(xs)
+    ds = ProfileDataset(name="c", geometry="chute", parameters={"width": 40.0, "weight": 0.02}, x=xs,
+                        velocity=np.ones_like(xs), mu=mu, pressure=np.ones_like(xs), stress_source="measured")
+    f_mu, f_p = ds.stress_interpolants()
+    probe = np.linspace(1.0, 19.0, 37)
+    np.testing.assert_allclose(f_mu(probe), 0.02 * probe, rtol=1e-12)
+    np.testing.assert_allclose(f_p(probe), 1.0, rtol=1e-12)

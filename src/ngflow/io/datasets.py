@@ -435,7 +435,12 @@ class ProfileDataset:
             x = np.abs(x)
         order = np.argsort(x, kind="stable")
         x, mu, p = x[order], mu[order], p[order]
-        ux, inv = np.unique(x, return_inverse=True)
+        # positions equal to within rounding (a folded chute's -x and x written to 15 digits) are one sample:
+        # kept apart, their 1e-15 spacing makes the interpolant's slopes blow up
+        scale = max(1.0, float(np.max(np.abs(x)))) if x.size else 1.0
+        new_group = np.concatenate([[True], np.diff(x) > 1e-9 * scale])
+        inv = np.cumsum(new_group) - 1
+        ux = np.bincount(inv, weights=x) / np.bincount(inv)
         if ux.size < 4:
             raise InputError(f"{self.name}: the measured stress needs >= 4 distinct positions away from the "
                              f"walls (stress.exclude_walls), got {ux.size}")
