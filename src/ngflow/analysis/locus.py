@@ -66,6 +66,7 @@ from scipy import linalg, sparse
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import brentq, minimize_scalar
 
+from .. import defaults
 from .. import rheology as rh
 from ..errors import InputError, check_choice, check_real
 from ..cases import FlowCase
@@ -453,7 +454,7 @@ def infer_locus(x, velocity, *, mu=None, pressure=None, case: FlowCase | None = 
     metric = "cartesian" if metric is None else metric
     check_choice("metric", metric, ("cartesian", "polar"))
     polar = metric == "polar"
-    mat = rh.get_material("kk2012-disks" if material is None else material).dimensionless()
+    mat = rh.get_material(defaults.MATERIAL if material is None else material).dimensionless()
     velocity_floor = check_real("velocity_floor", velocity_floor, low=0.0, high=1.0, low_open=False)
     wall_trim = check_real("wall_trim", wall_trim, low=0.0, low_open=False)
     keep = np.isfinite(x) & np.isfinite(v) & (v > 0.0)

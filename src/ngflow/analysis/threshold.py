@@ -30,6 +30,7 @@ import numpy as np
 from scipy.linalg import eigh_tridiagonal
 from scipy.optimize import brentq
 
+from .. import defaults
 from ..cases.base import FlowCase, FluidityBC
 from ..errors import InputError, check_int, check_real
 from ..rheology import get_material
@@ -233,7 +234,7 @@ def arrests(case: FlowCase, t_end: float = 100.0, *, seed: float = 1e-8, points:
     from ..solvers.transient import TransientState, solve_transient
     from ..solvers.dynamic import case_mesh
 
-    x = case_mesh(case, check_int("points", points, low=5), 0.05)
+    x = case_mesh(case, check_int("points", points, low=5), defaults.WALL_SPACING)
     a, b = case.interval()
     kinds = [_end_kind(bc) for bc in case.boundary_conditions()]
     if kinds[0] == "zero":

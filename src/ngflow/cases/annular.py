@@ -7,6 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import defaults
 from ..rheology import Material
 from .base import (FlowCase, FluidityBC, _check_drive, _check_size, _parse_bcs, _resolve_material,
                    _sheared_drive, register_geometry)
@@ -35,7 +36,7 @@ class AnnularShear(FlowCase):
     radius: float
     wall_speed: float | None = None
     wall_stress: float | None = None
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     inner_wall: FluidityBC | str | float = "local"
     outer_wall: FluidityBC | str | float = "local"
 

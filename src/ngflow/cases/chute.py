@@ -7,6 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import defaults
 from ..errors import check_real
 from ..rheology import Material
 from .base import (WEIGHT_MAX, Drive, FlowCase, FluidityBC, _check_size, _parse_bcs, _resolve_material,
@@ -35,7 +36,7 @@ class VerticalChute(FlowCase):
 
     width: float
     weight: float
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     wall: FluidityBC | str | float = "local"
 
     name: ClassVar[str] = "chute"

@@ -7,6 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import defaults
 from ..rheology import Material
 from .base import (FlowCase, FluidityBC, _check_drive, _check_size, _check_weight, _parse_bcs,
                    _resolve_material, _sheared_drive, register_geometry)
@@ -39,7 +40,7 @@ class PlanarShear(FlowCase):
     weight: float = 0.0
     wall_speed: float | None = None
     wall_stress: float | None = None
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     top_wall: FluidityBC | str | float = "local"
     bottom_wall: FluidityBC | str | float = "local"
 

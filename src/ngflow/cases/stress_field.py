@@ -7,6 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .. import defaults
 from ..errors import InputError, check_choice, check_real
 from ..rheology import Material
 from .base import (POSITION_MAX, SPEED_RANGE, Drive, FlowCase, FluidityBC, Kinematics, _check_size, _parse_bcs,
@@ -93,7 +94,7 @@ class StressField(FlowCase):
     bc_a: FluidityBC | str | float = "local"
     bc_b: FluidityBC | str | float = "local"
     fixed_end: str = "b"
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     wall_speed: float | None = None
 
     name: ClassVar[str] = "stress-field"

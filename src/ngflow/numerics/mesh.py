@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ..defaults import WALL_SPACING, YIELD_SPACING
 from ..errors import InputError, check_real
 
 __all__ = ["clustered_mesh"]
@@ -20,9 +21,9 @@ __all__ = ["clustered_mesh"]
 _MIN_RELATIVE_SPACING = 1e-12
 
 
-def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = 0.05,
-                   spacing_b: float | None = 0.05, uniform_fraction: float = 0.5,
-                   interior: tuple = (), interior_spacing: float = 0.05) -> np.ndarray:
+def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SPACING,
+                   spacing_b: float | None = WALL_SPACING, uniform_fraction: float = 0.5,
+                   interior: tuple = (), interior_spacing: float = YIELD_SPACING) -> np.ndarray:
     """Return ``n`` increasing nodes on ``[a, b]``, clustered at the ends and at given interior points.
 
     Parameters

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import defaults
 from .. import rheology as rh
 from ..analysis.locus import locus_from_result
 from ..errors import InputError
@@ -228,7 +229,7 @@ def _locus_curves(material, results):
     return curves, checks
 
 
-def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, material="kk2012-disks") -> PaperData:
+def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, material=defaults.MATERIAL) -> PaperData:
     """Compute every model curve of figures 2 and 3 (and, optionally, the local-law predictions).
 
     Parameters

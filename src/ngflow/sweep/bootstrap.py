@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
 from ..errors import InputError, check_int, check_real
 
 __all__ = ["bootstrap_fit", "multistart_fit", "resample_dataset", "BootstrapResult", "MultistartResult"]
@@ -297,7 +298,7 @@ def multistart_fit(datasets, parameters=("A", "alpha"), starts: int = 8, *, mate
     seed = check_int("seed", seed, low=0)
     datasets, parameters, options = _prepare(datasets, parameters, options, option_kwargs)
     options = dataclasses.replace(options, starts=1)
-    base = get_material("kk2012-disks" if material is None else material)
+    base = get_material(defaults.MATERIAL if material is None else material)
     box = {p: tuple((bounds or {}).get(p, DEFAULT_BOUNDS[p])) for p in parameters}
     points = [[float(getattr(base, p)) for p in parameters]]
     if starts > 1:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 
+from ... import defaults
 from ...errors import InputError, check_choice
 from ...io.spec import dataset_from_spec
 from ...io.toml import check_keys, load_toml, table
@@ -45,7 +46,7 @@ def load_fit_config(path) -> dict:
     cfg = load_toml(path, "fit configuration")
     try:
         check_keys(cfg, _CONFIG_KEYS, "fit configuration")
-        material = _config_material(cfg.get("material", "kk2012-disks"))
+        material = _config_material(cfg.get("material", defaults.MATERIAL))
         params = cfg.get("parameters", ["A", "alpha"])
         if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
             raise InputError(f"parameters must be a list of names among {', '.join(PARAMETERS)}, got {params!r}")

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ... import defaults
 from ...errors import InputError, check_choice
 from ...io.datasets import MuIDataset, ProfileDataset
 from ...rheology import get_material
@@ -171,7 +172,7 @@ def cross_validate(datasets, parameters=("A", "alpha"), material=None, *, forms=
     elif option_kwargs:
         options = dataclasses.replace(options, **option_kwargs)
     options = dataclasses.replace(options, local_fit=False)
-    base = get_material("kk2012-disks" if material is None else material)
+    base = get_material(defaults.MATERIAL if material is None else material)
     start = time.perf_counter()
     table, preds, results = {}, [], {}
     for form in forms:

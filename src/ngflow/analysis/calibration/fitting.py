@@ -13,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ... import defaults
 from ...errors import InputError, check_choice, check_real
 from ...io.datasets import MuIDataset, ProfileDataset
 from ...rheology import Material, get_material
@@ -93,7 +94,7 @@ def fit(datasets: "Sequence[ProfileDataset | MuIDataset] | ProfileDataset | MuID
         check_choice("parameters entry", p, PARAMETERS)
     if len(set(parameters)) != len(parameters):
         raise InputError(f"parameters must not repeat, got {parameters}")
-    base = get_material("kk2012-disks" if material is None else material)
+    base = get_material(defaults.MATERIAL if material is None else material)
     initial = dict(initial or {})
     for k in initial:
         check_choice("initial key", k, PARAMETERS)
