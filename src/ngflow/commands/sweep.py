@@ -157,7 +157,7 @@ def _plot(args) -> int:
     import io
 
     from ..io.atomic import write_atomic
-    from ..sweep.plot import plot_sweep
+    from ..plotting.sweep import plot_sweep
     from ..sweep.run import open_result
 
     if args.result is None:

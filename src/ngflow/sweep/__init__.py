@@ -25,7 +25,7 @@ _EXPORTS = {
     **dict.fromkeys(("run_sweep", "sidecar_path", "open_result"), ".run"),
     **dict.fromkeys(("bootstrap_fit", "multistart_fit", "BootstrapResult", "MultistartResult",
                      "resample_dataset"), ".bootstrap"),
-    "plot_sweep": ".plot",
+    "plot_sweep": "..plotting.sweep",
 }
 
 __all__ = list(_EXPORTS)
