@@ -24,8 +24,9 @@ _EXPORTS = {
     **dict.fromkeys(("FluidityProblem", "COORDINATES"), ".problem"),
     **dict.fromkeys(("solve_fluidity_fem", "PRECONDITIONERS", "MESSAGES"), ".fluidity"),
     **dict.fromkeys(("FluidityResult", "FIELD_UNITS"), ".result"),
+    **dict.fromkeys(("FlowProblem", "FlowResult", "solve_flow_fem", "FLOW_MESSAGES"), ".flow"),
 }
-_SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "methods")
+_SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "flow", "methods")
 
 __all__ = [*_EXPORTS, "geometry"]
 

@@ -6,7 +6,7 @@ This module imports nothing heavy, so ``ngflow.solvers`` can register the method
 
 from __future__ import annotations
 
-__all__ = ["FEM_METHODS", "fem_fluidity"]
+__all__ = ["FEM_METHODS", "fem_fluidity", "fem_flow"]
 
 
 def fem_fluidity(problem, **options):
@@ -16,5 +16,12 @@ def fem_fluidity(problem, **options):
     return solve_fluidity_fem(problem, **options)
 
 
+def fem_flow(problem, **options):
+    """:func:`ngflow.fem.flow.solve_flow_fem` (the coupled steady flow: velocity, pressure, fluidity)."""
+    from .flow import solve_flow_fem
+
+    return solve_flow_fem(problem, **options)
+
+
 #: method name -> entry point, merged into :data:`ngflow.solvers.METHODS`
-FEM_METHODS = {"fem-fluidity": fem_fluidity}
+FEM_METHODS = {"fem-fluidity": fem_fluidity, "fem-flow": fem_flow}

@@ -17,7 +17,7 @@ import ngsolve
 from ..errors import InputError
 from ..results.base import FieldResult
 
-__all__ = ["FluidityResult", "FIELD_UNITS"]
+__all__ = ["FluidityResult", "FIELD_UNITS", "write_vtu", "evaluate_at", "l2_difference"]
 
 #: Fields at the vertices (besides the coordinates), with their units in the paper's dimensionless system.
 FIELD_UNITS = {
@@ -149,15 +149,7 @@ class FluidityResult(FieldResult):
     def evaluate(self, points, field: str = "fluidity") -> np.ndarray:
         """A field at given points, shape ``(n, dim)`` (or ``(dim,)`` for one point); points must lie in the
         mesh."""
-        pts = np.atleast_2d(np.asarray(points, dtype=float))
-        if pts.ndim != 2 or pts.shape[1] != self.mesh.dim:
-            raise InputError(f"points must have shape (n, {self.mesh.dim}), got {np.shape(points)}")
-        cf = self.coefficient(field)
-        mips = self.mesh(*pts.T)
-        outside = np.flatnonzero(np.asarray(mips["nr"]).ravel() < 0)
-        if outside.size:
-            raise InputError(f"points must lie in the mesh; {outside.size} do not, the first {pts[outside[0]]}")
-        return np.asarray(cf(mips)).ravel()
+        return evaluate_at(self.mesh, self.coefficient(field), points)
 
     def compare(self, reference, order: int | None = None) -> dict:
         """Norms of ``g - reference`` over the domain, by quadrature on the finest mesh.
@@ -179,53 +171,75 @@ class FluidityResult(FieldResult):
             ``l2`` (``||e||_2``), ``relative_l2`` (``||e||_2 / ||reference||_2``) and ``max`` (largest
             ``|e|`` at the quadrature points).
         """
-        mesh = self.mesh
-        kind = {2: ngsolve.ET.TRIG, 3: ngsolve.ET.TET}[mesh.dim]
-        elements = mesh.ngmesh.Elements2D() if mesh.dim == 2 else mesh.ngmesh.Elements3D()
-        if np.any(elements.NumPy()["type"] != int(kind)):
-            raise InputError("compare needs a mesh of triangles (2D) or tetrahedra (3D)")
-        rule = ngsolve.IntegrationRule(kind, 2 * self.order + 2 if order is None else int(order))
-        mips = mesh.MapToAllElements(rule, ngsolve.VOL)
-        jac = np.abs(np.asarray(ngsolve.Det(ngsolve.specialcf.JacobianMatrix(mesh.dim))(mips)).ravel())
-        weights = jac * np.tile(np.asarray(rule.weights), mesh.ne)
-        coords = [np.asarray(c(mips)).ravel() for c in (ngsolve.x, ngsolve.y, ngsolve.z)[: mesh.dim]]
-        if self.problem.coordinates == "axisymmetric":
-            weights = weights * coords[0]
-        g = np.asarray(self.gridfunction(mips)).ravel()
-        ref = np.asarray(reference(*coords), dtype=float).ravel()
-        if ref.shape != g.shape:
-            raise InputError(f"reference must return one value per point (shape {g.shape}), got {ref.shape}")
-        err = g - ref
-        l2 = float(np.sqrt(np.sum(weights * err * err)))
-        norm = float(np.sqrt(np.sum(weights * ref * ref)))
-        return {"l2": l2, "relative_l2": l2 / norm if norm > 0 else float("inf"),
-                "max": float(np.max(np.abs(err)))}
+        return l2_difference(self.mesh, self.gridfunction, reference, 2 * self.order + 2 if order is None else
+                             int(order), self.problem.coordinates == "axisymmetric")
 
     # -- exports -------------------------------------------------------------------------------------
 
     def to_vtu(self, path, subdivision: int | None = None) -> None:
-        """Write the fields as a VTU file (ParaView), whole or not at all.
+        """Write the fields as a VTU file (ParaView), whole or not at all (:func:`write_vtu`);
+        ``subdivision`` defaults to ``order - 1``, so that a P2 field is drawn with its curvature."""
+        sub = max(self.order - 1, 0) if subdivision is None else subdivision
+        write_vtu(path, self.mesh, {n: self.coefficient(n) for n in FIELD_UNITS}, sub)
 
-        NGSolve's ``VTKOutput`` writes into a temporary folder beside ``path``; the file is then renamed into
-        place. ``subdivision`` (default ``order - 1``) bisects each element that many times, so that a P2
-        field is drawn with its curvature.
-        """
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise FileNotFoundError(2, "no such folder for the output file", path)
-        if os.path.isdir(path):
-            raise IsADirectoryError(21, "is a folder, not a file", path)
-        sub = max(self.order - 1, 0) if subdivision is None else int(subdivision)
-        if sub < 0:
-            raise InputError(f"subdivision must be >= 0, got {sub}")
-        names = list(FIELD_UNITS)
-        tmp = tempfile.mkdtemp(dir=folder, prefix=".tmp-vtu-")
-        try:
-            stem = os.path.join(tmp, "fields")
-            ngsolve.VTKOutput(self.mesh, coefs=[self.coefficient(n) for n in names], names=names,
-                              filename=stem, subdivision=sub).Do()
-            os.replace(stem + ".vtu", path)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
 
+def evaluate_at(mesh, cf, points) -> np.ndarray:
+    """``cf`` at points of ``mesh``, shape ``(n, dim)`` (or ``(dim,)``); refused if a point is outside."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    if pts.ndim != 2 or pts.shape[1] != mesh.dim:
+        raise InputError(f"points must have shape (n, {mesh.dim}), got {np.shape(points)}")
+    mips = mesh(*pts.T)
+    outside = np.flatnonzero(np.asarray(mips["nr"]).ravel() < 0)
+    if outside.size:
+        raise InputError(f"points must lie in the mesh; {outside.size} do not, the first {pts[outside[0]]}")
+    values = np.asarray(cf(mips))
+    return values.reshape(len(pts), -1)[:, 0] if cf.dim == 1 else values.reshape(len(pts), cf.dim)
+
+
+def l2_difference(mesh, cf, reference, degree: int, axisymmetric: bool = False) -> dict:
+    """``l2``, ``relative_l2`` and ``max`` of ``cf - reference`` by quadrature (degree ``degree``) on a simplicial
+    mesh; ``reference`` is a NumPy function of the coordinate arrays; weight ``r = x`` if axisymmetric."""
+    kind = {2: ngsolve.ET.TRIG, 3: ngsolve.ET.TET}[mesh.dim]
+    elements = mesh.ngmesh.Elements2D() if mesh.dim == 2 else mesh.ngmesh.Elements3D()
+    if np.any(elements.NumPy()["type"] != int(kind)):
+        raise InputError("compare needs a mesh of triangles (2D) or tetrahedra (3D)")
+    rule = ngsolve.IntegrationRule(kind, degree)
+    mips = mesh.MapToAllElements(rule, ngsolve.VOL)
+    jac = np.abs(np.asarray(ngsolve.Det(ngsolve.specialcf.JacobianMatrix(mesh.dim))(mips)).ravel())
+    weights = jac * np.tile(np.asarray(rule.weights), mesh.ne)
+    coords = [np.asarray(c(mips)).ravel() for c in (ngsolve.x, ngsolve.y, ngsolve.z)[: mesh.dim]]
+    if axisymmetric:
+        weights = weights * coords[0]
+    values = np.asarray(cf(mips)).ravel()
+    ref = np.asarray(reference(*coords), dtype=float).ravel()
+    if ref.shape != values.shape:
+        raise InputError(f"reference must return one value per point (shape {values.shape}), got {ref.shape}")
+    err = values - ref
+    l2 = float(np.sqrt(np.sum(weights * err * err)))
+    norm = float(np.sqrt(np.sum(weights * ref * ref)))
+    return {"l2": l2, "relative_l2": l2 / norm if norm > 0 else float("inf"), "max": float(np.max(np.abs(err)))}
+
+
+def write_vtu(path, mesh, fields: dict, subdivision: int = 0) -> None:
+    """Write coefficient functions on ``mesh`` as one VTU file, whole or not at all.
+
+    NGSolve's ``VTKOutput`` writes into a temporary folder beside ``path``; the file is then renamed into place
+    (so a reader never sees half a file, and a failure leaves no file). ``subdivision`` bisects each element
+    that many times for the output.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(2, "no such folder for the output file", path)
+    if os.path.isdir(path):
+        raise IsADirectoryError(21, "is a folder, not a file", path)
+    if isinstance(subdivision, bool) or not isinstance(subdivision, int) or subdivision < 0:
+        raise InputError(f"subdivision must be an integer >= 0, got {subdivision!r}")
+    tmp = tempfile.mkdtemp(dir=folder, prefix=".tmp-vtu-")
+    try:
+        stem = os.path.join(tmp, "fields")
+        ngsolve.VTKOutput(mesh, coefs=list(fields.values()), names=list(fields), filename=stem,
+                          subdivision=subdivision).Do()
+        os.replace(stem + ".vtu", path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

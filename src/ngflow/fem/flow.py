@@ -1,0 +1,528 @@
+"""The fully coupled steady flow on a 2D domain: velocity, pressure and fluidity in one Newton solve.
+
+Equations (Kamrin & Koval 2012; the flow rule of Henann & Kamrin 2013), quasi-static, no body force::
+
+    div(sigma) = 0,   sigma = -P I + 2 (P/g) D(u),   div(u) = 0,
+    lap(g) = k(mu) (g - g_loc(mu, P)),   mu = gamma_dot / g,   gamma_dot = sqrt(2 D:D)
+
+(``sigma' = 2 (P/g) D`` is ``gamma_dot = mu g`` with the stress codirectional with the strain rate;
+``tau = |sigma'|/sqrt(2) = mu P``). Every boundary is a wall with a given velocity (no slip); the
+confining pressure enters as the mean of ``P`` (a Lagrange multiplier): with velocities given on every wall
+the equations leave the pressure level free (an annular cell sheared at one speed can be run at any
+confinement), so it must be given.
+
+Regularisation of ``g -> 0``: the viscosity ``P/g`` and ``mu = gamma_dot/g`` use
+``g_eps = (g + sqrt(g**2 + eps**2)) / 2``, a smooth ``max(g, 0)`` (``g_eps = g (1 + O(eps**2/g**2))`` where
+``g >> eps``; ``eps/2`` at ``g = 0``; ``~ eps**2 / (4|g|)`` for ``g < 0``, so a negative iterate is met by
+a huge viscosity rather than a negative one, whose branch of solutions is spurious). ``gamma_dot`` is
+``sqrt(2 D:D + delta**2)`` so that its derivative is finite at rest.
+
+Discretisation: Taylor-Hood elements (velocity order ``p >= 2``, pressure ``p - 1``) and fluidity of order
+``p``; Dirichlet fluidity walls by Nitsche's method (their value ``g_loc(mu, P)`` depends on the solution).
+
+Solution: (1) an initial state from the Newtonian flow: the stress shape ``tau_1(x)`` of Stokes flow with
+unit viscosity, scaled to a wall stress ``S`` found by a bracketed scalar root search so that the Stokes flow
+with viscosity ``P/g_S`` (``g_S`` the fluidity of the stress field ``S tau_1/tau_1,wall``) exerts ``S`` on
+the driven wall -- a one-parameter continuation along the drive, exact for the annular cell, where the
+stress shape does not depend on the viscosity; (2) Newton's method on all fields at once, with the
+Jacobian from NGSolve's symbolic linearisation, a backtracking line search, and the mean-pressure condition
+in place of the one redundant continuity row (a bordered system: one sparse LU, two back-substitutions);
+(3) if Newton fails from there, continuation in the regularisation: Newton again from the initial state
+with ``eps = 1e-3`` (a stagnant zone then has viscosity at most ~2000 P instead of ~1e8 P), each converged
+state starting the next, ``sqrt(10)`` times smaller ``eps`` down to the requested one. In the annular cell
+the direct Newton converges in 2-3 steps (validated: tests/test_fem_flow.py). Not yet robust: on a
+lid-driven cavity (20 d, lid speed 0.5 sin^2, stagnant corners where g -> 0) the direct Newton fails at
+``eps = 1e-8``; the continuation converges at ``eps = 1e-3`` and stalls at ``3e-4``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
+import ngsolve
+from ngsolve import BND, InnerProduct, Sym, Trace, dx, ds, grad
+
+from .. import rheology as rh
+from ..cases.base import FluidityBC
+from ..errors import InputError, check_int, check_real
+from ..results.base import FieldResult
+from ..rheology import Material, get_material
+from .meshing import check_mesh_options, coarse_mesh, curve, refine
+from .problem import FluidityProblem, _bc_text, _parse_bc
+from .result import evaluate_at, l2_difference, write_vtu
+
+__all__ = ["FlowProblem", "FlowResult", "solve_flow_fem", "FLOW_MESSAGES"]
+
+log = logging.getLogger(__name__)
+
+#: The largest regularisation of the continuation (g_eps >= 5e-4: viscosity at most ~2000 P).
+_EPS_START = 1e-3
+
+#: Statuses of the coupled solve.
+FLOW_MESSAGES = {
+    0: "converged: Newton's method on velocity, pressure and fluidity reached the tolerance",
+    7: "no convergence: Newton's method on the coupled flow hit its iteration limit",
+    8: "no convergence: the Newton step found no decrease of the residual (line search failed)",
+    9: "no convergence: the initial-state search found no wall stress matching the wall velocity",
+    3: "no convergence: the linear solve produced non-finite values",
+}
+
+
+@dataclass(frozen=True)
+class FlowProblem:
+    """Steady flow of a dense granular material on a 2D domain, all walls with given velocities.
+
+    ``div(-P I + 2 (P/g) D(u)) = 0``, ``div(u) = 0``, ``lap(g) = k(mu) (g - g_loc(mu, P))`` with
+    ``mu = gamma_dot/g``; ``mean(P) = pressure``. See :mod:`ngflow.fem.flow`.
+
+    Parameters
+    ----------
+    geometry : netgen geometry or ngsolve.Mesh
+        A 2D domain, lengths in grain diameters (meshed by the solver with ``maxh=``).
+    walls : dict
+        Boundary name -> wall velocity: a 2-tuple of numbers or coefficient functions, or a callable of
+        ``(x, y)`` returning one. Every boundary of the mesh must be listed (velocity 0 for a fixed wall).
+    driven_wall : str
+        The wall whose shear stress is reported: the reaction along its (tangential, nonzero) velocity.
+    pressure : float
+        The confining pressure: the mean of ``P`` over the domain (> 0; the unit of stress of the 1D cases).
+    material : str or Material
+    fluidity : dict
+        Boundary name -> fluidity condition, as ``FluidityProblem(boundary=)``; others get
+        ``default_fluidity`` (zero flux).
+    label : str
+
+    References
+    ----------
+    Kamrin & Koval, PRL 108, 178301 (2012); Henann & Kamrin, PNAS 110, 6730 (2013).
+    """
+
+    geometry: Any
+    walls: dict
+    driven_wall: str
+    pressure: float = 1.0
+    material: Material | str = "kk2012-disks"
+    fluidity: dict = field(default_factory=dict)
+    default_fluidity: FluidityBC | str | float = "zero_flux"
+    label: str = ""
+
+    solver: ClassVar[str] = "fem-flow"
+    name: ClassVar[str] = "fem-flow"
+    coordinates: ClassVar[str] = "cartesian"
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        FluidityProblem(self.geometry, mu=1.0)   # the same checks of the geometry
+        if not isinstance(self.walls, dict) or not self.walls:
+            raise InputError("walls must be a non-empty dict of boundary name -> wall velocity (vx, vy)")
+        if self.driven_wall not in self.walls:
+            raise InputError(f"driven_wall must be one of the walls {sorted(self.walls)}, got {self.driven_wall!r}")
+        set_(self, "pressure", check_real("pressure", self.pressure, low=0.0))
+        set_(self, "material", get_material(self.material))
+        if not isinstance(self.fluidity, dict):
+            raise InputError("fluidity must be a dict of boundary name -> condition")
+        set_(self, "fluidity", {k: _parse_bc(f"fluidity[{k!r}]", v) for k, v in self.fluidity.items()})
+        set_(self, "default_fluidity", _parse_bc("default_fluidity", self.default_fluidity))
+
+    def parameters(self) -> dict:
+        return {"label": self.label, "driven_wall": self.driven_wall, "pressure": self.pressure,
+                "fluidity": {k: _bc_text(v) for k, v in self.fluidity.items()},
+                "default_fluidity": _bc_text(self.default_fluidity)}
+
+    def radial_weight(self):
+        return None
+
+    def replace(self, **changes) -> "FlowProblem":
+        return dataclasses.replace(self, **changes)
+
+    def wall_velocities(self, mesh) -> dict:
+        """Boundary name -> velocity coefficient function; every boundary must be a wall."""
+        names = list(dict.fromkeys(mesh.GetBoundaries()))
+        unknown = [k for k in self.walls if k not in names]
+        missing = [n for n in names if n not in self.walls]
+        if unknown or missing:
+            raise InputError(f"walls must name every boundary of the mesh, {names}, once; unknown {unknown}, "
+                             f"missing {missing}")
+        out = {}
+        for name, spec in self.walls.items():
+            value = spec(ngsolve.x, ngsolve.y) if callable(spec) else spec
+            try:
+                cf = ngsolve.CoefficientFunction(tuple(value))
+            except Exception:   # a user's value: say which wall and what is expected
+                raise InputError(f"walls[{name!r}] must be a velocity (vx, vy) of numbers or coefficient "
+                                 f"functions, or a callable of (x, y) returning one; got {spec!r}") from None
+            if cf.dim != 2:
+                raise InputError(f"walls[{name!r}] must have 2 components, got {cf.dim}")
+            out[name] = cf
+        return out
+
+
+def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None = None, refinements: int = 0,
+                   tol: float = 1e-10, maxiter: int = 30, regularisation: float = 1e-8) -> "FlowResult":
+    """Solve the coupled steady flow (velocity, pressure, fluidity) by Newton's method.
+
+    ``div(-P I + 2 (P/g_eps) D(u)) = 0``, ``div u = 0``, ``lap(g) = k(mu)(g - g_loc(mu, P))``,
+    ``mu = gamma_dot/g_eps``, ``mean(P) = problem.pressure``; see :mod:`ngflow.fem.flow`.
+
+    Parameters
+    ----------
+    problem : FlowProblem
+    order : int
+        Velocity (and fluidity) order ``p``, 2 to 4; pressure order ``p - 1`` (Taylor-Hood).
+    maxh, refinements
+        Coarse mesh size (geometry only) and uniform refinements (0-8), as for the fluidity solve.
+    tol : float
+        Newton stops when the residual has fallen by this factor, in (0, 1e-2].
+    maxiter : int
+        Newton iteration limit (>= 1).
+    regularisation : float
+        ``eps`` of ``g_eps = (g + sqrt(g**2 + eps**2))/2``, in 1/t_i (> 0, <= 1e-3).
+
+    Returns
+    -------
+    FlowResult
+        Fields, ``scalars["wall_shear_stress"]`` (the driven wall's reaction per length) and
+        ``scalars["mu_wall"]`` (divided by the mean pressure), Newton's iterations and status.
+    """
+    if not isinstance(problem, FlowProblem):
+        raise InputError(f"problem must be an ngflow.fem.FlowProblem, got {type(problem).__name__}")
+    order = check_int("order", order, low=2, high=4)
+    maxh, refinements, _ = check_mesh_options(problem.geometry, maxh, refinements, order)
+    if refinements > 8:
+        raise InputError(f"refinements must be an integer in [0, 8] for the coupled solve, got {refinements}")
+    tol = check_real("tol", tol, low=0.0, high=1e-2, high_open=False)
+    maxiter = check_int("maxiter", maxiter, low=1)
+    eps = check_real("regularisation", regularisation, low=0.0, high=1e-3, high_open=False)
+
+    t_start = time.perf_counter()
+    mesh, owned = coarse_mesh(problem.geometry, maxh, refinements)
+    if mesh.dim != 2:
+        raise InputError(f"the coupled flow solve is 2D; got a {mesh.dim}D mesh")
+    for _ in range(refinements):
+        refine(mesh, order + 1)
+    if owned:
+        curve(mesh, order + 1)
+    velocities = problem.wall_velocities(mesh)
+    names = list(velocities)
+    fluid_bc = {n: problem.fluidity.get(n, problem.default_fluidity) for n in names}
+    unknown = [k for k in problem.fluidity if k not in names]
+    if unknown:
+        raise InputError(f"fluidity names {unknown} are not boundaries of the mesh; its boundaries are {names}")
+    mat = problem.material
+    p_mean = problem.pressure
+
+    velocity_space = ngsolve.VectorH1(mesh, order=order, dirichlet="|".join(f"^{n}$" for n in names))
+    pressure_space = ngsolve.H1(mesh, order=order - 1)
+    fluidity_space = ngsolve.H1(mesh, order=order)
+    area = ngsolve.Integrate(ngsolve.CoefficientFunction(1.0), mesh)
+    wall_cf = mesh.BoundaryCF(velocities, default=ngsolve.CoefficientFunction((0.0, 0.0)))
+    driven = velocities[problem.driven_wall]
+    speed = ngsolve.Integrate(ngsolve.Norm(driven), mesh, BND, definedon=mesh.Boundaries(f"^{problem.driven_wall}$"))
+    wall_length = ngsolve.Integrate(ngsolve.CoefficientFunction(1.0), mesh, BND,
+                                    definedon=mesh.Boundaries(f"^{problem.driven_wall}$"))
+    if not speed > 0.0:
+        raise InputError(f"the driven wall {problem.driven_wall!r} must move (its velocity is zero)")
+    # a lifting of the driven wall's unit velocity: testing the momentum equation with it gives the reaction
+    lift = ngsolve.GridFunction(velocity_space)
+    lift.Set(driven / ngsolve.Norm(driven), BND, definedon=mesh.Boundaries(f"^{problem.driven_wall}$"))
+
+    eps_now = ngsolve.Parameter(eps)   # a parameter: the continuation below changes it without new forms
+
+    def g_eps(g):
+        return 0.5 * (g + ngsolve.sqrt(g * g + eps_now * eps_now))
+
+    def wall_stress(u, p, g):
+        sigma = -p * ngsolve.Id(2) + 2.0 * p / g_eps(g) * Sym(grad(u))
+        return ngsolve.Integrate(InnerProduct(sigma, grad(lift)), mesh) / wall_length
+
+    # -- (1) the initial state ---------------------------------------------------------------------
+    # Stokes flow for a given viscosity: its pressure is fixed up to a constant, so one pressure dof is held
+    # at 0 (its continuity row is the redundant one: the rows sum to int div u = 0) and the constant is
+    # added afterwards; a Lagrange multiplier for the mean would couple every pressure dof (a dense row
+    # that made the sparse LU ~25 times slower)
+    stokes_space = velocity_space * pressure_space
+    (su, sp), (sv, sq) = stokes_space.TnT()
+    stokes_state = ngsolve.GridFunction(stokes_space)
+    stokes_free = ngsolve.BitArray(stokes_space.FreeDofs())
+    stokes_free[velocity_space.ndof] = False
+    constant = ngsolve.GridFunction(pressure_space)
+    constant.Set(1.0)   # the function 1 (a hierarchical basis's dof vector of it is not all ones)
+
+    def stokes(viscosity):
+        a = ngsolve.BilinearForm((2.0 * viscosity * InnerProduct(Sym(grad(su)), Sym(grad(sv)))
+                                  - sp * Trace(grad(sv)) - sq * Trace(grad(su))) * dx).Assemble()
+        stokes_state.vec[:] = 0.0
+        stokes_state.components[0].Set(wall_cf, BND)
+        r = stokes_state.vec.CreateVector()
+        r.data = -a.mat * stokes_state.vec
+        stokes_state.vec.data += a.mat.Inverse(stokes_free, inverse="umfpack") * r
+        u, p = stokes_state.components
+        p.vec.data += (p_mean - ngsolve.Integrate(p, mesh) / area) * constant.vec
+        return u, p
+
+    u1, p1 = stokes(ngsolve.CoefficientFunction(1.0))
+    newtonian_rate = ngsolve.GridFunction(ngsolve.H1(mesh, order=order))
+    newtonian_rate.Set(ngsolve.sqrt(2.0 * InnerProduct(Sym(grad(u1)), Sym(grad(u1)))))
+    newtonian_rate = ngsolve.IfPos(newtonian_rate, newtonian_rate, 0.0)   # the projection may dip below 0
+    tau1_wall = wall_stress(u1, p1, p1)   # viscosity p1/p1 = 1
+    fluidity_bcs = {n: bc for n, bc in fluid_bc.items()}
+    found = {}
+
+    def mismatch(t):
+        s = mat.mu_s * p_mean * (1.0 + math.exp(t))
+        res = FluidityProblem(mesh, mu=(s / (tau1_wall * p_mean)) * newtonian_rate, pressure=p_mean,
+                              material=mat, boundary=fluidity_bcs)
+        g = _solve_fluidity(res, order)
+        if g is None:
+            return 50.0
+        u, p = stokes(p_mean / g_eps(g))
+        s_out = wall_stress(u, p, g)
+        found[t] = g
+        return math.log(s_out / s) if (math.isfinite(s_out) and s_out > 0.0) else 50.0
+
+    from scipy.optimize import brentq
+
+    def initial_fluidity():
+        """The fluidity of the scaled Newtonian stress matching the wall velocity, and log(S/S_y - 1)."""
+        found.clear()
+        lo, hi = math.log(1e-3), math.log(20.0)
+        if not (mismatch(lo) > 0.0 > mismatch(hi)):
+            return None, None
+        t_root = brentq(mismatch, lo, hi, xtol=1e-4)
+        if t_root not in found:
+            mismatch(t_root)
+        return found[t_root], t_root
+
+    t0 = time.perf_counter()
+    g_start, t_root = initial_fluidity()
+    if g_start is None:
+        return FlowResult.failed(problem, mesh, order, 9, time.perf_counter() - t_start)
+    t_search = time.perf_counter() - t0
+
+    # -- (2) Newton on every field ---------------------------------------------------------------
+    space = velocity_space * pressure_space * fluidity_space
+    (u, p, g), (v, q, w) = space.TnT()
+    rate = Sym(grad(u))
+    gamma_dot = ngsolve.sqrt(2.0 * InnerProduct(rate, rate) + 1e-24)
+    mu = gamma_dot / g_eps(g)
+    k = rh.inverse_squared_cooperativity_length(mu, mat)
+    g_loc = rh.local_fluidity(mu, p, mat)
+    form = ngsolve.BilinearForm(space)
+    form += (2.0 * p / g_eps(g) * InnerProduct(rate, Sym(grad(v))) - p * Trace(grad(v)) - q * Trace(grad(u))) * dx
+    form += (grad(g) * grad(w) + k * (g - g_loc) * w) * dx(bonus_intorder=2 * order)
+    n = ngsolve.specialcf.normal(2)
+    h = ngsolve.specialcf.mesh_size
+    beta = 20.0 * order * order
+    for name, bc in fluid_bc.items():
+        if bc.is_dirichlet:   # Nitsche: g = g_D weakly, g_D = g_loc(mu, P) depends on the solution
+            target = g_loc if bc.kind == "local" else bc.value
+            form += (-(grad(g) * n) * w - (grad(w) * n) * (g - target) + beta / h * (g - target) * w) * ds(
+                skeleton=True, definedon=mesh.Boundaries(f"^{name}$"), bonus_intorder=2 * order)
+
+    state = ngsolve.GridFunction(space)
+    us, ps, gs = state.components
+
+    def start_from(g0):
+        gs.Set(g0)
+        u_start, p_start = stokes(p_mean / g_eps(g0))
+        us.vec.data = u_start.vec
+        ps.vec.data = p_start.vec
+
+    start_from(g_start)
+    # the mean-pressure condition replaces the continuity row of one pressure dof (the redundant one): Newton
+    # solves the bordered system [[K, b], [c', d]] by one sparse LU of K and two back-substitutions
+    pinned = velocity_space.ndof
+    free = ngsolve.BitArray(space.FreeDofs())
+    free[pinned] = False
+    project = ngsolve.Projector(free, True)
+    mean_weights = ngsolve.LinearForm((q / area) * dx).Assemble().vec
+    unit = state.vec.CreateVector()
+    unit[:] = 0.0
+    unit[pinned] = 1.0
+    res, step, trial, column, y, z = (state.vec.CreateVector() for _ in range(6))
+
+    def mean_gap(vec):
+        return InnerProduct(mean_weights, vec) - p_mean
+
+    def residual_norm(vec):
+        form.Apply(vec, res)
+        res.data = project * res
+        return math.hypot(res.Norm(), area * mean_gap(vec))
+
+    def newton(threshold, limit):
+        """Damped Newton until the residual is below ``threshold``: (status, iterations, residual)."""
+        norm = residual_norm(state.vec)
+        if norm <= threshold:
+            return 0, 0, norm
+        for it in range(1, limit + 1):
+            form.AssembleLinearization(state.vec)
+            form.Apply(state.vec, res)
+            try:
+                inverse = form.mat.Inverse(free, inverse="umfpack")
+            except Exception:   # a singular Jacobian: report, do not raise
+                return 3, it, norm
+            column.data = form.mat * unit
+            y.data = inverse * res
+            z.data = inverse * column
+            y[pinned] = 0.0
+            z[pinned] = 0.0
+            dp = (mean_gap(state.vec) - InnerProduct(mean_weights, y)) / (mean_weights[pinned]
+                                                                           - InnerProduct(mean_weights, z))
+            step.data = y - dp * z
+            step[pinned] = dp
+            damping = 1.0
+            while True:
+                trial.data = state.vec - damping * step
+                trial_norm = residual_norm(trial)
+                if math.isfinite(trial_norm) and trial_norm < (1.0 - 1e-4 * damping) * norm:
+                    break
+                damping /= 2.0
+                if damping < 1.0 / 1024:
+                    return (3 if not math.isfinite(trial_norm) else 8), it, norm
+            state.vec.data = trial
+            norm = trial_norm
+            log.debug("newton %d (eps %g): residual %.3e, damping %g", it, eps_now.Get(), norm, damping)
+            if norm <= threshold:
+                return 0, it, norm
+        return 7, limit, norm
+
+    t0 = time.perf_counter()
+    r0 = residual_norm(state.vec)
+    status, niter, norm = newton(tol * r0, maxiter)
+    stages = [eps]
+    if status != 0 and eps < _EPS_START:
+        # continuation in the regularisation: a new initial state with eps = 1e-3 (viscosity at most ~2000 P
+        # in stagnant zones), then each converged state starts the next, sqrt(10) times smaller, eps
+        count = max(1, math.ceil(2.0 * math.log10(_EPS_START / eps)))   # sqrt(10) per stage
+        stages = [float(e) for e in np.geomspace(_EPS_START, eps, count + 1)]
+        eps_now.Set(stages[0])
+        g_start, t_root = initial_fluidity()
+        if g_start is None:
+            return FlowResult.failed(problem, mesh, order, 9, time.perf_counter() - t_start)
+        start_from(g_start)
+        r0 = residual_norm(state.vec)   # the scale of the tolerances: the initial state's residual at 1e-3
+        for e in stages:
+            eps_now.Set(e)
+            final = e == eps
+            status, it, norm = newton((tol if final else max(tol, 1e-6)) * r0, maxiter)
+            niter += it
+            if status != 0:
+                break
+    timings = {"total": time.perf_counter() - t_start, "initial_state": t_search,
+               "newton": time.perf_counter() - t0}
+    eps_reached = eps_now.Get()
+    s_wall = wall_stress(us, ps, gs)
+    return FlowResult(problem=problem, mesh=mesh, order=order, state=state, regularisation=eps_reached,
+                      success=status == 0, status=status, message=FLOW_MESSAGES[status], niter=niter,
+                      residual=float(norm / r0) if r0 > 0 else 0.0,
+                      wall={"wall_shear_stress": float(s_wall), "mu_wall": float(s_wall / p_mean),
+                            "wall_speed": float(speed / wall_length)},
+                      extra={"timings": timings, "regularisation_stages": stages,
+                             "initial_wall_stress": float(mat.mu_s * p_mean * (1.0 + math.exp(t_root)))})
+
+
+def _solve_fluidity(problem, order):
+    from .fluidity import solve_fluidity_fem
+
+    res = solve_fluidity_fem(problem, order=order, preconditioner="direct")
+    return res.gridfunction if res.status in (1, 5) else None
+
+
+#: vertex fields of a flow result, with units
+FLOW_FIELDS = {"velocity_x": "d/t_i", "velocity_y": "d/t_i", "pressure": "P_wall", "fluidity": "1/t_i",
+               "mu": "-", "shear_rate": "1/t_i"}
+
+
+@dataclass
+class FlowResult(FieldResult):
+    """The coupled steady flow: velocity, pressure, fluidity on the mesh, the driven wall's stress, status.
+
+    ``state`` holds the grid functions (velocity, pressure, fluidity); ``coefficient(name)``
+    gives a field as a coefficient function, the vertex arrays are computed on first use, ``scalars``
+    carry ``wall_shear_stress``, ``mu_wall``, ``wall_speed``, ``mean_pressure`` and ``ndof``.
+    """
+
+    problem: Any
+    mesh: Any
+    order: int
+    state: Any
+    regularisation: float
+    success: bool
+    status: int
+    message: str
+    niter: int
+    residual: float
+    wall: dict
+    extra: dict = field(default_factory=dict)
+
+    COORDINATE = "vertex"
+    FIELDS: ClassVar[dict] = {"vertex": "-", "x": "d", "y": "d", **FLOW_FIELDS}
+
+    @property
+    def case(self):
+        return self.problem
+
+    @classmethod
+    def failed(cls, problem, mesh, order, status, elapsed):
+        return cls(problem=problem, mesh=mesh, order=order, state=None, regularisation=float("nan"),
+                   success=False, status=status, message=FLOW_MESSAGES[status], niter=0, residual=float("nan"),
+                   wall={"wall_shear_stress": None, "mu_wall": None, "wall_speed": None},
+                   extra={"timings": {"total": elapsed}})
+
+    def coefficient(self, name: str):
+        if self.state is None:
+            raise InputError("the solve failed; there are no fields")
+        u, p, g = self.state.components
+        eps = self.regularisation
+        g_eps = 0.5 * (g + ngsolve.sqrt(g * g + eps * eps))
+        rate = Sym(grad(u))
+        gamma_dot = ngsolve.sqrt(2.0 * InnerProduct(rate, rate))
+        table = {"velocity": u, "velocity_x": u[0], "velocity_y": u[1], "pressure": p, "fluidity": g,
+                 "shear_rate": gamma_dot, "mu": gamma_dot / g_eps}
+        if name not in table:
+            raise InputError(f"field must be one of {', '.join(map(repr, table))}, got {name!r}")
+        return table[name]
+
+    @property
+    def scalars(self) -> dict:
+        out = dict(self.wall)
+        if self.state is not None:
+            out["mean_pressure"] = float(ngsolve.Integrate(self.state.components[1], self.mesh)
+                                         / ngsolve.Integrate(ngsolve.CoefficientFunction(1.0), self.mesh))
+            out["ndof"] = int(self.state.space.ndof)
+        return out
+
+    def __getattr__(self, name):
+        if name.startswith("_") or name in ("problem", "mesh", "state"):
+            raise AttributeError(name)
+        if name in ("x", "y"):
+            return np.array(self.mesh.ngmesh.Coordinates()[:, "xy".index(name)])
+        if name == "vertex":
+            return np.arange(self.mesh.nv)
+        if name in FLOW_FIELDS:
+            probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
+            probe.Interpolate(self.coefficient(name))
+            return np.array(probe.vec.FV().NumPy())
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+
+    def evaluate(self, points, field: str = "fluidity") -> np.ndarray:
+        """A field at points inside the mesh, shape ``(n, 2)``; ``"velocity"`` gives shape ``(n, 2)``."""
+        return evaluate_at(self.mesh, self.coefficient(field), points)
+
+    def compare(self, reference, field: str = "fluidity", order: int | None = None) -> dict:
+        """``l2``, ``relative_l2``, ``max`` of a scalar field minus ``reference(x, y)`` by quadrature."""
+        return l2_difference(self.mesh, self.coefficient(field), reference,
+                             2 * self.order + 2 if order is None else int(order))
+
+    def to_vtu(self, path, subdivision: int | None = None) -> None:
+        """Write the fields as a VTU file, whole or not at all (:func:`ngflow.fem.result.write_vtu`)."""
+        fields = {n: self.coefficient(n) for n in ("velocity", "pressure", "fluidity", "mu", "shear_rate")}
+        write_vtu(path, self.mesh, fields, self.order - 1 if subdivision is None else subdivision)
