@@ -92,7 +92,8 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         Assemble and solve inside an NGSolve ``TaskManager`` (entered and left by this call; as many threads
         as ``ngsolve.SetNumThreads`` gives, all cores by default). Off by default: NGSolve's workers spin
         while they wait, and on a machine whose cores are busy with other work a threaded solve was measured
-        5-18 times slower than a serial one (docs/fem.md); on idle cores it is faster for large meshes.
+        2-18 times slower than a serial one (docs/fem.md); on idle cores it was 1.7 times faster at 1e6 dofs.
+
     Returns
     -------
     FluidityResult
