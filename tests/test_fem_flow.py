@@ -60,7 +60,7 @@ def test_zero_flux_walls_and_p2_elements():
 
 def test_newton_iteration_limit_is_a_failed_result():
     res = ngflow.solve(_cell(0.25), order=2, maxh=3.0, maxiter=1, tol=1e-14)
-    assert not res.success and res.status == 7 and "iteration limit" in res.message
+    assert not res.success and res.status == 32 and "iteration limit" in res.message
 
 
 def test_flow_result_exports(tmp_path):

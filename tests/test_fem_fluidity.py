@@ -206,17 +206,20 @@ def test_every_preconditioner_gives_the_same_field(preconditioner):
 def test_iteration_limit_is_a_failed_result_with_a_message_not_nan():
     res = ngflow.solve(_annulus(), order=2, maxh=2.0, refinements=1, preconditioner="local", tol=1e-12,
                        maxiter=3)
-    assert not res.success and res.status == 6
+    assert not res.success and res.status == 30
     assert "iteration limit" in res.message
     assert np.all(np.isfinite(res.fluidity)) and res.niter == 3
     with pytest.raises(ConvergenceError, match="iteration limit"):
         res.raise_for_status()
 
 
-def test_no_flow_is_reported():
+def test_a_static_field_is_an_answer_as_in_1d():
+    """Friction below mu_s everywhere and no wall imposing a fluidity: g = 0 exactly, success, status 6 (issue 7:
+    static cases are answers, consistently for every case type)."""
     problem = fem.FluidityProblem(fem.geometry.annulus(R, 2 * R), mu=0.1, boundary={"inner": "local"})
     res = ngflow.solve(problem, order=1, maxh=3.0)
-    assert not res.success and res.status == 5 and "no flow" in res.message
+    assert res.success and res.status == 6 and "static" in res.message
+    assert np.all(res.fluidity == 0.0)
 
 
 def test_result_exports_fields_with_units_and_scalars(tmp_path):

@@ -43,6 +43,12 @@ MESSAGES = {
     25: "no convergence: the time step fell below its minimum (Newton failed or the error could not be controlled)",
     26: "stopped: the step limit was reached before the final time",
     27: "stopped by an observer",
+    # finite elements (ngflow.fem)
+    30: "no convergence: the preconditioned conjugate-gradient solve hit its iteration limit above the tolerance",
+    31: "converged: Newton's method on velocity, pressure and fluidity reached the tolerance",
+    32: "no convergence: Newton's method on the coupled flow hit its iteration limit",
+    33: "no convergence: the Newton step found no decrease of the residual (line search failed)",
+    34: "no convergence: the initial-state search found no wall stress matching the wall velocity",
 }
 
 

@@ -52,6 +52,7 @@ from ngsolve import BND, InnerProduct, Sym, Trace, dx, ds, grad
 
 from .. import rheology as rh
 from ..cases.base import FluidityBC
+from .. import errors
 from ..errors import InputError, check_int, check_real
 from ..results.base import FieldResult
 from ..rheology import Material, get_material
@@ -67,13 +68,7 @@ log = logging.getLogger(__name__)
 _EPS_START = 1e-3
 
 #: Statuses of the coupled solve.
-FLOW_MESSAGES = {
-    0: "converged: Newton's method on velocity, pressure and fluidity reached the tolerance",
-    7: "no convergence: Newton's method on the coupled flow hit its iteration limit",
-    8: "no convergence: the Newton step found no decrease of the residual (line search failed)",
-    9: "no convergence: the initial-state search found no wall stress matching the wall velocity",
-    3: "no convergence: the linear solve produced non-finite values",
-}
+FLOW_MESSAGES = {code: errors.MESSAGES[code] for code in (31, 32, 33, 34, 3)}   # the one table
 
 
 @dataclass(frozen=True)
@@ -304,7 +299,7 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
     t0 = time.perf_counter()
     g_start, t_root = initial_fluidity()
     if g_start is None:
-        return FlowResult.failed(problem, mesh, order, 9, time.perf_counter() - t_start)
+        return FlowResult.failed(problem, mesh, order, 34, time.perf_counter() - t_start)
     t_search = time.perf_counter() - t0
 
     # -- (2) Newton on every field ---------------------------------------------------------------
@@ -361,7 +356,7 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
         """Damped Newton until the residual is below ``threshold``: (status, iterations, residual)."""
         norm = residual_norm(state.vec)
         if norm <= threshold:
-            return 0, 0, norm
+            return 31, 0, norm
         for it in range(1, limit + 1):
             form.AssembleLinearization(state.vec)
             form.Apply(state.vec, res)
@@ -386,19 +381,19 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
                     break
                 damping /= 2.0
                 if damping < 1.0 / 1024:
-                    return (3 if not math.isfinite(trial_norm) else 8), it, norm
+                    return (3 if not math.isfinite(trial_norm) else 33), it, norm
             state.vec.data = trial
             norm = trial_norm
             log.debug("newton %d (eps %g): residual %.3e, damping %g", it, eps_now.Get(), norm, damping)
             if norm <= threshold:
-                return 0, it, norm
-        return 7, limit, norm
+                return 31, it, norm
+        return 32, limit, norm
 
     t0 = time.perf_counter()
     r0 = residual_norm(state.vec)
     status, niter, norm = newton(tol * r0, maxiter)
     stages = [eps]
-    if status != 0 and eps < _EPS_START:
+    if status != 31 and eps < _EPS_START:
         # continuation in the regularisation: a new initial state with eps = 1e-3 (viscosity at most ~2000 P
         # in stagnant zones), then each converged state starts the next, sqrt(10) times smaller, eps
         count = max(1, math.ceil(2.0 * math.log10(_EPS_START / eps)))   # sqrt(10) per stage
@@ -406,7 +401,7 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
         eps_now.Set(stages[0])
         g_start, t_root = initial_fluidity()
         if g_start is None:
-            return FlowResult.failed(problem, mesh, order, 9, time.perf_counter() - t_start)
+            return FlowResult.failed(problem, mesh, order, 34, time.perf_counter() - t_start)
         start_from(g_start)
         r0 = residual_norm(state.vec)   # the scale of the tolerances: the initial state's residual at 1e-3
         for e in stages:
@@ -414,14 +409,14 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
             final = e == eps
             status, it, norm = newton((tol if final else max(tol, 1e-6)) * r0, maxiter)
             niter += it
-            if status != 0:
+            if status != 31:
                 break
     timings = {"total": time.perf_counter() - t_start, "initial_state": t_search,
                "newton": time.perf_counter() - t0}
     eps_reached = eps_now.Get()
     s_wall = wall_stress(us, ps, gs)
     return FlowResult(problem=problem, mesh=mesh, order=order, state=state, regularisation=eps_reached,
-                      success=status == 0, status=status, message=FLOW_MESSAGES[status], niter=niter,
+                      success=status == 31, status=status, message=FLOW_MESSAGES[status], niter=niter,
                       residual=float(norm / r0) if r0 > 0 else 0.0,
                       wall={"wall_shear_stress": float(s_wall), "mu_wall": float(s_wall / p_mean),
                             "wall_speed": float(speed / wall_length)},
@@ -433,7 +428,7 @@ def _solve_fluidity(problem, order):
     from .fluidity import solve_fluidity_fem
 
     res = solve_fluidity_fem(problem, order=order, preconditioner="direct")
-    return res.gridfunction if res.status in (1, 5) else None
+    return res.gridfunction if res.status in (1, 6) else None
 
 
 #: vertex fields of a flow result, with units

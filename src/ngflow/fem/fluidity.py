@@ -41,14 +41,12 @@ log = logging.getLogger(__name__)
 #: Preconditioners of the conjugate-gradient solve ("direct": one sparse Cholesky solve, no iteration).
 PRECONDITIONERS = ("multigrid", "bddc", "local", "direct")
 
-#: Statuses of a field solve: 1, 3 and 5 are those of :data:`ngflow.errors.MESSAGES`; 6 is the linear
-#: iteration's limit, which the 1D solvers (a direct tridiagonal solve) do not have.
-MESSAGES = {
-    1: errors.MESSAGES[1],
-    3: errors.MESSAGES[3],
-    5: errors.MESSAGES[5],
-    6: "no convergence: the preconditioned conjugate-gradient solve hit its iteration limit above the tolerance",
-}
+#: Statuses of a field solve, from the one table :data:`ngflow.errors.MESSAGES`: 1 solved, 3 non-finite,
+#: 6 static (the exact g = 0: no friction above mu_s and no wall imposing a fluidity; an answer, as in 1D),
+#: 30 the linear iteration's limit (which the 1D solvers, a direct tridiagonal solve, do not have).
+MESSAGES = {code: errors.MESSAGES[code] for code in (1, 3, 6, 30)}
+#: Statuses that are answers (``success = True``).
+ANSWERS = (1, 6)
 
 
 def law_coefficients(mu, pressure, material):
@@ -184,9 +182,9 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     if not (math.isfinite(residual) and all(math.isfinite(v) for v in (values.min(), values.max()))):
         status = 3
     elif not converged:
-        status = 6
+        status = 30
     elif values.max() <= 0.0:
-        status = 5
+        status = 6
     else:
         status = 1
     if status != 1:
@@ -194,7 +192,7 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     return FluidityResult(problem=problem, mesh=mesh, order=order, gridfunction=gf,
                           coefficients={"mu": mu, "pressure": pressure, "local_fluidity": g_loc,
                                         "inverse_xi_squared": k},
-                          conditions=conditions, success=status == 1, status=status, message=MESSAGES[status],
+                          conditions=conditions, success=status in ANSWERS, status=status, message=MESSAGES[status],
                           niter=int(niter), residual=float(residual),
                           extra={"timings": timings, "preconditioner": preconditioner,
                                  "refinements": refinements})
