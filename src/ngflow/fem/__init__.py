@@ -17,7 +17,7 @@ the laws of :mod:`ngflow.rheology` evaluate on coefficient functions (docs/fem.m
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_namespace
 
 #: public name -> the module (relative to this package) that defines it
 _EXPORTS = {
@@ -31,16 +31,4 @@ _SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "flow", "
 __all__ = [*_EXPORTS, "geometry"]
 
 
-def __getattr__(name: str):
-    if name in _SUBMODULES:
-        return importlib.import_module(f".{name}", __name__)
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ngflow.fem' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_namespace(__name__, _EXPORTS, _SUBMODULES)

@@ -14,7 +14,7 @@ See ``docs/sweeps.md``. Names load on first use, so ``import ngflow.sweep`` is c
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_namespace
 
 _EXPORTS = {
     **dict.fromkeys(("solve_many", "records_to_dataset", "case_inputs", "STATUS_INVALID", "STATUS_RAISED"),
@@ -31,14 +31,4 @@ _EXPORTS = {
 __all__ = list(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ngflow.sweep' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module, __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_namespace(__name__, _EXPORTS)
