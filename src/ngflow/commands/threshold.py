@@ -45,6 +45,7 @@ def add_parser(sub) -> None:
                        help="nodes of the coarser eigenvalue mesh (integer in [5, 100000], default 400)")
         g.add_argument("--csv", metavar="FILE", help="write the table as CSV to FILE")
         g.add_argument("--netcdf", metavar="FILE", help="write the table as NetCDF to FILE")
+        g.add_argument("--plot", metavar="FILE", help="draw the threshold against the parameter as PNG to FILE")
         g.set_defaults(run=_run)
 
 
@@ -76,6 +77,13 @@ def _run(args) -> int:
 
         check_not_interrupted()
         write_atomic(args.netcdf, curve.to_xarray().to_netcdf(engine="scipy"))
+    if args.plot:
+        from ..io.atomic import write_atomic
+        from ..plotting.dynamics import plot_threshold_curve, png
+
+        data = png(plot_threshold_curve(curve).figure)
+        check_not_interrupted()
+        write_atomic(args.plot, data)
     return 0
 
 

@@ -46,6 +46,8 @@ def _add_options(g, cls, drives) -> None:
                    help=f"elastic shear modulus G >> P (default {SHEAR_MODULUS:g})")
     g.add_argument("--netcdf", metavar="FILE", help="write the saved fields as NetCDF to FILE")
     g.add_argument("--csv", metavar="FILE", help="write the saved fields as CSV (one row per time and node)")
+    g.add_argument("--plot", metavar="FILE", help="draw the velocity in space and time as PNG to FILE")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar (shown on a terminal only)")
     g.add_argument("--write-failed", action="store_true", help="write the files even when the run fails")
     g.set_defaults(run=_run, case_class=cls)
 
@@ -64,10 +66,19 @@ def _run(args) -> int:
     else:
         schedule = Schedule(drive.value, args.ramp, args.stop_at)
         options["wall_speed" if drive.kind == "speed" else "wall_stress"] = schedule
+    observers, bar = _progress(args)
+    save_every = args.save_every
+    if save_every is None and args.plot:
+        save_every = args.t_end / 100.0   # a space-time picture needs the fields between the ends
     start = time.perf_counter()
-    res = solve_transient(case, args.t_end, points=args.points, initial=args.initial, seed=args.seed,
-                          save_every=args.save_every, stop_when_steady=args.steady_tol, rtol=args.rtol,
-                          density=args.density, shear_modulus=args.shear_modulus, **options)
+    try:
+        res = solve_transient(case, args.t_end, points=args.points, initial=args.initial, seed=args.seed,
+                              save_every=save_every, stop_when_steady=args.steady_tol, rtol=args.rtol,
+                              density=args.density, shear_modulus=args.shear_modulus, observers=observers,
+                              **options)
+    finally:
+        if bar is not None:
+            bar.close()
     elapsed = time.perf_counter() - start
     written = []
     if res.success or args.write_failed:
@@ -79,8 +90,35 @@ def _run(args) -> int:
             check_not_interrupted()
             res.to_csv(args.csv)
             written.append(args.csv)
-    print(_summary(res, elapsed, written, [f for f in (args.netcdf, args.csv) if f and f not in written]))
+        if args.plot:
+            from ..io.atomic import write_atomic
+            from ..plotting.dynamics import plot_space_time, png
+
+            data = png(plot_space_time(res))
+            check_not_interrupted()
+            write_atomic(args.plot, data)
+            written.append(args.plot)
+    print(_summary(res, elapsed, written, [f for f in (args.netcdf, args.csv, args.plot) if f and f not in written]))
     return 0 if res.success else 1
+
+
+def _progress(args):
+    """A tqdm bar over simulated time on a terminal (stderr), fed by a Progress observer; none otherwise."""
+    import sys
+
+    if args.no_progress or not sys.stderr.isatty():
+        return (), None
+    from tqdm import tqdm
+
+    from ..solvers.transient import Progress
+
+    bar = tqdm(total=args.t_end, unit="t_i", desc="ngflow transient", file=sys.stderr,
+               bar_format="{desc}: {percentage:3.0f}% |{bar}| t = {n:.4g}/{total:.4g} [{elapsed}<{remaining}]")
+
+    def update(t, state):
+        bar.update(min(t, args.t_end) - bar.n)
+
+    return (Progress(update, every=args.t_end / 200.0),), bar
 
 
 def _summary(res, elapsed, written, skipped) -> str:
