@@ -61,3 +61,23 @@ def test_transient_progress_bar_follows_simulated_time(monkeypatch):
     solve_transient(ngflow.PlanarShear(height=10, wall_speed=1.0), 4.0, points=60, observers=observers)
     bar.close()
     assert bar.n == pytest.approx(4.0, rel=0.02) and "ngflow transient" in fake.getvalue()
+
+
+def test_flow_rule_rests_below_h_stop_and_tends_to_the_bagnold_froude_number():
+    """Fr = u_mean/sqrt(g H) is 0 below H_stop, grows from 0 just above it, and tends to the linear local
+    law's thick-layer value (2/5) I sqrt(phi cos theta) H (deficit ~ 1/H); the ratio to it depends on H/H_stop
+    alone, the same at every angle."""
+    from ngflow.analysis.threshold import flow_rule
+    from ngflow.plotting.dynamics import plot_flow_rule
+
+    ratios = [0.95, 1.05, 10.0, 40.0]
+    rules = {a: flow_rule(a, ratios) for a in (22.0, 30.0)}
+    for rule in rules.values():
+        fr, bag = rule["froude"], rule["bagnold_froude"]
+        assert fr[0] == 0.0 and rule["status"][0] == 20
+        assert 0.0 < fr[1] < 0.05 * bag[1]
+        assert 0.93 < fr[3] / bag[3] < 1.0 and (1 - fr[3] / bag[3]) < 0.5 * (1 - fr[2] / bag[2])
+    np.testing.assert_allclose(rules[22.0]["froude"][1:] / rules[22.0]["bagnold_froude"][1:],
+                               rules[30.0]["froude"][1:] / rules[30.0]["bagnold_froude"][1:], rtol=1e-4)
+    ax = plot_flow_rule(rules)
+    np.testing.assert_array_equal(ax.lines[1].get_ydata(), rules[30.0]["froude"])

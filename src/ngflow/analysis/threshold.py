@@ -32,13 +32,13 @@ from scipy.optimize import brentq
 
 from .. import defaults
 from ..cases.base import FlowCase, FluidityBC
-from ..errors import InputError, check_int, check_real
+from ..errors import ConvergenceError, InputError, check_int, check_real
 from ..rheology import get_material
 
 __all__ = ["EigenProblem", "smallest_eigenvalue", "growth_rate", "critical_value", "stopping_height",
            "stopping_height_formula", "arrests", "stopping_height_by_arrest", "critical_weight",
            "critical_wall_friction", "ThresholdCurve",
-           "threshold_curve", "DEFAULT_POINTS"]
+           "threshold_curve", "flow_rule", "DEFAULT_POINTS"]
 
 #: nodes of the coarser of the two meshes of the Richardson pair (lambda_1 relative error ~1e-10)
 DEFAULT_POINTS = 400
@@ -375,3 +375,39 @@ def threshold_curve(geometry: str, values, *, material="glass-beads-dynamic", po
         return ThresholdCurve("planar", "height", "d", values, "critical_wall_friction", "-", np.array(crit),
                               np.asarray(formula, dtype=float), attrs)
     raise InputError(f"geometry must be one of 'incline', 'chute', 'planar', got {geometry!r}")
+
+
+def flow_rule(angle: float, ratios, *, packing_fraction: float = 0.6, material="glass-beads-dynamic",
+              points: int = 600) -> dict:
+    """Pouliquen's flow rule: the depth-averaged Froude number ``u_mean / sqrt(g H)`` of steady layers at
+    ``H = ratio * H_stop(theta)``.
+
+    In the inclined layer's units (stresses ``rho_b g d``, velocities ``d / t_i`` at that stress, so a speed of
+    1 is ``sqrt(phi g d)``), ``Fr = (flux / H) sqrt(phi d / H)`` with ``phi = rho_b / rho_s`` the packing
+    fraction. Pouliquen (1999) found ``Fr = beta H / H_stop`` with ``beta`` ~ 0.136 for glass beads; the
+    thick-layer limit of the linear local law is ``Fr = (2/5) I sqrt(phi cos theta) H`` with
+    ``I = (tan theta - mu_s) / b`` (Bagnold), which does not collapse across angles.
+
+    Returns ``{"ratio", "thickness", "froude", "bagnold_froude", "status"}`` (arrays over ``ratios``); a layer
+    at rest has ``froude = 0``.
+    """
+    from ..cases import InclinedLayer
+    from ..solvers import solve
+
+    phi = check_real("packing_fraction", packing_fraction, low=0.0, high=1.0, high_open=False)
+    mat = get_material(material)
+    h_stop = stopping_height(angle, mat)
+    ratios = np.asarray(ratios, dtype=float)
+    theta = np.radians(angle)
+    local_i = (np.tan(theta) - mat.mu_s) / mat.b
+    out = {"ratio": ratios, "thickness": ratios * h_stop, "froude": np.zeros(ratios.size),
+           "bagnold_froude": 0.4 * local_i * np.sqrt(phi * np.cos(theta)) * ratios * h_stop,
+           "status": np.zeros(ratios.size, dtype=int), "h_stop": h_stop}
+    for i, h in enumerate(out["thickness"]):
+        res = solve(InclinedLayer(thickness=float(h), angle=float(angle), material=mat), points=points)
+        if not res.success:
+            raise ConvergenceError(f"the inclined layer H = {h:g} d at {angle:g} deg: {res.message}")
+        out["status"][i] = res.status
+        flux = res.scalars["flux"] if res.status != 20 else 0.0
+        out["froude"][i] = flux / h * np.sqrt(phi / h)
+    return out

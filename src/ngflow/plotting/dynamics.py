@@ -10,7 +10,7 @@ import io
 
 import numpy as np
 
-__all__ = ["plot_threshold_curve", "plot_space_time", "png"]
+__all__ = ["plot_threshold_curve", "plot_space_time", "plot_flow_rule", "png"]
 
 
 def png(fig, dpi: int = 120) -> bytes:
@@ -73,3 +73,26 @@ def plot_space_time(result, field: str = "velocity", fig=None):
     bottom.set_xlabel("time [t_i]")
     bottom.legend(fontsize=8)
     return fig
+
+
+def plot_flow_rule(rules: dict, beta: float | None = 0.136, ax=None):
+    """Pouliquen's flow rule: ``u_mean / sqrt(g H)`` against ``H / H_stop``, one line per angle (``rules`` maps
+    the angle in degrees to :func:`ngflow.analysis.threshold.flow_rule`'s output), with ``Fr = beta H/H_stop``
+    dashed (``beta`` = 0.136 for glass beads; None for no line). Returns the axes; line ``k`` holds exactly the
+    ``k``-th angle's ratios and Froude numbers."""
+    if ax is None:
+        from matplotlib.figure import Figure
+
+        ax = Figure(figsize=(4.8, 3.6), layout="constrained").subplots()
+    top = 0.0
+    for angle, rule in rules.items():
+        ax.plot(rule["ratio"], rule["froude"], "o-", ms=3, label=f"{angle:g} deg (H_stop {rule['h_stop']:.2f} d)")
+        top = max(top, float(np.max(rule["ratio"])))
+    if beta is not None:
+        ratio = np.linspace(0.0, top, 2)
+        ax.plot(ratio, beta * ratio, "k--", lw=1, label=f"Pouliquen: {beta:g} H/H_stop")
+    ax.set_xlabel("H / H_stop")
+    ax.set_ylabel("u_mean / sqrt(g H)")
+    ax.set_title("flow rule of steady layers")
+    ax.legend(fontsize=7)
+    return ax
