@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -246,17 +245,13 @@ for argv in (["--help"], ["paper", "--help"], ["fit", "--help"], ["solve", "--he
 """
 
 
-def test_help_imports_nothing_heavy_and_starts_fast():
+def test_help_imports_nothing_heavy():
+    """What keeps --help fast is that it imports no numerics; its time is measured by benchmarks/startup.py."""
     proc = subprocess.run([sys.executable, "-c", LIGHT], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.splitlines() == ["--help []", "paper []", "fit []"]
-    times = []
-    for _ in range(3):
-        start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "ngflow", "--help"], capture_output=True, text=True)
-        times.append(time.perf_counter() - start)
-        assert done.returncode == 0 and "solve" in done.stdout and "paper" in done.stdout
-    assert min(times) < 0.3, times
+    done = subprocess.run([sys.executable, "-m", "ngflow", "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "solve" in done.stdout and "paper" in done.stdout
 
 
 def test_library_input_errors_from_the_console_are_one_line():
