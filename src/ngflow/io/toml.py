@@ -19,7 +19,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 from ..errors import InputError
 from .text import read_text
 
-__all__ = ["tomllib", "load_toml", "dump_toml", "check_keys", "table"]
+__all__ = ["tomllib", "load_toml", "dump_toml", "check_keys", "table", "material_from_table"]
 
 
 def load_toml(path, what: str) -> dict:
@@ -71,6 +71,38 @@ def check_keys(spec: dict, allowed, where: str) -> None:
     unknown = sorted(set(spec) - set(allowed))
     if unknown:
         raise InputError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(allowed)}")
+
+
+def material_from_table(spec, where: str = "material"):
+    """A :class:`~ngflow.rheology.Material` from a configuration value: a preset name, or a table of material
+    fields, optionally starting from ``preset`` (``{preset = "kk2012-disks", A = 0.4}``).
+
+    Raises
+    ------
+    InputError
+        Naming ``where`` for a value that is neither, an unknown key, a table without a preset that lacks one of
+        mu_s, b, A, alpha, or a field out of its range.
+    """
+    import dataclasses
+
+    from ..rheology import Material, get_material
+
+    if isinstance(spec, str):
+        return get_material(spec)
+    if not isinstance(spec, dict):
+        raise InputError(f"{where} must be a preset name or a table, got {spec!r}")
+    check_keys(spec, ("preset", *(f.name for f in dataclasses.fields(Material))), where)
+    fields = {k: v for k, v in spec.items() if k != "preset"}
+    if "preset" not in spec:
+        missing = [k for k in ("mu_s", "b", "A", "alpha") if k not in fields]
+        if missing:
+            raise InputError(f"{where}: give a preset or all of mu_s, b, A, alpha (missing {missing})")
+    try:
+        if "preset" in spec:
+            return dataclasses.replace(get_material(spec["preset"]), **fields)
+        return Material(**fields)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
 
 
 def dump_toml(data: dict) -> str:

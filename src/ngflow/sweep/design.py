@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import defaults
 from ..errors import InputError, check_choice, check_int, check_real
+from ..io.toml import material_from_table
 
 __all__ = ["Parameter", "Design", "SweepConfig", "load_sweep_config", "DESIGNS", "MATERIAL_PARAMETERS"]
 
@@ -272,7 +273,6 @@ class SweepConfig:
 
 _TOP_KEYS = ("geometry", "design", "samples", "seed", "points", "profiles", "fixed", "parameters")
 _PARAM_KEYS = ("low", "high", "scale", "num", "values")
-_MATERIAL_TABLE_KEYS = ("preset", "mu_s", "b", "A", "alpha", "d", "dimension", "mass", "density", "xi_form")
 POINTS_RANGE = (5, 200_000)
 
 
@@ -310,7 +310,7 @@ def _config(cfg: dict, path: str, text: str) -> SweepConfig:
     kind = cfg.get("design", "grid")
     fixed = _table(cfg, "fixed")
     if "material" in fixed:
-        fixed["material"] = _material(fixed["material"])
+        fixed["material"] = material_from_table(fixed["material"], "fixed.material")
     params_spec = _table(cfg, "parameters")
     if not params_spec:
         raise InputError("[parameters] is empty: vary at least one parameter ([parameters.radius] low/high ...)")
@@ -343,25 +343,6 @@ def _parameter(name: str, spec) -> Parameter:
     if "num" in spec and (isinstance(spec["num"], bool) or not isinstance(spec["num"], int)):
         raise InputError(f"{where}.num must be an integer, got {spec['num']!r}")
     return Parameter(name=name, **spec)
-
-
-def _material(spec):
-    from ..rheology import Material, get_material
-
-    if isinstance(spec, str):
-        return get_material(spec)
-    if not isinstance(spec, dict):
-        raise InputError(f"fixed.material must be a preset name or a table, got {spec!r}")
-    _check_keys(spec, _MATERIAL_TABLE_KEYS, "fixed.material")
-    fields = {k: v for k, v in spec.items() if k != "preset"}
-    try:
-        if "preset" in spec:
-            return dataclasses.replace(get_material(spec["preset"]), **fields)
-        return Material(**fields)
-    except TypeError as exc:
-        raise InputError(f"fixed.material: {exc} (give a preset or all of mu_s, b, A, alpha)") from None
-    except InputError as exc:
-        raise InputError(f"fixed.material: {exc}") from None
 
 
 def _table(cfg: dict, key: str) -> dict:

@@ -8,15 +8,12 @@ import os
 from ... import defaults
 from ...errors import InputError, check_choice
 from ...io.spec import dataset_from_spec
-from ...io.toml import check_keys, load_toml, table
-from ...rheology import Material, get_material
+from ...io.toml import check_keys, load_toml, material_from_table, table
 from .options import NUISANCE_BOUNDS, PARAMETERS, FitOptions, check_bounds
 
 __all__ = ["load_fit_config"]
 
 _CONFIG_KEYS = ("material", "parameters", "initial", "bounds", "options", "dataset", "cross_validate", "forms")
-_MATERIAL_KEYS = ("preset", "mu_s", "b", "A", "alpha", "A_below", "dimension", "xi_form", "model", "t0", "density",
-                  "mass", "name")
 
 
 def load_fit_config(path) -> dict:
@@ -46,7 +43,7 @@ def load_fit_config(path) -> dict:
     cfg = load_toml(path, "fit configuration")
     try:
         check_keys(cfg, _CONFIG_KEYS, "fit configuration")
-        material = _config_material(cfg.get("material", defaults.MATERIAL))
+        material = material_from_table(cfg.get("material", defaults.MATERIAL))
         params = cfg.get("parameters", ["A", "alpha"])
         if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
             raise InputError(f"parameters must be a list of names among {', '.join(PARAMETERS)}, got {params!r}")
@@ -96,21 +93,5 @@ def load_fit_config(path) -> dict:
     if cv is not None:   # only then: fit(**cfg) stays valid for a configuration without it
         out["cross_validate"] = cv
     return out
-
-
-def _config_material(spec) -> Material:
-    """``material`` of a fit configuration: a preset name or a table (``preset`` and material fields)."""
-    if isinstance(spec, str):
-        return get_material(spec)
-    if not isinstance(spec, dict):
-        raise InputError(f"material must be a preset name or a table, got {spec!r}")
-    check_keys(spec, _MATERIAL_KEYS, "material")
-    fields = {k: v for k, v in spec.items() if k != "preset"}
-    if "preset" in spec:
-        return dataclasses.replace(get_material(spec["preset"]), **fields)
-    missing = [k for k in ("mu_s", "b", "A", "alpha") if k not in fields]
-    if missing:
-        raise InputError(f"material: give a preset or all of mu_s, b, A, alpha (missing {missing})")
-    return Material(**fields)
 
 
