@@ -52,12 +52,12 @@ from ngsolve import BND, InnerProduct, Sym, Trace, dx, ds, grad
 
 from .. import rheology as rh
 from ..cases.base import FluidityBC
-from .. import errors
+from .. import defaults, errors
 from ..errors import InputError, check_int, check_real
 from ..results.base import FieldResult
 from ..rheology import Material, get_material
 from .meshing import check_mesh_options, coarse_mesh, curve, refine
-from .problem import FluidityProblem, _bc_text, _parse_bc
+from .problem import FluidityProblem, _bc_text, _parse_bc, check_geometry, parse_conditions
 from .result import evaluate_at, l2_difference, write_vtu
 
 __all__ = ["FlowProblem", "FlowResult", "solve_flow_fem", "FLOW_MESSAGES"]
@@ -104,7 +104,7 @@ class FlowProblem:
     walls: dict
     driven_wall: str
     pressure: float = 1.0
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     fluidity: dict = field(default_factory=dict)
     default_fluidity: FluidityBC | str | float = "zero_flux"
     label: str = ""
@@ -115,16 +115,14 @@ class FlowProblem:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        FluidityProblem(self.geometry, mu=1.0)   # the same checks of the geometry
+        check_geometry(self.geometry)
         if not isinstance(self.walls, dict) or not self.walls:
             raise InputError("walls must be a non-empty dict of boundary name -> wall velocity (vx, vy)")
         if self.driven_wall not in self.walls:
             raise InputError(f"driven_wall must be one of the walls {sorted(self.walls)}, got {self.driven_wall!r}")
         set_(self, "pressure", check_real("pressure", self.pressure, low=0.0))
         set_(self, "material", get_material(self.material))
-        if not isinstance(self.fluidity, dict):
-            raise InputError("fluidity must be a dict of boundary name -> condition")
-        set_(self, "fluidity", {k: _parse_bc(f"fluidity[{k!r}]", v) for k, v in self.fluidity.items()})
+        set_(self, "fluidity", parse_conditions("fluidity", self.fluidity))
         set_(self, "default_fluidity", _parse_bc("default_fluidity", self.default_fluidity))
 
     def parameters(self) -> dict:

@@ -11,6 +11,7 @@ from ._ngsolve_ops import as_coefficient, is_coefficient  # first: NGSolve, or w
 import netgen.meshing
 import ngsolve
 
+from .. import defaults
 from ..cases.base import FluidityBC
 from ..errors import InputError, check_choice, check_real
 from ..rheology import Material, get_material
@@ -20,6 +21,26 @@ __all__ = ["FluidityProblem", "COORDINATES"]
 #: Coordinate systems of a field problem: Cartesian (planar 2D or 3D, from the mesh) or axisymmetric, on the
 #: meridian plane of a 2D mesh with x = r >= 0 and y = z.
 COORDINATES = ("cartesian", "axisymmetric")
+
+
+def check_geometry(geometry) -> None:
+    """Refuse anything but a netgen geometry, a netgen mesh or an ngsolve.Mesh, naming what was given."""
+    if not (isinstance(geometry, (ngsolve.Mesh, netgen.meshing.Mesh))
+            or callable(getattr(geometry, "GenerateMesh", None))):
+        raise InputError("geometry must be a netgen geometry (e.g. ngflow.fem.geometry.annulus(10, 20)), "
+                         f"a netgen mesh or an ngsolve.Mesh; got {type(geometry).__name__}")
+
+
+def parse_conditions(name: str, table) -> dict:
+    """``{boundary name: FluidityBC}`` from a dict of boundary names and conditions, refused by ``name``."""
+    if not isinstance(table, dict):
+        raise InputError(f"{name} must be a dict of boundary name -> condition, got {type(table).__name__}")
+    parsed = {}
+    for key, spec in table.items():
+        if not isinstance(key, str) or not key:
+            raise InputError(f"{name} names must be non-empty strings, got {key!r}")
+        parsed[key] = _parse_bc(f"{name}[{key!r}]", spec)
+    return parsed
 
 
 @dataclass(frozen=True)
@@ -66,7 +87,7 @@ class FluidityProblem:
     geometry: Any
     mu: Any
     pressure: Any = 1.0
-    material: Material | str = "kk2012-disks"
+    material: Material | str = defaults.MATERIAL
     boundary: dict = field(default_factory=dict)
     default_boundary: FluidityBC | str | float = "zero_flux"
     coordinates: str = "cartesian"
@@ -78,22 +99,11 @@ class FluidityProblem:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        if not (isinstance(self.geometry, (ngsolve.Mesh, netgen.meshing.Mesh))
-                or callable(getattr(self.geometry, "GenerateMesh", None))):
-            raise InputError("geometry must be a netgen geometry (e.g. ngflow.fem.geometry.annulus(10, 20)), "
-                             f"a netgen mesh or an ngsolve.Mesh; got {type(self.geometry).__name__}")
+        check_geometry(self.geometry)
         for name in ("mu", "pressure"):
             _check_field(name, getattr(self, name))
         set_(self, "material", get_material(self.material))
-        if not isinstance(self.boundary, dict):
-            raise InputError(f"boundary must be a dict of boundary name -> condition, got "
-                             f"{type(self.boundary).__name__}")
-        parsed = {}
-        for key, spec in self.boundary.items():
-            if not isinstance(key, str) or not key:
-                raise InputError(f"boundary names must be non-empty strings, got {key!r}")
-            parsed[key] = _parse_bc(f"boundary[{key!r}]", spec)
-        set_(self, "boundary", parsed)
+        set_(self, "boundary", parse_conditions("boundary", self.boundary))
         set_(self, "default_boundary", _parse_bc("default_boundary", self.default_boundary))
         check_choice("coordinates", self.coordinates, COORDINATES)
         if not isinstance(self.label, str):
