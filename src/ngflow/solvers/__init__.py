@@ -42,10 +42,12 @@ METHODS["dynamic-1d"] = ".dynamic:solve_dynamic"   # steady states of either mod
 METHODS["transient-1d"] = ".transient:solve_transient"   # solve(case, method="transient-1d", t_end=...)
 
 
+_ON_FIRST_USE = {"solve_dynamic": "dynamic-1d", "solve_transient": "transient-1d"}
+
+
 def __getattr__(name: str):
-    if name in ("solve_dynamic", "solve_transient"):
-        module = importlib.import_module(f".{name.split('_')[1]}", __name__)
-        return getattr(module, name)
+    if name in _ON_FIRST_USE:
+        return METHODS[_ON_FIRST_USE[name]]   # imported by the registry on first look-up
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
