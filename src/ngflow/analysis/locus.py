@@ -68,7 +68,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .. import defaults
 from .. import rheology as rh
-from ..errors import InputError, check_choice, check_real
+from ..errors import InputError, check_choice, check_int, check_real
 from ..cases import FlowCase
 from ..io.atomic import write_atomic
 
@@ -210,8 +210,7 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
         raise InputError(f"the profile needs at least {_MIN_POINTS} usable points, got {x.size}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise InputError("x and y must be finite")
-    if not isinstance(degree, (int, np.integer)) or not 2 <= degree <= 7:
-        raise InputError(f"degree must be an integer in [2, 7], got {degree!r}")
+    degree = check_int("degree", degree, low=2, high=7)
     if not isinstance(penalty_order, (int, np.integer)) or not 1 <= penalty_order < degree:
         raise InputError(f"penalty_order must be an integer in [1, degree - 1] = [1, {degree - 1}], "
                          f"got {penalty_order!r}")
@@ -222,8 +221,8 @@ def fit_log_profile(x, y, *, smoothing="gcv", intervals: int | None = None, degr
     n = x.size
     if intervals is None:
         intervals = max(4, min(_MAX_INTERVALS, n // _POINTS_PER_INTERVAL))
-    elif not isinstance(intervals, (int, np.integer)) or intervals < 4:
-        raise InputError(f"intervals must be an integer >= 4, got {intervals!r}")
+    else:
+        intervals = check_int("intervals", intervals, low=4)
     lo, hi = x[0], x[-1]
     inner = np.linspace(lo, hi, intervals + 1)
     knots = np.concatenate([np.full(degree, lo), inner, np.full(degree, hi)])

@@ -14,7 +14,7 @@ import numpy as np
 from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
 import ngsolve
 
-from ..errors import InputError
+from ..errors import InputError, check_int
 from ..results.base import FieldResult
 
 __all__ = ["FluidityResult", "FIELD_UNITS", "write_vtu", "evaluate_at", "l2_difference"]
@@ -233,8 +233,7 @@ def write_vtu(path, mesh, fields: dict, subdivision: int = 0) -> None:
         raise FileNotFoundError(2, "no such folder for the output file", path)
     if os.path.isdir(path):
         raise IsADirectoryError(21, "is a folder, not a file", path)
-    if isinstance(subdivision, bool) or not isinstance(subdivision, int) or subdivision < 0:
-        raise InputError(f"subdivision must be an integer >= 0, got {subdivision!r}")
+    subdivision = check_int("subdivision", subdivision, low=0)
     tmp = tempfile.mkdtemp(dir=folder, prefix=".tmp-vtu-")
     try:
         stem = os.path.join(tmp, "fields")

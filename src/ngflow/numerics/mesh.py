@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..defaults import WALL_SPACING, YIELD_SPACING
-from ..errors import InputError, check_real
+from ..errors import InputError, check_int, check_real
 
 __all__ = ["clustered_mesh"]
 
@@ -43,8 +43,7 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     interior_spacing : float
         Clustering length at the interior points (> 0).
     """
-    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 5:
-        raise InputError(f"points must be an integer >= 5, got {n!r}")
+    n = check_int("points", n, low=5)
     a, b = float(a), float(b)
     if not b > a:
         raise InputError(f"the interval must have b > a, got [{a}, {b}]")

@@ -36,7 +36,7 @@ import numpy as np
 from .. import defaults
 from .. import rheology as rh
 from ..analysis.locus import locus_from_result
-from ..errors import InputError
+from ..errors import InputError, check_int
 from ..cases import AnnularShear, PlanarShear, VerticalChute
 from ..results import SteadyResult
 from ..solvers import DEFAULT_POINTS, solve
@@ -253,9 +253,7 @@ def compute_paper(points: int = DEFAULT_POINTS, with_local: bool = False, materi
     run several times faster single-threaded on a small machine (see :mod:`ngflow.analysis.locus`); wrap
     the call in :func:`ngflow._threads.single_threaded_blas` for that.
     """
-    if not isinstance(points, (int, np.integer)) or isinstance(points, bool) or not 50 <= points <= 200000:
-        raise InputError(f"points must be an integer in [50, 200000], got {points!r}")
-    points = int(points)
+    points = check_int("points", points, low=50, high=200000)
     mat = rh.get_material(material)
     start = time.perf_counter()
     run = lambda case: solve(case, points=points).raise_for_status()  # noqa: E731

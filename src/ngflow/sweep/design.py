@@ -324,8 +324,8 @@ def _config(cfg: dict, path: str, text: str) -> SweepConfig:
         else:
             params.append(_parameter(name, spec))
     for key in ("samples", "seed", "points", "profiles"):
-        if key in cfg and (isinstance(cfg[key], bool) or not isinstance(cfg[key], int)):
-            raise InputError(f"{key} must be an integer, got {cfg[key]!r}")
+        if key in cfg:
+            check_int(key, cfg[key])
     design = Design(geometry=geometry, parameters=tuple(params), kind=kind, samples=cfg.get("samples"),
                     seed=cfg.get("seed", 0), fixed=fixed)
     points = check_int("points", cfg.get("points", defaults.POINTS), low=POINTS_RANGE[0], high=POINTS_RANGE[1])
@@ -340,8 +340,8 @@ def _parameter(name: str, spec) -> Parameter:
     if not isinstance(spec, dict):
         raise InputError(f"{where} must be a table (low, high, scale, num) or a list of values, got {spec!r}")
     _check_keys(spec, _PARAM_KEYS, where)
-    if "num" in spec and (isinstance(spec["num"], bool) or not isinstance(spec["num"], int)):
-        raise InputError(f"{where}.num must be an integer, got {spec['num']!r}")
+    if "num" in spec:
+        check_int(f"{where}.num", spec["num"])
     return Parameter(name=name, **spec)
 
 
