@@ -112,7 +112,11 @@ class FlowBC:
                                                             pressing with ``P``, free to move normally (a
                                                             confining piston; its height is the answer)
     ``FlowBC()`` or ``FlowBC(pressure=0.0)``                a free surface (zero traction)
-    ``FlowBC(velocity=(0.0, None))``                        a symmetry or free-slip line ``x = const``
+    ``FlowBC(velocity=(0.0, None))``                        a free-slip line ``x = const``
+    ``FlowBC(symmetry=True)``, ``FlowBC.symmetry_line()``   a mirror line of the flow, parallel to an axis:
+                                                            zero normal velocity, zero tangential traction
+                                                            and zero fluidity flux (the solver finds its
+                                                            normal from the mesh)
     ======================================================  ==============================================
 
     Parameters
@@ -126,13 +130,29 @@ class FlowBC:
     traction : pair, optional
         A traction ``(tx, ty)`` on the free components (numbers or coefficient functions), added to
         ``-P n``.
+    symmetry : bool
+        A mirror line of the flow (no velocity, pressure or traction with it): ``u . n = 0``,
+        ``t . sigma n = 0`` and ``dg/dn = 0``. The line must be straight and parallel to the x or y axis (the
+        velocity components are Cartesian); a Dirichlet fluidity condition on it is refused.
     """
 
     velocity: Any = (None, None)
     pressure: float | None = None
     traction: Any = None
+    symmetry: bool = False
+
+    @classmethod
+    def symmetry_line(cls) -> "FlowBC":
+        """A mirror line of the flow: zero normal velocity, zero tangential traction, zero fluidity flux."""
+        return cls(symmetry=True)
 
     def __post_init__(self):
+        if not isinstance(self.symmetry, bool):
+            raise InputError(f"symmetry must be True or False, got {self.symmetry!r}")
+        if self.symmetry and (self.velocity != (None, None) or self.pressure is not None
+                              or self.traction is not None):
+            raise InputError("a symmetry line takes no velocity, pressure or traction (FlowBC(symmetry=True) "
+                             "alone: zero normal velocity, zero tangential traction)")
         if not callable(self.velocity):
             object.__setattr__(self, "velocity", _check_pair("velocity", self.velocity, allow_none=True))
         if self.pressure is not None:
@@ -165,6 +185,24 @@ class FlowBC:
             if self.pressure is not None:
                 traction = traction - self.pressure * n
         return velocity, given, traction
+
+
+def _symmetry_components(mesh, name):
+    """A mirror line's ``(velocity, given, traction)``: the normal component held at 0, the tangential one
+    free with zero traction; the line must be parallel to an axis (its normal is found on the mesh)."""
+    region = mesh.Boundaries(dirichlet_pattern([name]))
+    n = ngsolve.specialcf.normal(2)
+    length = ngsolve.Integrate(ngsolve.CoefficientFunction(1.0), mesh, BND, definedon=region)
+    off_axis = [ngsolve.Integrate(ngsolve.IfPos(n[i], n[i], -n[i]), mesh, BND, definedon=region) / length
+                for i in (0, 1)]
+    if off_axis[1] < 1e-9:      # normal along x: the line x = const
+        given = (True, False)
+    elif off_axis[0] < 1e-9:    # normal along y: the line y = const
+        given = (False, True)
+    else:
+        raise InputError(f"walls[{name!r}]: a symmetry line must be straight and parallel to the x or y axis "
+                         f"(mean |n_x|, |n_y| on it {off_axis[0]:.3g}, {off_axis[1]:.3g})")
+    return ngsolve.CoefficientFunction((0.0, 0.0)), given, None   # zero traction: the natural condition
 
 
 def _parse_wall(name: str, spec) -> FlowBC:
@@ -278,7 +316,12 @@ class FlowProblem:
             extra = f" (periodic, needing no condition: {sorted(periodic)})" if periodic else ""
             raise InputError(f"walls must name every boundary of the mesh, {names}, once{extra}; unknown "
                              f"{unknown}, missing {missing}")
-        return {name: self.walls[name].components(name) for name in names}
+        return {name: (_symmetry_components(mesh, name) if self.walls[name].symmetry
+                       else self.walls[name].components(name)) for name in names}
+
+    def symmetry_lines(self) -> list:
+        """The boundaries that are mirror lines of the flow (``FlowBC(symmetry=True)``)."""
+        return [name for name, bc in self.walls.items() if bc.symmetry]
 
     def wall_velocities(self, mesh) -> dict:
         """Boundary name -> velocity coefficient function (0 on free components)."""
@@ -353,6 +396,11 @@ def solve_flow_fem(problem: FlowProblem, *, order: int = 2, maxh: float | None =
     velocities = {n: c[0] for n, c in conditions.items()}
     tractions = {n: c[2] for n, c in conditions.items() if c[2] is not None}
     fluid_bc = {n: problem.fluidity.get(n, problem.default_fluidity) for n in names}
+    for name in problem.symmetry_lines():   # a mirror line has zero fluidity flux, whatever the default
+        if name in problem.fluidity and problem.fluidity[name].is_dirichlet:
+            raise InputError(f"fluidity[{name!r}]: {name!r} is a symmetry line, where dg/dn = 0; a Dirichlet "
+                             f"fluidity condition there is refused ('zero_flux' or 'symmetry', or leave it out)")
+        fluid_bc[name] = FluidityBC(kind="symmetry")
     unknown = [k for k in problem.fluidity if k not in names]
     if unknown:
         raise InputError(f"fluidity names {unknown} are not boundaries of the mesh with a condition; those are "
