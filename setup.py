@@ -10,13 +10,16 @@ from setuptools import Extension, setup
 
 # Contracting a*b + c into one FMA changes rounding where the target has FMA (aarch64, or x86 built with
 # -march): keep IEEE operation-by-operation results, the same on every machine.
-_ARGS = [] if sys.platform == "win32" else ["-ffp-contract=off"]
+# -fno-math-errno lets sqrt be vectorised (it only stops setting errno, which nothing reads; results unchanged).
+_ARGS = [] if sys.platform == "win32" else ["-ffp-contract=off", "-fno-math-errno"]
 
 setup(
     ext_modules=[
         Extension(
             "ngflow.numerics._ckernels",
             sources=["src/ngflow/numerics/_ckernels.c"],
+            # the material law's loops, generated from ngflow/rheology/laws.py by ngflow.numerics._lawgen
+            depends=["src/ngflow/numerics/_law_generated.h"],
             extra_compile_args=_ARGS,
         )
     ]

@@ -942,6 +942,130 @@ done:
 }
 
 /* ------------------------------------------------------------------------------------------------------ */
+/* the material law, generated from ngflow/rheology/laws.py (see ngflow.numerics._lawgen)                 */
+
+#include "_law_generated.h"
+
+static int
+law_index(PyObject *obj, const LawKernel **kernel)
+{
+    long index = PyLong_AsLong(obj);
+    if (index == -1 && PyErr_Occurred()) {
+        return -1;
+    }
+    if (index < 0 || index >= LAW_NKERNELS * LAW_NVARIANTS) {
+        PyErr_Format(PyExc_ValueError, "law kernel index must be in [0, %d), got %ld",
+                     LAW_NKERNELS * LAW_NVARIANTS, index);
+        return -1;
+    }
+    *kernel = &LAW_TABLE[index];
+    return 0;
+}
+
+/* law_info(index) -> (n_inputs, n_outputs, n_stages, n_powers of each stage) */
+static PyObject *
+py_law_info(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    const LawKernel *kernel;
+    if (check_nargs("law_info", nargs, 1) < 0 || law_index(args[0], &kernel) < 0) {
+        return NULL;
+    }
+    PyObject *powers = PyTuple_New(kernel->n_stages);
+    if (powers == NULL) {
+        return NULL;
+    }
+    for (int s = 0; s < kernel->n_stages; s++) {
+        PyTuple_SET_ITEM(powers, s, PyLong_FromLong(kernel->n_powers[s]));
+    }
+    return Py_BuildValue("iiiN", kernel->n_inputs, kernel->n_outputs, kernel->n_stages, powers);
+}
+
+/* law_exponents(index, params) -> the exponents of the kernel's array powers, in stage order */
+static PyObject *
+py_law_exponents(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    const LawKernel *kernel;
+    if (check_nargs("law_exponents", nargs, 2) < 0 || law_index(args[0], &kernel) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    const double *par = input(&b, args[1], LAW_NPARAMS, "params");
+    if (par != NULL) {
+        int count = 0;
+        for (int s = 0; s < kernel->n_stages; s++) {
+            count += kernel->n_powers[s];
+        }
+        double exps[LAW_MAX_ARRAYS];
+        kernel->exponents(par, exps);
+        result = PyTuple_New(count);
+        for (int j = 0; result != NULL && j < count; j++) {
+            PyTuple_SET_ITEM(result, j, PyFloat_FromDouble(exps[j]));
+        }
+    }
+    release_all(&b);
+    return result;
+}
+
+/* law_stage(index, stage, params, *inputs, *outputs): one stage's loop. Inputs: the kernel's arrays, then
+ * the powers of the earlier stages; outputs: the bases of this stage's powers, or (last stage) the
+ * kernel's outputs. All of one length. */
+static PyObject *
+py_law_stage(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    const LawKernel *kernel;
+    if (nargs < 3) {
+        PyErr_SetString(PyExc_TypeError, "law_stage() takes at least 3 arguments");
+        return NULL;
+    }
+    if (law_index(args[0], &kernel) < 0) {
+        return NULL;
+    }
+    long stage = PyLong_AsLong(args[1]);
+    if (stage == -1 && PyErr_Occurred()) {
+        return NULL;
+    }
+    if (stage < 0 || stage >= kernel->n_stages) {
+        PyErr_Format(PyExc_ValueError, "stage must be in [0, %d), got %ld", kernel->n_stages, stage);
+        return NULL;
+    }
+    int n_in = kernel->n_inputs, n_out = stage == kernel->n_stages - 1 ? kernel->n_outputs
+                                                                          : kernel->n_powers[stage];
+    for (long s = 0; s < stage; s++) {
+        n_in += kernel->n_powers[s];
+    }
+    if (check_nargs("law_stage", nargs, 3 + n_in + n_out) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    const double *in[LAW_MAX_ARRAYS];
+    double *out[LAW_MAX_ARRAYS];
+    Py_ssize_t n = -1;
+    const double *par = input(&b, args[2], LAW_NPARAMS, "params");
+    if (par == NULL) {
+        goto done;
+    }
+    for (int i = 0; i < n_in; i++) {
+        if ((in[i] = vector(&b, args[3 + i], &n, 0, "a law input")) == NULL) {
+            goto done;
+        }
+    }
+    for (int j = 0; j < n_out; j++) {
+        if ((out[j] = vector(&b, args[3 + n_in + j], &n, 1, "a law output")) == NULL) {
+            goto done;
+        }
+    }
+    Py_BEGIN_ALLOW_THREADS
+    kernel->stage[stage](n, par, in, out);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
 /* module                                                                                                 */
 
 static PyMethodDef methods[] = {
@@ -965,6 +1089,13 @@ static PyMethodDef methods[] = {
      "Largest relative residual of the interior rows; see ngflow.numerics._kernels.row_residual."},
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"law_info", (PyCFunction)(void (*)(void))py_law_info, METH_FASTCALL,
+     "law_info(index) -> (n_inputs, n_outputs, n_stages, n_powers)\n\nShape of a generated law kernel."},
+    {"law_exponents", (PyCFunction)(void (*)(void))py_law_exponents, METH_FASTCALL,
+     "law_exponents(index, params) -> tuple\n\nExponents of a generated law kernel's array powers."},
+    {"law_stage", (PyCFunction)(void (*)(void))py_law_stage, METH_FASTCALL,
+     "law_stage(index, stage, params, *inputs, *outputs) -> None\n\nOne stage of a generated law kernel; "
+     "see ngflow.numerics._kernels.CompiledLaw."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -988,7 +1119,39 @@ exec_module(PyObject *m)
             return -1;
         }
     }
+    /* the generated law's table: kernel names, parameter names, variants (dimension, sub-yield flag) */
+    PyObject *kernels = PyTuple_New(LAW_NKERNELS), *params = PyTuple_New(LAW_NPARAMS);
+    PyObject *variants = PyTuple_New(LAW_NVARIANTS);
+    if (kernels == NULL || params == NULL || variants == NULL) {
+        goto fail;
+    }
+    for (int i = 0; i < LAW_NKERNELS; i++) {
+        PyTuple_SET_ITEM(kernels, i, PyUnicode_FromString(LAW_KERNEL_NAMES[i]));
+    }
+    for (int i = 0; i < LAW_NPARAMS; i++) {
+        PyTuple_SET_ITEM(params, i, PyUnicode_FromString(LAW_PARAMETER_NAMES[i]));
+    }
+    for (int i = 0; i < LAW_NVARIANTS; i++) {
+        PyTuple_SET_ITEM(variants, i, Py_BuildValue("(iO)", LAW_VARIANTS[i][0],
+                                                    LAW_VARIANTS[i][1] ? Py_True : Py_False));
+    }
+    if (PyModule_AddObject(m, "LAW_KERNELS", kernels) < 0) {
+        goto fail;
+    }
+    kernels = NULL;
+    if (PyModule_AddObject(m, "LAW_PARAMETERS", params) < 0) {
+        goto fail;
+    }
+    params = NULL;
+    if (PyModule_AddObject(m, "LAW_VARIANTS", variants) < 0) {
+        goto fail;
+    }
     return 0;
+fail:
+    Py_XDECREF(kernels);
+    Py_XDECREF(params);
+    Py_XDECREF(variants);
+    return -1;
 }
 
 static PyModuleDef_Slot slots[] = {

@@ -9,6 +9,9 @@ converts arguments that are not C-contiguous float64 vectors. The kernels releas
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 try:
@@ -30,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -107,3 +110,52 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
     """
     arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
     return _c.row_residual(*arrays, float(floor))
+
+
+class CompiledLaw:
+    """One of the law's functions for one material, compiled: C generated from :mod:`ngflow.rheology.laws`.
+
+    ``CompiledLaw("nonlocal", material)(mu, pressure, excess)`` returns what
+    ``rheology.nonlocal_coefficients(mu, pressure, material, excess)`` returns, bit for bit, in one or two C
+    loops instead of ~20 NumPy calls; ``"local"`` is ``rheology.local_fluidity_derivatives``. The C is
+    generated from the Python law by :mod:`ngflow.numerics._lawgen` (the law is written once); the array
+    power ``|mu - mu_s|**(2 alpha)`` is left to NumPy between the loops, which evaluates it with SIMD code
+    (see there). Inputs are float64 vectors of one length (``excess`` is ``mu - mu_s`` formed by the caller).
+    """
+
+    __slots__ = ("index", "params", "exponents", "n_outputs", "powers")
+
+    def __init__(self, kernel: str, material):
+        if kernel not in _c.LAW_KERNELS:
+            raise ValueError(f"kernel must be one of {_c.LAW_KERNELS}, got {kernel!r}")
+        variant = _c.LAW_VARIANTS.index((material.dimension, material.subyield_scale != 1.0))
+        self.index = _c.LAW_KERNELS.index(kernel) * len(_c.LAW_VARIANTS) + variant
+        self.params = np.array([_parameter(material, name) for name in _c.LAW_PARAMETERS], dtype=float)
+        self.params.flags.writeable = False
+        self.exponents = _c.law_exponents(self.index, self.params)
+        _, self.n_outputs, _, powers = _c.law_info(self.index)
+        self.powers = powers[:-1]
+
+    def __call__(self, *inputs):
+        arrays = [_vector(a) for a in inputs]
+        n = arrays[0].size
+        exps = iter(self.exponents)
+        for stage, count in enumerate(self.powers):
+            bases = [_empty(n) for _ in range(count)]
+            _c.law_stage(self.index, stage, self.params, *arrays, *bases)
+            # the law's own ``ndarray ** float``: NumPy's (SIMD) power, as in the NumPy evaluation
+            arrays.extend(base ** next(exps) for base in bases)
+        outputs = [_empty(n) for _ in range(self.n_outputs)]
+        _c.law_stage(self.index, len(self.powers), self.params, *arrays, *outputs)
+        return tuple(outputs)
+
+
+@functools.lru_cache(maxsize=64)
+def compiled_law(kernel: str, material) -> CompiledLaw:
+    """:class:`CompiledLaw` of a (hashable, frozen) material, built once per process."""
+    return CompiledLaw(kernel, material)
+
+
+def _parameter(material, name: str) -> float:
+    value = getattr(material, name)
+    return math.nan if value is None else float(value)   # a 2D disk has no density, a 3D sphere no mass

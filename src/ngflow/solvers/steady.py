@@ -164,6 +164,9 @@ class _Evaluator:
     def __init__(self, case: FlowCase, op: SteadyOperator):
         self.case = case
         self.material = case.material.dimensionless()
+        # the law's loops compiled from ngflow.rheology.laws (bit for bit the NumPy evaluation, ~2x faster)
+        self.law = _kernels.compiled_law("nonlocal", self.material)
+        self.local_law = _kernels.compiled_law("local", self.material)
         self.bcs = case.boundary_conditions()
         self.op = op
         x = op.x
@@ -204,13 +207,13 @@ class _Evaluator:
 
     def fields(self, s: float, eps: float | None = None):
         mu, excess = self.stress(s, eps)
-        k, dk, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
+        k, dk, gl, dgl = self.law(mu, self.pressure, excess)   # rheology.nonlocal_coefficients
         return mu, k, dk, gl, dgl
 
     def local_speed(self, s: float, eps: float):
         """Drive speed of the local law (g = g_loc) and its S-derivative: quadrature only, no solve."""
         mu, excess = self.stress(s, eps)
-        gl, dgl, _ = rh.local_fluidity_derivatives(mu, self.pressure, self.material, excess)
+        gl, dgl, _ = self.local_law(mu, self.pressure, excess)   # rheology.local_fluidity_derivatives
         base = float(self.local_weights @ gl)
         return s * base, base + s * float(self.local_weights @ (dgl * self.shape))
 
@@ -452,7 +455,7 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     g = op.phi * u
     last_s, gl = getattr(ev, "last_local", (None, None))
     if last_s != s:
-        gl = rh.local_fluidity_derivatives(mu, p, mat, excess)[0]
+        gl = ev.local_law(mu, p, excess)[0]
     gdot = mu * g
     inertial = rh.inertial_number(gdot, p, mat)
     kin = case.kinematics
