@@ -25,14 +25,14 @@ def _case(geometry="planar_shear", **cell):
 
 
 def test_case_round_trip_and_bad_dimension(tmp_path):
-    """A 3D case writes and reads back equal, with the 3D units in its header; dimension 4, or a 3D annulus,
-    are refused naming the key."""
+    """A 3D case writes and reads back equal, with the 3D units in its header; dimension 4 is refused naming
+    the key (the 3D annulus exists: tests/test_dem_annular_3d.py)."""
     case = _case()
     text = case_to_toml(case)
     assert "sqrt(P/rho_s)" in text and "dimension = 3" in text
     (tmp_path / "c.toml").write_text(text)
     assert load_case(tmp_path / "c.toml") == case
-    for spec in ({"geometry": "planar_shear", "dimension": 4}, {"geometry": "annular", "dimension": 3}):
+    for spec in ({"geometry": "planar_shear", "dimension": 4}, {"geometry": "chute", "dimension": 1}):
         with pytest.raises(InputError, match="dimension") as info:
             case_from_dict(spec, source="c3.toml")
         assert "c3.toml" in str(info.value)

@@ -1,4 +1,4 @@
-"""From grains to parameters: DEM cases (2D disks; planar and chute also 3D spheres) run with LAMMPS,
+"""From grains to parameters: DEM cases (2D disks and 3D spheres) run with LAMMPS,
 coarse-grained into ngflow datasets (issue 13).
 
 The pipeline, one module per step:
@@ -13,7 +13,8 @@ The pipeline, one module per step:
   from the time series.
 - :mod:`ngflow.dem.coarse`: profiles across the flow from dumped particles (velocity, packing fraction,
   kinetic and contact stress, ``mu``, ``I``, fluctuations, wall slip) with block errors, written as datasets
-  that ``ngflow fit`` reads; :mod:`ngflow.dem.polar` the same in rings for the annulus.
+  that ``ngflow fit`` reads; :mod:`ngflow.dem.polar` the same in rings (2D) or coarse-grained cylindrical
+  shells (3D) for the annulus; :mod:`ngflow.dem.cylindrical` the 3D annulus's cell of spheres.
 
 LAMMPS is an optional extra (``pip install 'ngflow[dem]'``); nothing here imports it: the ``lmp`` program
 is run as a subprocess. See ``docs/dem.md``.
@@ -33,4 +34,4 @@ __getattr__, __dir__ = lazy_namespace(__name__, {
     "run_case": ".run", "detect_steady": ".run",
     "read_dump": ".coarse", "coarse_grain": ".coarse", "Profiles": ".coarse",
     "write_profile_datasets": ".coarse", "coarse_grain_case": ".coarse", "coarse_grain_polar": ".polar",
-}, ("cases", "lammps_input", "run", "coarse", "polar"))
+}, ("cases", "lammps_input", "run", "coarse", "polar", "cylindrical"))

@@ -13,7 +13,8 @@ In 3D (``dimension = 3``: spheres, the vorticity direction z periodic over ``cel
 ``d``, the solid density ``rho_s`` (a sphere of diameter ``d`` has mass ``pi/6 rho_s d^3``) and the wall
 pressure ``P`` (a stress): time ``sqrt(rho_s d^2 / P)``, velocity ``sqrt(P / rho_s)``, gravity
 ``rho_s g d / P``, stiffness ``k_n / (P d)`` -- ngflow's 3D model units (``Material.density = d = 1``).
-Only the planar and chute geometries exist in 3D.
+Every geometry exists in 3D; the 3D annulus is a cylindrical Couette cell periodic along its axis z over
+``cell.width`` (:mod:`ngflow.dem.cylindrical`).
 
 Geometries (2D, flow direction periodic, walls of glued grains across the gradient direction)::
 
@@ -25,13 +26,14 @@ Geometries (2D, flow direction periodic, walls of glued grains across the gradie
     annular          disks between an inner ring of glued grains (surface at r = R = cell.radius, turned at
                      the tangential speed wall_speed at its surface) and an outer ring (surface near 2R)
                      that does not turn but moves radially as one ring under the inward pressure P; no
-                     gravity (the model's AnnularShear; cell.length is not used)
+                     gravity (the model's AnnularShear; cell.length is not used); in 3D spheres between
+                     two cylinders of glued spheres, z periodic over cell.width (ngflow.dem.cylindrical)
 
 A case file::
 
     name = "planar-small"
     geometry = "planar_shear"     # planar_shear | planar_gravity | chute | annular
-    dimension = 2                 # 2 (disks) | 3 (spheres; not annular)
+    dimension = 2                 # 2 (disks) | 3 (spheres)
     seed = 1                      # grain sizes, positions and initial velocities
 
     [grains]
@@ -48,7 +50,7 @@ A case file::
 
     [cell]
     length = 20.0                 # periodic length, d (planar, chute)
-    width = 10.0                  # 3D: periodic length along the vorticity direction z, d
+    width = 10.0                  # 3D: periodic length along the vorticity direction z (annular: the axis), d
     radius = 25.0                 # annular: inner wall surface radius R, d (outer wall surface near 2R)
     wall_pressure = 1.0           # P, force per length (sets the unit)
     wall_speed = 0.5              # planar: top wall speed; annular: inner wall surface speed; d sqrt(P/m)
@@ -143,7 +145,7 @@ class DemCase:
     geometry : {"planar_shear", "planar_gravity", "chute", "annular"}
         The flow (see :data:`GEOMETRIES`).
     dimension : {2, 3}
-        Disks (2) or spheres (3, not ``annular``); the units of the module docstring.
+        Disks (2) or spheres (3); the units of the module docstring.
     seed : int
         Seed of the grain sizes, the initial positions and velocities, in [0, 2**31 - 1].
     grains : int
@@ -166,7 +168,8 @@ class DemCase:
     length : float
         Periodic length of the cell [d], in [4, 1e5] (at least 4 wall grains); not used by ``annular``.
     width : float
-        3D: periodic length along the vorticity direction z [d], in [3, 1e4]; not used in 2D.
+        3D: periodic length along the vorticity direction z [d], in [3, 1e4] (``annular``: along the cylinders'
+        axis); not used in 2D.
     radius : float
         ``annular``: radius R of the inner wall's surface [d], in [4, 1e4]; the outer wall's surface is built
         at 2R and then moves radially under the pressure. Not used by the other geometries.
@@ -229,8 +232,6 @@ class DemCase:
             raise InputError(f"{w('name')} must be a non-empty string, got {self.name!r}")
         check_choice(w("geometry"), self.geometry, tuple(GEOMETRIES))
         set_("dimension", check_int(w("dimension"), self.dimension, low=2, high=3))
-        if self.dimension == 3 and self.geometry == "annular":
-            raise InputError(f"{w('dimension')} must be 2 for annular (the 3D annulus is not written)")
         set_("seed", check_int(w("seed"), self.seed, low=0, high=2**31 - 1))
         set_("grains", check_int(w("grains.count"), self.grains, low=10, high=10**7))
         rng = self.diameter_range
@@ -452,6 +453,10 @@ def initial_packing(case: DemCase) -> Packing:
     compacts it in the first time units of the run.
     """
     if case.geometry == "annular":
+        if case.dimension == 3:
+            from .cylindrical import cylindrical_packing
+
+            return cylindrical_packing(case)
         return _annular_packing(case)
     if case.dimension == 3:
         return _slab_packing_3d(case)
@@ -553,12 +558,22 @@ def _slab_packing_3d(case: DemCase) -> Packing:
                    wall_positions=(wall0, wall1))
 
 
-def annulus_grain_count(radius: float, packing_fraction: float = 0.8, diameter_range=(0.8, 1.2)) -> int:
-    """Flowing disks that fill ``R <= r <= 2R`` at ``packing_fraction``: ``phi 3 pi R^2 / (pi <d^2> / 4)``,
-    ``<d^2> = 1 + s^2 / 3`` for diameters uniform in ``[1 - s, 1 + s]`` (a helper for writing case files)."""
+def annulus_grain_count(radius: float, packing_fraction: float | None = None, diameter_range=(0.8, 1.2),
+                        width: float | None = None) -> int:
+    """Flowing grains that fill ``R <= r <= 2R`` at ``packing_fraction`` (a helper for writing case files).
+
+    2D (``width`` None): disks, ``phi 3 pi R^2 / (pi <d^2> / 4)`` with ``<d^2> = (hi^3 - lo^3) / (3 (hi - lo))``,
+    ``phi`` 0.80 by default. 3D (``width`` the axial period W): spheres, ``phi 3 pi R^2 W / (pi <d^3> / 6)``
+    with ``<d^3> = (hi^4 - lo^4) / (4 (hi - lo))``, ``phi`` 0.60 by default (a sheared dense packing of spheres).
+    """
     lo, hi = diameter_range
-    mean_d2 = (hi ** 3 - lo ** 3) / (3.0 * (hi - lo)) if hi > lo else lo ** 2
-    return int(round(packing_fraction * 3.0 * radius ** 2 / (0.25 * mean_d2)))
+    if width is None:
+        phi = 0.8 if packing_fraction is None else packing_fraction
+        mean_d2 = (hi ** 3 - lo ** 3) / (3.0 * (hi - lo)) if hi > lo else lo ** 2
+        return int(round(phi * 3.0 * radius ** 2 / (0.25 * mean_d2)))
+    phi = 0.6 if packing_fraction is None else packing_fraction
+    mean_d3 = (hi ** 4 - lo ** 4) / (4.0 * (hi - lo)) if hi > lo else lo ** 3
+    return int(round(phi * 3.0 * radius ** 2 * width / (mean_d3 / 6.0)))
 
 
 def _ring(rng, lo, hi, surface, side):

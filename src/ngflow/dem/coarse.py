@@ -66,7 +66,8 @@ class Frame:
     columns: dict
 
 
-_RENAME = {"c_st[1]": "sxx", "c_st[2]": "syy", "c_st[3]": "szz", "c_st[4]": "sxy"}
+_RENAME = {"c_st[1]": "sxx", "c_st[2]": "syy", "c_st[3]": "szz", "c_st[4]": "sxy", "c_st[5]": "sxz",
+           "c_st[6]": "syz"}
 
 
 def read_dump(path) -> list:
@@ -373,12 +374,12 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
 
 def coarse_grain_case(case, frames) -> Profiles:
     """The profiles of a case's dumps with its averaging settings: strips across the flow (:func:`coarse_grain`)
-    or, for the annulus, rings (:func:`ngflow.dem.polar.coarse_grain_polar`)."""
+    or, for the annulus, rings or cylindrical shells (:func:`ngflow.dem.polar.coarse_grain_polar`)."""
     options = {"bin_width": case.bin_width, "blocks": case.average_blocks, "pressure_unit": case.wall_pressure}
     if case.geometry == "annular":
         from .polar import coarse_grain_polar
 
-        return coarse_grain_polar(frames, **options)
+        return coarse_grain_polar(frames, dimension=case.dimension, **options)
     return coarse_grain(frames, case.flow_axis, dimension=case.dimension, **options)
 
 

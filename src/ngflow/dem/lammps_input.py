@@ -184,10 +184,12 @@ def _common_head(case: DemCase, chunk: int, steps: int, restart_in, data: str, e
     k_n = case.stiffness_ratio * p
     k_t = case.tangential_ratio * k_n
     lines = [f"# ngflow.dem: {case.name} ({case.geometry}), chunk {chunk}, {steps} steps",
-             "units lj", "dimension 2", "atom_style sphere", f"boundary {boundary}", "newton off",
+             "units lj", f"dimension {case.dimension}", "atom_style sphere", f"boundary {boundary}", "newton off",
              "comm_modify vel yes"]
     if restart_in is None:
-        lines += [f"read_data {data}", f"set type * density/disc {DISK_DENSITY:.12g}",
+        lines += [f"read_data {data}",
+                  (f"set type * density/disc {DISK_DENSITY:.12g}" if case.dimension == 2
+                   else f"set type * density {SPHERE_DENSITY:.12g}"),
                   f"set type {equal_mass_type} mass 1.0"]
     else:
         lines += [f"read_restart {restart_in}"]
@@ -212,12 +214,19 @@ def _annular_script(case: DemCase, chunk: int, steps: int, *, restart_in, restar
     under the pressure and does not turn. Time series: the inner wall's shear stress ``S = -T / (2 pi R^2)``
     (``T`` the torque of the contacts on it about the axis, grain torques included), the outer wall's normal
     stress ``F_r / (2 pi r_s)``, the mean ``v_theta`` within 5 % of the gap around mid-gap and the gap
-    ``r_s - R``."""
+    ``r_s - R``.
+
+    In 3D (:mod:`ngflow.dem.cylindrical`: cylinders of spheres, z periodic over ``W = cell.width``) the same
+    script with ``dimension 3``, spheres of density 1, no ``enforce2d``, no force along z on the outer
+    cylinder, its wall force ``2 pi r_s W P``, the stresses per area ``2 pi R^2 W`` and ``2 pi r_s W``, and
+    dumps with ``z vz fz`` and the ``zz``, ``xz``, ``yz`` virials."""
     p = case.wall_pressure
     sp = math.sqrt(p)
     _, sample = chunk_steps(case, case.sample_interval)
     lines = _common_head(case, chunk, steps, restart_in, data, FIXED_WALL, "m m p")
     omega = case.wall_speed * sp / case.radius          # LAMMPS time: V in d sqrt(P/m) is V sqrt(p) there
+    three = case.dimension == 3
+    W = case.width if three else 1.0                    # the cylinders' length: stresses are forces over 2 pi r W
     lines += [
         f"group flow type {FLOW}", f"group outer type {FIXED_WALL}", f"group inner type {MOVING_WALL}",
         "variable rr atom sqrt(x*x+y*y)",
@@ -226,12 +235,12 @@ def _annular_script(case: DemCase, chunk: int, steps: int, *, restart_in, restar
         "compute r_out outer reduce ave v_rr v_rad",
         "variable ri equal c_r_in[1]+c_r_in[2]",          # inner wall surface
         "variable rs equal c_r_out[1]-c_r_out[2]",        # outer wall surface
-        "fix integrate flow nve/sphere disc",
+        "fix integrate flow nve/sphere" + ("" if three else " disc"),
         # store/force before setforce: the outer ring's contact forces as the pair style left them
         "fix contact outer store/force",
         "variable fr atom (f_contact[1]*x+f_contact[2]*y)/v_rr",
         "compute fring outer reduce sum v_fr",
-        f"variable fnet equal (c_fring-2*PI*v_rs*{p:.12g})/count(outer)",
+        f"variable fnet equal (c_fring-2*PI*v_rs*{W * p:.12g})/count(outer)",
         "variable fxo atom v_fnet*x/v_rr", "variable fyo atom v_fnet*y/v_rr",
         "fix press outer setforce v_fxo v_fyo 0.0",
         "fix ring outer nve",
@@ -240,8 +249,9 @@ def _annular_script(case: DemCase, chunk: int, steps: int, *, restart_in, restar
         lines.append(f"fix turn inner move rotate 0 0 0 0 0 1 {2.0 * math.pi / omega:.15g}")
     else:
         lines.append("fix turn inner move linear 0 0 0")
+    if not three:
+        lines.append("fix plane all enforce2d")
     lines += [
-        "fix plane all enforce2d",
         "compute ke flow ke",
         "compute tq inner property/atom tqz",
         "variable tz atom x*fy-y*fx+c_tq",
@@ -252,8 +262,8 @@ def _annular_script(case: DemCase, chunk: int, steps: int, *, restart_in, restar
         "compute mid flow reduce sum v_inmid v_vmid",
         f"variable t equal time*{sp:.12g}",
         f"variable kpg equal c_ke/count(flow)/{p:.12g}",
-        f"variable tau equal -c_torque/(2*PI*v_ri*v_ri)/{p:.12g}",
-        f"variable sn equal c_fring/(2*PI*v_rs)/{p:.12g}",
+        f"variable tau equal -c_torque/(2*PI*v_ri*v_ri)/{W * p:.12g}",
+        f"variable sn equal c_fring/(2*PI*v_rs)/{W * p:.12g}",
         f"variable vc equal c_mid[2]/(c_mid[1]+(c_mid[1]==0))/{sp:.12g}",
         "variable gap equal v_rs-v_ri",
         f"fix series all ave/time {sample // 10} 10 {sample} v_t v_kpg v_tau v_sn v_vc v_gap file {series}",
@@ -262,9 +272,10 @@ def _annular_script(case: DemCase, chunk: int, steps: int, *, restart_in, restar
         f"thermo {max(sample, steps // 20 // sample * sample)}",
     ]
     if dump is not None:
+        columns = ("id type diameter mass x y z vx vy vz omegaz fx fy fz c_st[1] c_st[2] c_st[3] c_st[4] c_st[5] "
+                   "c_st[6]" if three else "id type diameter mass x y vx vy omegaz fx fy c_st[1] c_st[2] c_st[4]")
         lines += ["compute st all stress/atom NULL virial",
-                  f"dump grains all custom {dump_every} {dump} id type diameter mass x y vx vy omegaz fx fy "
-                  "c_st[1] c_st[2] c_st[4]",
+                  f"dump grains all custom {dump_every} {dump} {columns}",
                   "dump_modify grains sort id format float %.10g"]
     lines += [f"run {steps}", f"write_restart {restart_out}"]
     return "\n".join(lines) + "\n"

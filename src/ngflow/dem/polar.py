@@ -17,7 +17,17 @@ velocity, contact stress ``-sum w S / A``; compressive positive)::
     shear_rate = -r d omega / dr,   I = |shear_rate| sqrt(m / P),   torque = 2 pi r^2 Pi_rt
 
 (``shear_stress`` is ``-sigma_rt``, positive when the inner wall turns the material anticlockwise, as the
-time series' wall shear stress ``S``; in steady state ``r^2 Pi_rt = R^2 S`` across the gap.) Errors are the
+time series' wall shear stress ``S``; in steady state ``r^2 Pi_rt = R^2 S`` across the gap.)
+
+In 3D (``dimension = 3``, the cylindrical cell of :mod:`ngflow.dem.cylindrical`, z periodic over the box's z
+extent ``W``) the bins are coaxial shells of volume ``pi (r_b+1^2 - r_b^2) W``, a sphere counts with its
+volume fraction :func:`ngflow.dem.coarse.sphere_slab_weights` in ``r`` (exact to ``O(d / r)``), and the z
+components join the sums: ``v_z`` in the kinetic stress, ``S_zz`` and (when dumped) ``S_rz = c S_xz + s S_yz``,
+``S_tz = c S_yz - s S_xz`` in the contact stress, so the whole tensor is written in ``(r, theta, z)``. Then
+``P = tr Pi / 3``, ``mu = |Pi_rt| / P`` (``mu_tau`` the ``(r, theta)`` deviator over ``P``),
+``I = |shear_rate| d sqrt(rho_s / P)`` (units ``d = rho_s = 1``: the same expression), the fluctuation
+``sqrt(tr Pi^k / rho)`` with all three components, and ``torque = 2 pi r^2 W Pi_rt``, the torque about z on
+the cell's length ``W`` (the 2D torque is the ``W = 1`` case). Errors are the
 spread of the values of ``blocks`` contiguous blocks of frames over ``sqrt(blocks)``. Wall slip: ``v_theta``
 fitted linearly over the rings within ``slip_fit`` of a wall's surface and extrapolated to it; the inner wall's
 is its surface speed ``Omega R`` less that, the outer wall's is the material's speed there (the wall does not
@@ -32,9 +42,9 @@ import os
 import numpy as np
 
 from ..errors import InputError
-from .coarse import Profiles, at_wall, disk_strip_weights, frame_source
+from .coarse import Profiles, at_wall, disk_strip_weights, frame_source, sphere_slab_weights
 
-__all__ = ["coarse_grain_polar", "POLAR_FIELDS", "write_annular_datasets"]
+__all__ = ["coarse_grain_polar", "POLAR_FIELDS", "POLAR_FIELDS_3D", "polar_units", "write_annular_datasets"]
 
 #: Fields of the polar :class:`~ngflow.dem.coarse.Profiles`, each with an ``_error``: name -> unit.
 POLAR_FIELDS = {
@@ -44,11 +54,23 @@ POLAR_FIELDS = {
     "mu": "1", "mu_tau": "1", "shear_rate": "sqrt(P/m)", "inertial_number": "1", "fluctuation": "d sqrt(P/m)",
     "torque": "P d^2",
 }
+#: The 3D fields (spheres; units ``d``, ``rho_s``, ``P`` a stress) that differ from or add to :data:`POLAR_FIELDS`.
+POLAR_FIELDS_3D = {
+    "velocity": "sqrt(P/rho_s)", "radial_velocity": "sqrt(P/rho_s)", "axial_velocity": "sqrt(P/rho_s)",
+    "angular_velocity": "sqrt(P/rho_s) / d", "density": "rho_s", "shear_rate": "sqrt(P/rho_s) / d",
+    "fluctuation": "sqrt(P/rho_s)", "torque": "P d^3", "normal_stress_zz": "P", "stress_rz": "P",
+    "stress_tz": "P",
+}
+
+
+def polar_units(dimension: int) -> dict:
+    """Field -> unit of the polar profiles in ``dimension`` 2 or 3."""
+    return dict(POLAR_FIELDS) if dimension == 2 else {**POLAR_FIELDS, **POLAR_FIELDS_3D}
 
 
 def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, pressure_unit: float = 1.0,
                        flow_type: int = 1, outer_type: int = 2, inner_type: int = 3,
-                       slip_fit: float = 2.5) -> Profiles:
+                       slip_fit: float = 2.5, dimension: int = 2) -> Profiles:
     """Profiles across the gap of an annulus centred on the origin (module docstring).
 
     Parameters
@@ -66,21 +88,30 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         Grain types: flowing grains, the outer (pressure) ring and the inner (turned) ring.
     slip_fit : float
         Wall slips from a straight line through the rings within this distance [d] of each surface.
+    dimension : {2, 3}
+        Disks in rings, or spheres in coaxial shells over the box's z extent (columns ``z vz szz`` needed,
+        ``sxz syz`` used when present; module docstring).
 
     Returns
     -------
     Profiles
         ``position`` the ring centres' radius ``r`` [d] (not counted from a wall), ``fields`` of
-        :data:`POLAR_FIELDS`; scalars ``inner_surface``, ``outer_surface``, ``gap``, ``inner_wall_omega``,
+        :func:`polar_units`; scalars ``inner_surface``, ``outer_surface``, ``gap``, ``inner_wall_omega``,
         ``inner_wall_velocity`` (``Omega R``), ``inner_wall_slip``, ``outer_wall_velocity`` (the material's
         ``v_theta`` at the outer surface) and their ``_error``, ``mass_binned``/``mass_total``, ``frames``,
-        ``blocks``, ``steps``, ``bin_width``; ``flow_axis`` is ``-1`` (polar).
+        ``blocks``, ``steps``, ``bin_width``, ``width`` (``W``; 1 in 2D), ``dimension``; ``flow_axis`` is
+        ``-1`` (polar).
     """
     each_frame = frame_source(frames)
+    if dimension not in (2, 3) or isinstance(dimension, bool):
+        raise InputError(f"dimension must be 2 or 3, got {dimension!r}")
+    three = dimension == 3
+    weights = sphere_slab_weights if three else disk_strip_weights
 
     sv = math.sqrt(pressure_unit)
-    inner_s, outer_s, omegas, steps = [], [], [], []
+    inner_s, outer_s, omegas, steps, box = [], [], [], [], None
     for fr in each_frame():
+        box = fr.box if box is None else box
         c = fr.columns
         t = c["type"].astype(int)
         r = np.hypot(c["x"], c["y"])
@@ -101,10 +132,12 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         raise InputError(f"the outer wall surface ({b:g}) is not outside the inner one ({a:g})")
     nb = max(1, int(round((b - a) / bin_width)))
     edges = a + (b - a) * np.arange(nb + 1) / nb
-    area = math.pi * (edges[1:] ** 2 - edges[:-1] ** 2)
+    W = float(box[2, 1] - box[2, 0]) if three else 1.0
+    area = math.pi * (edges[1:] ** 2 - edges[:-1] ** 2) * W      # a ring's area, a shell's volume
     centres = 0.5 * (edges[1:] + edges[:-1])
 
-    keys = ("M", "V", "Mt", "Mr", "Ktt", "Krr", "Krt", "Crr", "Ctt", "Crt")
+    keys = ("M", "V", "Mt", "Mr", "Ktt", "Krr", "Krt", "Crr", "Ctt", "Crt",
+            "Mz", "Kzz", "Krz", "Ktz", "Czz", "Crz", "Ctz")
     sums = {k: np.zeros((n_frames, nb)) for k in keys}
     mass_binned, mass_total = [], []
     for i, fr in enumerate(each_frame()):
@@ -115,7 +148,7 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         co, si = x / r, y / r
         m = c["mass"][sel]
         rad = 0.5 * c["diameter"][sel]
-        w = disk_strip_weights(r, rad, edges)
+        w = weights(r, rad, edges)
         vx, vy = c["vx"][sel] / sv, c["vy"][sel] / sv
         vr, vt = co * vx + si * vy, co * vy - si * vx
         sxx, syy, sxy = (c[k][sel] / pressure_unit for k in ("sxx", "syy", "sxy"))
@@ -124,7 +157,8 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         srt = co * si * (syy - sxx) + (co * co - si * si) * sxy
         wm = w * m[:, None]
         sums["M"][i] = wm.sum(0)
-        sums["V"][i] = (w * (math.pi * rad ** 2)[:, None]).sum(0)
+        grain_volume = 4.0 / 3.0 * math.pi * rad ** 3 if three else math.pi * rad ** 2
+        sums["V"][i] = (w * grain_volume[:, None]).sum(0)
         sums["Mt"][i] = wm.T @ vt
         sums["Mr"][i] = wm.T @ vr
         sums["Ktt"][i] = wm.T @ (vt * vt)
@@ -133,6 +167,19 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         sums["Crr"][i] = -(w.T @ srr)
         sums["Ctt"][i] = -(w.T @ stt)
         sums["Crt"][i] = -(w.T @ srt)
+        if three:
+            vz = c["vz"][sel] / sv
+            sums["Mz"][i] = wm.T @ vz
+            sums["Kzz"][i] = wm.T @ (vz * vz)
+            sums["Krz"][i] = wm.T @ (vr * vz)
+            sums["Ktz"][i] = wm.T @ (vt * vz)
+            sums["Czz"][i] = -(w.T @ (c["szz"][sel] / pressure_unit))
+            if "sxz" in c and "syz" in c:
+                sxz, syz = c["sxz"][sel] / pressure_unit, c["syz"][sel] / pressure_unit
+                sums["Crz"][i] = -(w.T @ (co * sxz + si * syz))
+                sums["Ctz"][i] = -(w.T @ (co * syz - si * sxz))
+            else:
+                sums["Crz"][i] = sums["Ctz"][i] = np.nan
         mass_binned.append(float(wm.sum()))
         mass_total.append(float(m.sum()))
 
@@ -145,20 +192,32 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         krt = (tot["Krt"] - M * ur * ut) / A
         prr, ptt = krr + tot["Crr"] / A, ktt + tot["Ctt"] / A
         prt = krt + tot["Crt"] / A          # Pi = -sigma: > 0 under an anticlockwise inner wall
-        p = 0.5 * (prr + ptt)
+        if three:
+            uz = tot["Mz"] / M
+            kzz = (tot["Kzz"] - M * uz * uz) / A
+            pzz = kzz + tot["Czz"] / A
+            p = (prr + ptt + pzz) / 3.0
+        else:
+            kzz = 0.0
+            p = 0.5 * (prr + ptt)
         omega = ut / centres
         rate = -centres * np.gradient(omega, centres) if nb > 1 else np.zeros(nb)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return {
+            extra = {} if not three else {
+                "axial_velocity": uz, "normal_stress_zz": pzz,
+                "stress_rz": (tot["Krz"] - M * ur * uz) / A + tot["Crz"] / A,
+                "stress_tz": (tot["Ktz"] - M * ut * uz) / A + tot["Ctz"] / A,
+            }
+            return {**extra,
                 "velocity": ut, "radial_velocity": ur, "angular_velocity": omega,
                 "packing_fraction": tot["V"] / A, "density": tot["M"] / A, "pressure": p, "shear_stress": prt,
                 "tau": np.sqrt((0.5 * (prr - ptt)) ** 2 + prt ** 2), "normal_stress_rr": prr,
-                "normal_stress_tt": ptt, "kinetic_pressure": 0.5 * (krr + ktt),
+                "normal_stress_tt": ptt, "kinetic_pressure": (krr + ktt + kzz) / dimension,
                 "contact_shear_stress": tot["Crt"] / A,
                 "mu": np.abs(prt) / p, "mu_tau": np.sqrt((0.5 * (prr - ptt)) ** 2 + prt ** 2) / p,
                 "shear_rate": rate, "inertial_number": np.abs(rate) / np.sqrt(np.where(p > 0, p, np.nan)),
-                "fluctuation": np.sqrt(np.maximum((krr + ktt) * A / M, 0.0)),
-                "torque": 2.0 * math.pi * centres ** 2 * prt,
+                "fluctuation": np.sqrt(np.maximum((krr + ktt + kzz) * A / M, 0.0)),
+                "torque": 2.0 * math.pi * centres ** 2 * W * prt,
             }
 
     total = derive({k: v.sum(0) for k, v in sums.items()}, n_frames)
@@ -186,7 +245,7 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         "outer_surface_error": se([np.mean(np.asarray(outer_s)[idx]) for idx in parts]),
         "mass_binned": float(np.mean(mass_binned)), "mass_total": float(np.mean(mass_total)),
         "frames": n_frames, "blocks": blocks, "steps": [int(steps[0]), int(steps[-1])],
-        "bin_width": (b - a) / nb,
+        "bin_width": (b - a) / nb, "width": W, "dimension": dimension,
     }
     return Profiles(position=centres, edges=edges, fields=total, errors=errors, scalars=scalars, flow_axis=-1)
 
@@ -194,7 +253,8 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
 def write_annular_datasets(profiles: Profiles, case, folder, provenance: dict, *,
                            exclude_walls: float = 2.0) -> list:
     """Write the annulus's datasets into ``folder``: ``profile.csv/.toml`` for the model's ``annular`` case and
-    ``profiles.csv`` (every field of :data:`POLAR_FIELDS` with its error); return the TOML paths.
+    ``profiles.csv`` (every field of :func:`polar_units` with its error); return the TOML paths. The 3D
+    annulus writes the same (its ``profiles.csv`` with the z components and 3D units; fit with a 3D material).
 
     ``profile``: ``geometry.radius`` is the measured inner surface ``R``, positions are ``r`` (the model
     coordinate), only rings with ``r <= 2R`` (the model's interval; the outer ring settles where the pressure
@@ -240,10 +300,11 @@ def write_annular_datasets(profiles: Profiles, case, folder, provenance: dict, *
         written.append(write_dataset(cols, os.path.join(folder, "profile.toml"), provenance=prov,
                                      description=desc)[1])
     cols = {"r": r}
-    for k in POLAR_FIELDS:
+    units = polar_units(int(s.get("dimension", 2)))
+    for k in units:
         cols[k] = f[k]
         cols[k + "_error"] = e[k]
     write_csv(os.path.join(folder, "profiles.csv"), cols,
               [f"# {case.name}: coarse-grained annulus profiles (ngflow.dem.polar); r from the axis [d]",
-               "# units: " + ", ".join(f"{k} [{u}]" for k, u in POLAR_FIELDS.items())])
+               "# units: " + ", ".join(f"{k} [{u}]" for k, u in units.items())])
     return written
