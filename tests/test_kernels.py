@@ -382,3 +382,17 @@ def test_row_residual_matches_its_numpy_definition_and_sees_a_wrong_solution(n):
     nan = u.copy()
     nan[n // 2] = np.nan
     assert np.isnan(K.row_residual(k, gl, sj, c, nan, wl, wd, wu, dl0, du0, 1e-280))
+
+
+def test_first_nonfinite_names_the_first_bad_array():
+    """The self-check's one-call finiteness test: index of the first array with a NaN or an infinity."""
+    from ngflow.numerics._kernels import first_nonfinite
+
+    good = np.linspace(-1e308, 1e308, 101)          # finite, though its sum would overflow
+    assert first_nonfinite(good, good) == -1
+    assert first_nonfinite() == -1
+    for bad_value in (np.nan, np.inf, -np.inf):
+        bad = good.copy()
+        bad[57] = bad_value
+        assert first_nonfinite(good, bad, bad) == 1
+        assert first_nonfinite(bad[::2], good) == 0     # a strided view is converted, not misread

@@ -941,6 +941,43 @@ done:
     return result;
 }
 
+/* first_nonfinite(*arrays) -> index of the first array holding a NaN or an infinity, or -1 (the
+ * self-check's test of every field in one call) */
+static PyObject *
+py_first_nonfinite(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs > MAX_BUFFERS) {
+        PyErr_Format(PyExc_TypeError, "first_nonfinite() takes at most %d arrays", MAX_BUFFERS);
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    const double *data[MAX_BUFFERS];
+    Py_ssize_t sizes[MAX_BUFFERS];
+    for (Py_ssize_t j = 0; j < nargs; j++) {
+        sizes[j] = -1;
+        if ((data[j] = vector(&b, args[j], &sizes[j], 0, "an array")) == NULL) {
+            goto done;
+        }
+    }
+    long found = -1;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t j = 0; j < nargs && found < 0; j++) {
+        double acc = 0.0;   /* x - x is NaN exactly for NaN and infinite x */
+        for (Py_ssize_t i = 0; i < sizes[j]; i++) {
+            acc += data[j][i] - data[j][i];
+        }
+        if (acc != 0.0) {
+            found = (long)j;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromLong(found);
+done:
+    release_all(&b);
+    return result;
+}
+
 /* ------------------------------------------------------------------------------------------------------ */
 /* the material law, generated from ngflow/rheology/laws.py (see ngflow.numerics._lawgen)                 */
 
@@ -1089,6 +1126,8 @@ static PyMethodDef methods[] = {
      "Largest relative residual of the interior rows; see ngflow.numerics._kernels.row_residual."},
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
+     "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},
     {"law_info", (PyCFunction)(void (*)(void))py_law_info, METH_FASTCALL,
      "law_info(index) -> (n_inputs, n_outputs, n_stages, n_powers)\n\nShape of a generated law kernel."},
     {"law_exponents", (PyCFunction)(void (*)(void))py_law_exponents, METH_FASTCALL,

@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -110,6 +110,14 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
     """
     arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
     return _c.row_residual(*arrays, float(floor))
+
+
+def first_nonfinite(*arrays) -> int:
+    """Index of the first of ``arrays`` (float64 vectors) that holds a NaN or an infinity, or -1."""
+    try:
+        return _c.first_nonfinite(*arrays)
+    except TypeError:
+        return _c.first_nonfinite(*[_vector(a) for a in arrays])
 
 
 class CompiledLaw:

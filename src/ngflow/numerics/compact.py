@@ -47,6 +47,8 @@ class SteadyOperator:
     def __post_init__(self):
         x = self.x
         h = np.diff(x)
+        # checked once per operator (cached with its mesh), read by every solve's self-check
+        self.nodes_increasing = bool(np.all(np.isfinite(x)) and h.min() > 0.0)
         hm, hp = h[:-1], h[1:]
         self.hm, self.hp = hm, hp
         # compact weights (exact for polynomials of degree 4 on any mesh)

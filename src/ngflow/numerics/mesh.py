@@ -189,11 +189,15 @@ def _invert_from_table(phi, dphi, table, target, centres, total, tol=1e-13, pass
     # each node's cell in t: the smaller of its two target gaps
     gaps = np.diff(target)
     cell_t = np.minimum(np.concatenate([gaps[:1], gaps]), np.concatenate([gaps, gaps[-1:]]))
-    floor = 16.0 * _EPS * total
+    level = np.maximum(tol * cell_t, 16.0 * _EPS * total)
     for _ in range(passes):
         f = phi(z) - target
-        slope = dphi(z)
-        if np.all(_resolved(f, z, slope, np.maximum(tol * cell_t, floor))):
+        small = np.abs(f) <= level    # the first test of _resolved, which needs no slope: usually all
+        slope = None if not small.all() else 0.0
+        if slope is None:
+            slope = dphi(z)
+            small = _resolved(f, z, slope, level)
+        if np.all(small):
             z[0], z[-1] = 0.0, 1.0
             return z if np.all(np.diff(z) > 0.0) else None
         z = np.clip(z - f / slope, lo, hi)

@@ -192,9 +192,13 @@ class _Evaluator:
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
         m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
-        with np.errstate(divide="ignore", invalid="ignore"):
+        if 0.0 < m_max < math.inf:
             self.shape_rel = self.shape / m_max
             self.shape_dev = (self.shape - m_max) / m_max
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                self.shape_rel = self.shape / m_max
+                self.shape_dev = (self.shape - m_max) / m_max
         self.blended = 0
 
     def stress(self, s: float, eps: float | None = None):
@@ -503,15 +507,14 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     solve computed and, for a wall-speed drive, to the target. Returns None when all hold.
     """
     x = ev.op.x
-    if not (np.all(np.isfinite(x)) and np.all(np.diff(x) > 0.0)):
+    if not ev.op.nodes_increasing:
         return "the mesh nodes are not strictly increasing"
-    if not np.all(np.isfinite(u)):
-        return "the fluidity is not finite"
-    for name, f in fields.items():
-        if not np.all(np.isfinite(f)):
-            return f"the {name.replace('_', ' ')} is not finite"
+    names = list(fields)
+    bad = _kernels.first_nonfinite(u, *fields.values())
+    if bad >= 0:
+        return f"the {'fluidity' if bad == 0 else names[bad - 1].replace('_', ' ')} is not finite"
     g = fields["fluidity"]
-    if np.any(g < 0.0):
+    if g.min() < 0.0:
         return f"the fluidity is negative (min {g.min():.3g})"
     worst = _row_residual(ev, s, eps, u)
     if not worst <= _ROW_RESIDUAL_LIMIT:
