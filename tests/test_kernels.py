@@ -388,7 +388,8 @@ def test_first_nonfinite_names_the_first_bad_array():
     """The self-check's one-call finiteness test: index of the first array with a NaN or an infinity."""
     from ngflow.numerics._kernels import first_nonfinite
 
-    good = np.linspace(-1e308, 1e308, 101)          # finite, though its sum would overflow
+    good = np.full(101, 1e308)                      # finite, though its sum overflows
+    good[::3] = -1e-300
     assert first_nonfinite(good, good) == -1
     assert first_nonfinite() == -1
     for bad_value in (np.nan, np.inf, -np.inf):
