@@ -25,9 +25,12 @@ their partners' values after the solve (the result reads vertex values from the 
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import time
+
+import numpy as np
 
 from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; the law's ops)
 import ngsolve
@@ -38,7 +41,8 @@ from .. import errors
 from .. import rheology as rh
 from ..errors import InputError, check_bool, check_choice, check_int, check_real
 from .geometry import periodic_boundaries
-from .meshing import check_mesh_options, coarse_mesh, curve, on_a_mesh, refine
+from .meshing import check_mesh_options, coarse_mesh, curve, distributed_mesh, on_a_mesh, refine
+from .mpi import DISTRIBUTED_PRECONDITIONERS, DistributedFluidityResult, ranks as _ranks
 from .problem import FluidityProblem, dirichlet_pattern
 from .result import FluidityResult
 
@@ -67,7 +71,7 @@ def law_coefficients(mu, pressure, material):
 def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float | None = None,
                        refinements: int = 0, preconditioner: str = "multigrid", tol: float = 1e-10,
                        maxiter: int = 500, quadrature_bonus: int | None = None,
-                       threads: bool = False) -> FluidityResult:
+                       threads: bool = False, comm=None) -> FluidityResult:
     """Solve ``lap(g) = k (g - g_loc)`` on the problem's domain with Lagrange finite elements.
 
     ``int w (grad g . grad v + k g v) dx = int w k g_loc v dx`` for all ``v`` in H1 vanishing on the
@@ -101,10 +105,17 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         as ``ngsolve.SetNumThreads`` gives, all cores by default). Off by default: NGSolve's workers spin
         while they wait, and on a machine whose cores are busy with other work a threaded solve was measured
         2-18 times slower than a serial one (docs/fem.md); on idle cores it was 1.7 times faster at 1e6 dofs.
+    comm : mpi4py.MPI.Intracomm, optional
+        Solve on the ranks of this communicator (run under ``mpiexec``; every rank calls this function with
+        the same problem and options). Rank 0 meshes the geometry (a mesh is refused) and distributes it;
+        netgen refines every rank's part and curves it once; ``"multigrid"`` becomes ``"bddc"`` and
+        ``"direct"`` NGSolve's ``"masterinverse"`` (``extra["preconditioner"]``); periodic sides are refused.
+        The result (:class:`~ngflow.fem.mpi.DistributedFluidityResult`) has the same status, iterations,
+        residual and scalars on every rank; see docs/fem-mpi.md. Needs mpi4py (``ngflow[mpi]``).
 
     Returns
     -------
-    FluidityResult
+    FluidityResult or DistributedFluidityResult
         ``g`` on the finest mesh (a grid function and vertex arrays), the law's fields, scalars and status;
         ``success`` is False with a message from :data:`MESSAGES` if the iteration stopped above ``tol`` or
         the solution is not finite (the fields are returned as they are, never silently NaN).
@@ -120,15 +131,24 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     tol = check_real("tol", tol, low=0.0, high=1e-2, high_open=False)
     maxiter = check_int("maxiter", maxiter, low=1)
     threads = check_bool("threads", threads)
+    ranks = _ranks(comm)
     bonus = 2 * order if quadrature_bonus is None else check_int("quadrature_bonus", quadrature_bonus, low=0,
                                                                  high=20)
 
     timings = {}
     t0 = time.perf_counter()
-    mesh, owned = coarse_mesh(problem.geometry, maxh, refinements)
+    levels = refinements   # refinements still to make, which the multigrid levels follow
+    if ranks.comm is None:
+        mesh, owned = coarse_mesh(problem.geometry, maxh, refinements)
+    else:
+        tr = time.perf_counter()
+        mesh, owned = distributed_mesh(problem.geometry, maxh, refinements, order, ranks), False
+        timings["refine"] = time.perf_counter() - tr   # distribution, netgen's refinements, curving
+        preconditioner = DISTRIBUTED_PRECONDITIONERS[preconditioner]
+        levels = 0
     dim = mesh.dim
     if problem.coordinates == "axisymmetric":
-        _check_meridian(mesh)
+        _check_meridian(mesh, ranks)
     conditions = problem.conditions_on(mesh)
     periodic = periodic_boundaries(mesh)
     listed = sorted(n for n in problem.boundary if n in periodic)
@@ -149,7 +169,7 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         if on_a_mesh(cf) and owned:
             raise InputError(f"{name} contains a grid function, which lives on its own mesh: give that "
                              f"ngsolve.Mesh as the problem's geometry and solve with refinements=0")
-    _check_fields(mesh, mu, pressure)
+    _check_fields(mesh, mu, pressure, ranks)
     k, g_loc = law_coefficients(mu, pressure, problem.material)
     weight = problem.radial_weight()
     dirichlet = [n for n, bc in conditions.items() if bc.is_dirichlet]
@@ -165,22 +185,26 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
     stiffness = grad(g) * grad(v) if weight is None else weight * grad(g) * grad(v)
     a = ngsolve.BilinearForm(stiffness * dx + _weighted(weight, k) * g * v * dx(bonus_intorder=bonus),
                              symmetric=True)
-    pre = None if preconditioner == "direct" else ngsolve.Preconditioner(a, preconditioner)
-    timings["mesh"] = time.perf_counter() - t0
+    direct = preconditioner in ("direct", "masterinverse")
+    pre = None if direct else ngsolve.Preconditioner(a, preconditioner)
+    timings["mesh"] = time.perf_counter() - t0 - timings.get("refine", 0.0)
     with ngsolve.TaskManager() if threads else contextlib.nullcontext():
         t0 = time.perf_counter()
+        refining = 0.0
         hierarchy = preconditioner == "multigrid"
-        if hierarchy or not refinements:
+        if hierarchy or not levels:
             a.Assemble()
-        for level in range(refinements):
+        for level in range(levels):
             tr = time.perf_counter()
             refine(mesh, order)
             fes.Update()
-            timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - tr
-            if hierarchy or level == refinements - 1:
+            refining += time.perf_counter() - tr
+            if hierarchy or level == levels - 1:
                 a.Assemble()   # with multigrid every level: each builds that level of the hierarchy
         f = ngsolve.LinearForm(_weighted(weight, k * g_loc) * v * dx(bonus_intorder=bonus)).Assemble()
-        timings["assemble"] = time.perf_counter() - t0 - timings.get("refine", 0.0)
+        timings["assemble"] = time.perf_counter() - t0 - refining
+        if levels:
+            timings["refine"] = refining
 
         t0 = time.perf_counter()
         gf = ngsolve.GridFunction(fes, name="fluidity")
@@ -193,8 +217,9 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         r.data = f.vec - a.mat * gf.vec
         free = fes.FreeDofs()
         r0 = _free_norm(r, free)
-        if preconditioner == "direct":
-            gf.vec.data += a.mat.Inverse(free, inverse="sparsecholesky") * r
+        if direct:
+            inverse = "sparsecholesky" if preconditioner == "direct" else preconditioner
+            gf.vec.data += a.mat.Inverse(free, inverse=inverse) * r
             niter, converged = 1, True
         else:
             cg = CGSolver(a.mat, pre.mat, tol=tol, maxiter=maxiter)
@@ -208,23 +233,28 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         _fill_identified_vertices(gf)
 
     values = gf.vec.FV().NumPy()
-    if not (math.isfinite(residual) and all(math.isfinite(v) for v in (values.min(), values.max()))):
+    # every rank decides on the same numbers, reduced over the ranks (a flag for finiteness: MPI's MAX
+    # need not keep a NaN)
+    finite = ranks.min(float(math.isfinite(residual) and bool(np.all(np.isfinite(values))))) > 0.0
+    largest = ranks.max(values.max() if finite and values.size else -math.inf)
+    residual = ranks.max(residual) if finite else residual
+    niter, converged = int(ranks.max(niter)), ranks.min(float(converged)) > 0.0
+    if not finite:
         status = 3
     elif not converged:
         status = 30
-    elif values.max() <= 0.0:
+    elif largest <= 0.0:
         status = 6
     else:
         status = 1
     if status != 1:
         log.info("fem fluidity solve: %s", MESSAGES[status])
-    return FluidityResult(problem=problem, mesh=mesh, order=order, gridfunction=gf,
-                          coefficients={"mu": mu, "pressure": pressure, "local_fluidity": g_loc,
-                                        "inverse_xi_squared": k},
-                          conditions=conditions, success=status in ANSWERS, status=status, message=MESSAGES[status],
-                          niter=int(niter), residual=float(residual),
-                          extra={"timings": timings, "preconditioner": preconditioner,
-                                 "refinements": refinements})
+    result = FluidityResult if ranks.comm is None else functools.partial(DistributedFluidityResult, ranks=ranks)
+    return result(problem=problem, mesh=mesh, order=order, gridfunction=gf,
+                  coefficients={"mu": mu, "pressure": pressure, "local_fluidity": g_loc, "inverse_xi_squared": k},
+                  conditions=conditions, success=status in ANSWERS, status=status, message=MESSAGES[status],
+                  niter=int(niter), residual=float(residual),
+                  extra={"timings": timings, "preconditioner": preconditioner, "refinements": refinements})
 
 
 def _wall_local_fluidity(mesh, order, mu, pressure, material, g_loc):
@@ -271,21 +301,19 @@ def _free_norm(vec, free) -> float:
     return float(masked.Norm())
 
 
-def _check_meridian(mesh) -> None:
-    import numpy as np
-
+def _check_meridian(mesh, ranks) -> None:
     if mesh.dim != 2:
         raise InputError(f"coordinates='axisymmetric' needs a 2D mesh of the meridian plane (x = r, y = z); "
                          f"got a {mesh.dim}D mesh")
-    r_min = float(np.min(mesh.ngmesh.Coordinates()[:, 0]))
+    x = mesh.ngmesh.Coordinates()[:, 0]
+    r_min = ranks.min(np.min(x) if x.size else math.inf)
     if r_min < 0.0:
         raise InputError(f"an axisymmetric mesh must lie at r = x >= 0; its smallest x is {r_min:g}")
 
 
-def _check_fields(mesh, mu, pressure) -> None:
-    """``mu >= 0`` and ``P > 0``, finite, at the coarse mesh's vertices: a clear error before any assembly."""
-    import numpy as np
-
+def _check_fields(mesh, mu, pressure, ranks) -> None:
+    """``mu >= 0`` and ``P > 0``, finite, at the coarse mesh's vertices (at the refined mesh's, each rank on its
+    part, under MPI): a clear error before any assembly, the same on every rank."""
     space = ngsolve.H1(mesh, order=1)
     probe = ngsolve.GridFunction(space)
     for name, cf, ok, rng in (("mu", mu, lambda v: v >= 0.0, ">= 0"), ("pressure", pressure, lambda v: v > 0.0,
@@ -293,9 +321,11 @@ def _check_fields(mesh, mu, pressure) -> None:
         if cf.dim != 1:
             raise InputError(f"{name} must be a scalar field, got a coefficient function with {cf.dim} components")
         probe.Interpolate(cf)
-        vals = probe.vec.FV().NumPy()
+        vals = probe.vec.FV().NumPy()[: mesh.nv]
         bad = ~(np.isfinite(vals) & ok(vals))
+        message = None
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             at = tuple(float(c) for c in mesh.ngmesh.Coordinates()[i])
-            raise InputError(f"{name} must be finite and {rng} on the domain; it is {vals[i]:g} at {at}")
+            message = f"{name} must be finite and {rng} on the domain; it is {vals[i]:g} at {at}"
+        ranks.raise_first(message)

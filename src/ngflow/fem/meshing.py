@@ -14,7 +14,7 @@ import ngsolve
 
 from ..errors import InputError, check_int, check_real
 
-__all__ = ["coarse_mesh", "refine", "curve", "check_mesh_options", "on_a_mesh"]
+__all__ = ["coarse_mesh", "distributed_mesh", "refine", "curve", "check_mesh_options", "on_a_mesh"]
 
 
 def check_mesh_options(geometry, maxh, refinements, order):
@@ -44,6 +44,46 @@ def coarse_mesh(geometry, maxh, refinements: int = 0) -> tuple[ngsolve.Mesh, boo
         return ngsolve.Mesh(geometry.Copy()), True
     ngmesh = geometry.GenerateMesh() if maxh is None else geometry.GenerateMesh(maxh=maxh)
     return ngsolve.Mesh(ngmesh), True
+
+
+def distributed_mesh(geometry, maxh, refinements: int, order: int, ranks) -> ngsolve.Mesh:
+    """The mesh of ``geometry`` distributed over the ranks of ``ranks.comm``, refined and curved.
+
+    Rank 0 meshes the coarse domain and distributes it (it keeps no elements; ranks 1 ... n-1 get one part
+    each). The refinements are netgen's (``netgen.meshing.Mesh.Refine``, on every rank's part, new boundary
+    vertices on the geometry) and the mesh is curved once, at the end. Two things of NGSolve's own path
+    fail on a distributed mesh (NGSolve 6.2.2608, measured on the annulus): ``ngsolve.Mesh.Refine`` leaves
+    the new vertices on the parts' interfaces unshared (64 402 global dofs instead of 64 084 on 3 ranks, and
+    CG diverges), and ``Curve`` after ``Refine`` of a curved mesh never returns on the ranks with elements.
+    The parts also arrive with a placeholder geometry, so each rank sets its own copy of ``geometry``
+    (without it neither refinement nor curving reaches the exact boundary: the annulus's area stayed at
+    the coarse polygon's). The mesh therefore has no refinement hierarchy (no multigrid) and is not the
+    serial path's mesh: on the annulus its P2 error against the 1D solution was 3.6e-5 / 5.1e-6 at 1 / 2
+    refinements where the serial path's is 1.5e-4 / 1.8e-5 (docs/fem-mpi.md).
+    """
+    import netgen.meshing as ngm
+
+    if isinstance(geometry, (ngsolve.Mesh, ngm.Mesh)):
+        raise InputError("comm needs the problem's geometry (e.g. ngflow.fem.geometry.annulus(10, 20)), which "
+                         "rank 0 meshes and distributes; the problem was given a mesh")
+    comm = ranks.comm
+    message = None
+    if ranks.rank == 0:
+        coarse = geometry.GenerateMesh() if maxh is None else geometry.GenerateMesh(maxh=maxh)
+        if coarse.GetNrIdentifications():
+            message = ("comm does not take periodic sides (the geometry identifies boundaries; NGSolve's "
+                       "periodic space is not validated on a distributed mesh here): solve it without comm")
+    ranks.raise_first(message)
+    if ranks.rank == 0:
+        local = coarse.Distribute(comm)
+    else:
+        local = ngm.Mesh.Receive(comm)
+        local.SetGeometry(geometry)
+    for _ in range(refinements):
+        local.Refine()
+    mesh = ngsolve.Mesh(local)
+    curve(mesh, order)
+    return mesh
 
 
 def on_a_mesh(cf) -> bool:
