@@ -396,4 +396,5 @@ def test_first_nonfinite_names_the_first_bad_array():
         bad = good.copy()
         bad[57] = bad_value
         assert first_nonfinite(good, bad, bad) == 1
-        assert first_nonfinite(bad[::2], good) == 0     # a strided view is converted, not misread
+        assert first_nonfinite(bad[1::2], good) == 0    # a strided view (holding index 57) is converted
+        assert first_nonfinite(bad[::2], good) == -1    # ... and read as the view, not as its base
