@@ -49,7 +49,7 @@ def cylinder_wall(rng, lo: float, hi: float, surface: float, side: int, width: f
     ``surface``: ``side = +1`` faces outwards (inner wall), ``-1`` inwards (outer wall).
 
     A staggered grid: ``n_t`` spheres around (pitch about ``scale``), an even number ``n_z`` of layers over
-    the period ``width`` (layer ``k`` turned by ``k mod 2`` half pitches, so the stagger is periodic too),
+    the period ``width`` (pitch at most ``scale``) (layer ``k`` turned by ``k mod 2`` half pitches, so the stagger is periodic too),
     diameters uniform in ``[lo, hi]`` times the larger pitch (the slab walls' rule: neighbours touch or
     overlap; wall grains do not interact with each other).
 
@@ -60,7 +60,7 @@ def cylinder_wall(rng, lo: float, hi: float, surface: float, side: int, width: f
     pitches : (float, float)
         The theta pitch at the centre radius and the z pitch.
     """
-    n_z = max(2, 2 * int(round(width / (2.0 * scale))))
+    n_z = max(2, 2 * math.ceil(width / (2.0 * scale)))          # even, and a z pitch of at most scale
     n_t = max(8, int(round(2.0 * math.pi * (surface - 0.5 * side * scale) / scale)))
     u = rng.uniform(lo, hi, n_t * n_z)
     pz = width / n_z

@@ -85,13 +85,15 @@ def run_lammps(script: str, folder: str, log_name: str, *, lmp: str | None = Non
         cmd = [mpiexec, "-n", str(ranks), *cmd]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     start = _time.perf_counter()
-    first_step = version = None
+    first_step = version = perf_line = None
     tail: list = []
     with subprocess.Popen(cmd, cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           env=env) as proc:
         try:
             for line in proc.stdout:
                 tail = (tail + [line])[-30:]
+                if "atom-step/s" in line:
+                    perf_line = line
                 if version is None and line.startswith("LAMMPS ("):
                     version = line.strip()[len("LAMMPS ("):-1]
                 fields = line.split()
@@ -111,10 +113,10 @@ def run_lammps(script: str, folder: str, log_name: str, *, lmp: str | None = Non
                           f"{errors[-1] if errors else tail[-1].strip() if tail else 'no output'}; "
                           f"see {os.path.join(folder, log_name)}")
     perf = None
-    for ln in tail:
-        m = re.search(r"([0-9.]+) Matom-step/s", ln)
-        if m:
-            perf = float(m.group(1)) * 1e6
+    # LAMMPS scales the unit to the rate: katom-step/s below 1e6 (a loaded machine, several ranks)
+    m = re.search(r"([0-9.]+) ([kMG]?)atom-step/s", perf_line or "")
+    if m:
+        perf = float(m.group(1)) * {"": 1.0, "k": 1e3, "M": 1e6, "G": 1e9}[m.group(2)]
     return {"version": version, "seconds": seconds, "atom_steps_per_second": perf}
 
 
