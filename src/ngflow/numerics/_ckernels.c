@@ -13,6 +13,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -871,6 +872,298 @@ done:
 }
 
 /* ------------------------------------------------------------------------------------------------------ */
+/* clustered mesh: the map phi and its inversion (ngflow.numerics.mesh holds the definition and checks)   */
+
+/* layout of the map's parameter vector (MESH_* below, exported to Python) */
+enum {
+    MESH_SLOPE = 0,     /* uniform part's slope */
+    MESH_DA = 1,        /* clustering length at z = 0 (relative), <= 0: none */
+    MESH_DB = 2,        /* at z = 1 */
+    MESH_LB = 3,        /* log1p(1 / db) */
+    MESH_DI = 4,        /* interior clustering length */
+    MESH_EPS = 5,       /* graded points' floor e; < 0: smooth (arcsinh) clustering */
+    MESH_ROOTS = 6,     /* sqrt(e) + sqrt(di) (graded) */
+    MESH_OFFSET = 7,    /* sum over the points of bump(z_k), so that phi(0) = 0 */
+    MESH_SIZE = 8
+};
+
+typedef struct {
+    double slope, da, db, lb, di, eps, roots, offset;
+    int has_a, has_b, graded;
+    const double *centres;
+    Py_ssize_t m;
+} MeshMap;
+
+static void
+mesh_map_init(MeshMap *map, const double *p, const double *centres, Py_ssize_t m)
+{
+    map->slope = p[MESH_SLOPE]; map->da = p[MESH_DA]; map->db = p[MESH_DB]; map->lb = p[MESH_LB];
+    map->di = p[MESH_DI]; map->eps = p[MESH_EPS]; map->roots = p[MESH_ROOTS]; map->offset = p[MESH_OFFSET];
+    map->has_a = map->da > 0.0; map->has_b = map->db > 0.0; map->graded = map->eps >= 0.0;
+    map->centres = centres; map->m = m;
+}
+
+/* the interior points' term of phi and its first two derivatives at s = z - z_k. Graded: density
+ * 1/sqrt((|s| + e)(|s| + di)), integral 2 sign(s) log((sqrt(|s| + e) + sqrt(|s| + di)) / (sqrt e + sqrt di));
+ * smooth: density 1/sqrt(di^2 + s^2), integral asinh(s / di). The second derivative at s = 0 is the
+ * right-hand one (the inversion predicts rightwards). */
+static inline double
+mesh_bump(const MeshMap *map, double s)
+{
+    if (map->graded) {
+        double a = fabs(s);
+        double v = 2.0 * log((sqrt(a + map->eps) + sqrt(a + map->di)) / map->roots);
+        return s > 0.0 ? v : (s < 0.0 ? -v : 0.0);
+    }
+    return asinh(s / map->di);
+}
+
+static inline double
+mesh_dbump(const MeshMap *map, double s)
+{
+    if (map->graded) {
+        double a = fabs(s);
+        return 1.0 / sqrt((a + map->eps) * (a + map->di));
+    }
+    return 1.0 / sqrt(map->di * map->di + s * s);
+}
+
+static inline double
+mesh_d2bump(const MeshMap *map, double s)
+{
+    if (map->graded) {
+        double a = fabs(s), u = a + map->eps, w = a + map->di, q = u * w;
+        double v = 0.5 * (u + w) / (q * sqrt(q));
+        return s < 0.0 ? v : -v;
+    }
+    double q = map->di * map->di + s * s;
+    return -s / (q * sqrt(q));
+}
+
+static double
+mesh_phi(const MeshMap *map, double z)
+{
+    double out = map->slope * z;
+    if (map->has_a) {
+        out += log1p(z / map->da);
+    }
+    if (map->has_b) {
+        out += map->lb - log1p((1.0 - z) / map->db);
+    }
+    for (Py_ssize_t k = 0; k < map->m; k++) {
+        out += mesh_bump(map, z - map->centres[k]);
+    }
+    return out + map->offset;
+}
+
+static double
+mesh_dphi(const MeshMap *map, double z)
+{
+    double out = map->slope;
+    if (map->has_a) {
+        out += 1.0 / (map->da + z);
+    }
+    if (map->has_b) {
+        out += 1.0 / (map->db + 1.0 - z);
+    }
+    for (Py_ssize_t k = 0; k < map->m; k++) {
+        out += mesh_dbump(map, z - map->centres[k]);
+    }
+    return out;
+}
+
+static double
+mesh_d2phi(const MeshMap *map, double z)
+{
+    double out = 0.0;
+    if (map->has_a) {
+        double q = map->da + z;
+        out -= 1.0 / (q * q);
+    }
+    if (map->has_b) {
+        double q = map->db + 1.0 - z;
+        out += 1.0 / (q * q);
+    }
+    for (Py_ssize_t k = 0; k < map->m; k++) {
+        out += mesh_d2bump(map, z - map->centres[k]);
+    }
+    return out;
+}
+
+static int
+mesh_arguments(Buffers *b, PyObject *const *args, MeshMap *map)
+{
+    Py_ssize_t m = -1;
+    const double *p = input(b, args[0], MESH_SIZE, "params");
+    if (p == NULL) {
+        return -1;
+    }
+    const double *centres = vector(b, args[1], &m, 0, "centres");
+    if (centres == NULL) {
+        return -1;
+    }
+    mesh_map_init(map, p, centres, m);
+    return 0;
+}
+
+/* mesh_phi(params, centres, z, phi_out, dphi_out): the map and its slope at given points */
+static PyObject *
+py_mesh_phi(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("mesh_phi", nargs, 5) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    MeshMap map;
+    Py_ssize_t n = -1;
+    if (mesh_arguments(&b, args, &map) < 0) {
+        goto done;
+    }
+    const double *z = vector(&b, args[2], &n, 0, "z");
+    double *f = z == NULL ? NULL : output(&b, args[3], n, "phi");
+    double *d = f == NULL ? NULL : output(&b, args[4], n, "dphi");
+    if (d == NULL) {
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        f[i] = mesh_phi(&map, z[i]);
+        d[i] = mesh_dphi(&map, z[i]);
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
+#define MESH_MAXITER 200
+
+/* mesh_nodes(params, centres, marks, cells, tol, out) -> number of bisection steps taken, or -1 if a node
+ * did not converge.
+ *
+ * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
+ * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
+ * node is z_k itself. Each node is found by Newton's method inside the bracket [previous node, next
+ * fixed node], started from the second-order inverse Taylor step from the previous node, with bisection
+ * whenever a step would leave the bracket; it is accepted when |phi(z) - t| is below tol times the node's
+ * smaller target gap (or the rounding level 16 eps phi(1)), or when the Newton correction is below two
+ * ulp of z (phi so steep that z cannot resolve that level), or when the bracket has closed to adjacent
+ * doubles. Sequential; the start is close enough that most nodes take one Newton step (1.3 evaluations
+ * of phi per node on the paper's meshes at N = 2000). */
+static PyObject *
+py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("mesh_nodes", nargs, 6) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    MeshMap map;
+    Py_ssize_t n_marks = -1, n = -1;
+    if (mesh_arguments(&b, args, &map) < 0) {
+        goto done;
+    }
+    const double *marks = vector(&b, args[2], &n_marks, 0, "marks");
+    if (marks == NULL) {
+        goto done;
+    }
+    const double *cells = input(&b, args[3], n_marks - 1, "cells");
+    double tol = PyFloat_AsDouble(args[4]);
+    if (cells == NULL || (tol == -1.0 && PyErr_Occurred())) {
+        goto done;
+    }
+    double *z = vector(&b, args[5], &n, 1, "out");
+    if (z == NULL) {
+        goto done;
+    }
+    Py_ssize_t total_cells = 0;
+    for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
+        if (!(cells[j] >= 1.0)) {
+            PyErr_SetString(PyExc_ValueError, "every piece of the mesh needs at least one cell");
+            goto done;
+        }
+        total_cells += (Py_ssize_t)cells[j];
+    }
+    if (n_marks < 2 || total_cells != n - 1 || (map.graded && n_marks - 2 != map.m && n_marks != 2)) {
+        PyErr_SetString(PyExc_ValueError, "mesh_nodes: the pieces do not match the nodes and points");
+        goto done;
+    }
+    long bisections = 0;
+    int failed = 0;
+    Py_BEGIN_ALLOW_THREADS
+    const double total = marks[n_marks - 1], floor_ = 16.0 * DBL_EPSILON * total;
+    Py_ssize_t i = 0;
+    z[0] = 0.0;
+    double z_prev = 0.0, t_prev = 0.0;
+    double d1 = mesh_dphi(&map, 0.0), d2 = mesh_d2phi(&map, 0.0);
+    for (Py_ssize_t j = 0; j + 1 < n_marks && !failed; j++) {
+        Py_ssize_t count = (Py_ssize_t)cells[j];
+        double t0 = marks[j], step_t = (marks[j + 1] - t0) / (double)count;
+        int fixed_end = map.graded && j + 2 < n_marks;   /* the piece ends on a graded point's node */
+        double z_end = j + 2 < n_marks ? (map.graded ? map.centres[j] : 1.0) : 1.0;
+        for (Py_ssize_t c = 1; c <= count; c++) {
+            i++;
+            if (c == count && (fixed_end || j + 2 == n_marks)) {
+                z[i] = z_end;   /* a graded point, or z = 1 */
+            }
+            else {
+                double t = t0 + step_t * (double)c;
+                double gap = fmin(t - t_prev, step_t);
+                double level = fmax(tol * gap, floor_);
+                double lo = z_prev, hi = z_end;
+                double dt = t - t_prev;
+                double zi = z_prev + dt / d1 - 0.5 * d2 * dt * dt / (d1 * d1 * d1);
+                if (!(zi > lo && zi < hi)) {
+                    zi = 0.5 * (lo + hi);
+                }
+                int done_ = 0;
+                for (int it = 0; it < MESH_MAXITER; it++) {
+                    double f = mesh_phi(&map, zi) - t, d = mesh_dphi(&map, zi);
+                    if (fabs(f) <= level || fabs(f) <= 2.0 * DBL_EPSILON * fabs(zi) * d) {
+                        done_ = 1;
+                        break;
+                    }
+                    if (f < 0.0) {
+                        lo = zi;
+                    }
+                    else {
+                        hi = zi;
+                    }
+                    if (hi - lo <= 2.0 * DBL_EPSILON * fmax(fabs(hi), 1e-300)) {
+                        done_ = 1;
+                        break;
+                    }
+                    double next = zi - f / d;
+                    if (next > lo && next < hi) {
+                        zi = next;
+                    }
+                    else {
+                        zi = 0.5 * (lo + hi);
+                        bisections++;
+                    }
+                }
+                if (!done_) {
+                    failed = 1;
+                    break;
+                }
+                z[i] = zi;
+            }
+            z_prev = z[i];
+            t_prev = t0 + step_t * (double)c;
+            d1 = mesh_dphi(&map, z_prev);
+            d2 = mesh_d2phi(&map, z_prev);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = failed ? PyLong_FromLong(-1) : PyLong_FromLong(bisections);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
 /* self-check                                                                                             */
 
 /* Largest relative residual of the interior rows of u'' = Q u - G at a given u, each row in difference form
@@ -1126,6 +1419,11 @@ static PyMethodDef methods[] = {
      "Largest relative residual of the interior rows; see ngflow.numerics._kernels.row_residual."},
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
+     "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
+    {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
+     "mesh_nodes(params, centres, marks, cells, tol, out) -> bisections (-1: not converged)\n\n"
+     "The clustered mesh's nodes; see ngflow.numerics.mesh."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
      "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},
     {"law_info", (PyCFunction)(void (*)(void))py_law_info, METH_FASTCALL,
@@ -1152,6 +1450,9 @@ exec_module(PyObject *m)
         {"BC_H_A", BC_H_A}, {"BC_H_B", BC_H_B},
         {"BC_BETA_A", BC_BETA_A}, {"BC_BETA_B", BC_BETA_B},
         {"BC_SIZE", BC_SIZE},
+        {"MESH_SLOPE", MESH_SLOPE}, {"MESH_DA", MESH_DA}, {"MESH_DB", MESH_DB}, {"MESH_LB", MESH_LB},
+        {"MESH_DI", MESH_DI}, {"MESH_EPS", MESH_EPS}, {"MESH_ROOTS", MESH_ROOTS},
+        {"MESH_OFFSET", MESH_OFFSET}, {"MESH_SIZE", MESH_SIZE},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {
         if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) {

@@ -1,0 +1,134 @@
+"""The clustered mesh: its nodes are the map's inverse images of piecewise-uniform targets.
+
+The map phi (``ngflow.numerics.mesh``, compiled) is written again here in NumPy from its documented
+density, independently of the C code, and evaluated at the returned nodes: each must map to its target to
+1e-12 of its cell (plus phi's rounding), over intervals from 2 d to 1e5 d, 5 to 20000 nodes, ends clustered
+or not, and interior points smooth or graded (a node exactly on each).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from ngflow.errors import InputError
+from ngflow.numerics import mesh as mesh_module
+from ngflow.numerics.mesh import clustered_mesh
+
+EPS = np.finfo(float).eps
+
+
+def reference_map(length, n, spacing_a, spacing_b, uniform_fraction, centres, di, graded):
+    """``phi(z)`` on [0, 1], its total and ``phi'``, from the density the docstring gives (NumPy, not the C)."""
+    da = None if spacing_a is None else spacing_a / length
+    db = None if spacing_b is None else spacing_b / length
+    if graded:
+        e = mesh_module._GRADING_FLOOR * di * max(1.0, (n / mesh_module._GRADING_POINTS) ** 2)
+
+        def bump(s):
+            a = np.abs(s)
+            return 2.0 * np.sign(s) * np.log((np.sqrt(a + e) + np.sqrt(a + di)) / (np.sqrt(e) + np.sqrt(di)))
+
+        def density(s):
+            return 1.0 / np.sqrt((np.abs(s) + e) * (np.abs(s) + di))
+    else:
+        def bump(s):
+            return np.arcsinh(s / di)
+
+        def density(s):
+            return 1.0 / np.sqrt(di * di + s * s)
+
+    def logs_part(z):
+        out = np.zeros_like(z)
+        if da is not None:
+            out += np.log1p(z / da)
+        if db is not None:
+            out += np.log1p(1.0 / db) - np.log1p((1.0 - z) / db)
+        for zk in centres:
+            out += bump(z - zk) + bump(zk)
+        return out
+
+    logs = float(logs_part(np.array([1.0]))[0])
+    slope = uniform_fraction / (1.0 - uniform_fraction) * logs
+
+    def dphi(z):
+        out = slope + np.zeros_like(z)
+        if da is not None:
+            out += 1.0 / (da + z)
+        if db is not None:
+            out += 1.0 / (db + 1.0 - z)
+        for zk in centres:
+            out += density(z - zk)
+        return out
+
+    return (lambda z: slope * z + logs_part(z)), logs + slope, dphi
+
+
+CASES = list(itertools.product(
+    (2.0, 40.0, 1000.0, 1e5),          # interval length
+    (5, 37, 2000, 20000),              # nodes
+    ((0.01, 0.01), (1e-4, 0.3), (None, 0.05)),
+    ((), (0.37,), (0.05, 0.5, 0.93)),  # interior points, as fractions of the interval
+    (False, True),                     # graded (a node on each point)
+))
+
+
+@pytest.mark.parametrize("length,n,spacing,fractions,graded", CASES)
+def test_nodes_are_the_maps_inverse_images(length, n, spacing, fractions, graded):
+    a = 10.0
+    b = a + length
+    di_len = 0.05
+    points = tuple(a + f * length for f in fractions)
+    uniform = 0.5 * min(1.0, math.sqrt(1000.0 / length))
+    x = clustered_mesh(a, b, n, spacing[0], spacing[1], uniform_fraction=uniform, interior=points,
+                       interior_spacing=di_len, interior_nodes=graded)
+    assert x.shape == (n,) and x[0] == a and x[-1] == b
+    assert np.all(np.diff(x) > 0.0)
+    di = di_len / length
+    lo = di if spacing[0] is not None else 0.0
+    hi = 1.0 - di if spacing[1] is not None else 1.0
+    centres = sorted((p - a) / length for p in points if lo < (p - a) / length < hi)
+    phi, total, dphi = reference_map(length, n, spacing[0], spacing[1], uniform, centres, di, graded)
+    z = (x - a) / length
+    if graded:
+        for c in centres:   # a node exactly on every graded point
+            assert np.min(np.abs(x - (a + c * length))) <= 4 * EPS * abs(b)
+        marks = np.concatenate([[0.0], phi(np.array(centres)), [total]])
+        on = np.searchsorted(z, centres)
+        edges = np.concatenate([[0], on, [n - 1]])
+        target = np.concatenate([np.linspace(marks[j], marks[j + 1], edges[j + 1] - edges[j] + 1)[:-1]
+                                 for j in range(len(marks) - 1)] + [[total]])
+    else:
+        target = np.linspace(0.0, total, n)
+    gap = np.minimum(np.diff(target, prepend=-np.inf)[1:].min(), np.diff(target).min())
+    # the inverse to 1e-12 of a cell, beyond the rounding of x = a + L z itself (one ulp of x moves phi by
+    # phi' ulp(x) / L: 2e-11 next to a 5e-5 wall cluster at x ~ 10)
+    err = np.abs(phi(z) - target)
+    slope_bound = 4.0 * EPS * (np.abs(x) / length) * dphi(z)
+    assert np.all(err <= 1e-12 * gap + 64.0 * EPS * total + slope_bound)
+
+
+def test_spacing_varies_smoothly_away_from_graded_points():
+    x = clustered_mesh(50.0, 100.0, 2000, 0.05, 0.05)
+    h = np.diff(x)
+    assert np.max(np.abs(np.diff(h)) / h[:-1]) < 0.02
+    doubled = clustered_mesh(50.0, 100.0, 4000, 0.05, 0.05)
+    h2 = np.diff(doubled)
+    # second differences shrink with N (smooth map): ratio of the worst relative growth ~ 1/2
+    ratio = np.max(np.abs(np.diff(h2)) / h2[:-1]) / np.max(np.abs(np.diff(h)) / h[:-1])
+    assert 0.4 < ratio < 0.6
+
+
+def test_unrepresentable_mesh_is_refused_by_name():
+    with pytest.raises(InputError, match="cannot be represented in double precision"):
+        clustered_mesh(1e5, 1e5 + 1.0, 20000, 1e-12, 1e-12)
+
+
+def test_the_inverse_check_detects_a_loose_inversion(monkeypatch):
+    """The check above can fail: nodes inverted to 1e-6 of a cell instead of 1e-13 do not pass it."""
+    monkeypatch.setattr(mesh_module, "_INVERSION_TOL", 1e-6)
+    with pytest.raises(AssertionError):
+        test_nodes_are_the_maps_inverse_images(40.0, 2000, (0.01, 0.01), (0.37,), True)
