@@ -332,3 +332,21 @@ def test_dataset_round_trip_through_the_fit_reader(annulus3d, tmp_path):
     result = ngflow.fit(read_dataset(str(tmp_path / "profile.toml")), parameters=("A",), material=material,
                         progress=False)
     assert result.material.dimension == 3 and np.isfinite(result.material.A) and result.material.A > 0
+
+
+def test_stored_example_case_loads():
+    """examples/dem/paper3d: the 3D annulus R = 10 d, W = 4 d, V = 1 with the paper's grains (mu_c = 0.4,
+    e = 0.1, k_t = 0.5 k_n), the count that fills the gap at phi = 0.60, and an outer wall whose starting hole
+    is smaller than the smallest flowing sphere."""
+    case = load_case(os.path.join(ROOT, "examples", "dem", "paper3d", "annular3d_R10_W4_V1.toml"))
+    assert (case.geometry, case.dimension, case.radius, case.width, case.wall_speed) == ("annular", 3, 10.0, 4.0,
+                                                                                         1.0)
+    assert (case.friction, case.restitution, case.tangential_ratio) == (0.4, 0.1, 0.5)
+    assert case.grains == annulus_grain_count(10.0, 0.6, width=4.0)
+    pk = initial_packing(case)
+    outer = pk.kind == FIXED_WALL
+    layers = np.unique(np.round(pk.position[outer, 2], 9)).size
+    hole = wall_hole_diameter(np.hypot(*pk.position[outer][0, :2]), outer.sum() // layers, 4.0 / layers,
+                              pk.diameter[outer].min())
+    assert hole < 0.8
+

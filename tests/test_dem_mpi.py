@@ -1,9 +1,10 @@
 """MPI ranks (``ngflow dem run --ranks N``): the command ngflow launches, the rate it reads back, and a tiny
 LAMMPS case (200 disks, planar shear, 2 x 10 time units + 1 with dumps; skipped without ``lmp``) run with 1 and
 with 2 ranks: the 2-rank run is decomposed over 2 MPI tasks, keeps every grain, drives the wall exactly, gives
-the 1-rank time series to the digits written until the first restart (a different decomposition only reorders
-sums: the trajectories agree until the restart's new neighbour order lets them part, as any perturbation of a
-packing does), and, after it, the same averages (kinetic energy, wall stresses, gap) within their block errors.
+the 1-rank time series to the digits written at first (a different decomposition only reorders sums; in a
+trial every column agreed to all 8 written digits until t = 8, and the restart at t = 10, with its new
+neighbour order, let the trajectories part, as any perturbation of a packing does), and, after the restart,
+the same averages (kinetic energy, wall stresses, gap) within their block errors.
 """
 
 import math
@@ -101,8 +102,8 @@ def test_two_ranks_run_on_two_tasks_and_keep_every_grain(two_runs):
 
 
 def test_two_ranks_give_the_one_rank_series_until_the_first_restart(two_runs):
-    """Before the first chunk boundary (t < 10) the 2-rank time series equals the 1-rank one in every column
-    to 1e-5 relative (the file's digits) over the first 3 time units at least: the decomposition reorders
+    """Over the first 3 time units the 2-rank time series equals the 1-rank one in every column to 1e-5
+    relative (the file has 8 digits; a trial agreed to all of them until t = 8): the decomposition reorders
     force sums only. Both start from the same data file, so this holds whatever the load."""
     case, out = two_runs
     (_, s1), (_, s2) = out[1], out[2]
