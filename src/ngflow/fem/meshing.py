@@ -54,7 +54,8 @@ def distributed_mesh(geometry, maxh, refinements: int, order: int, ranks) -> ngs
     vertices on the geometry) and the mesh is curved once, at the end. Two things of NGSolve's own path
     fail on a distributed mesh (NGSolve 6.2.2608, measured on the annulus): ``ngsolve.Mesh.Refine`` leaves
     the new vertices on the parts' interfaces unshared (64 402 global dofs instead of 64 084 on 3 ranks, and
-    CG diverges), and ``Curve`` after ``Refine`` of a curved mesh never returns on the ranks with elements.
+    CG diverges), and once the mesh is curved a later ``Refine`` or ``Curve`` never returned on the ranks
+    holding elements (the hang).
     The parts also arrive with a placeholder geometry, so each rank sets its own copy of ``geometry``
     (without it neither refinement nor curving reaches the exact boundary: the annulus's area stayed at
     the coarse polygon's). The mesh therefore has no refinement hierarchy (no multigrid) and is not the

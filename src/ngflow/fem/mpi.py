@@ -107,12 +107,18 @@ _LOCAL_ONLY = ("under MPI each rank holds part of the mesh: {what} are not gathe
 class DistributedFluidityResult(FluidityResult):
     """A :class:`~ngflow.fem.result.FluidityResult` whose mesh is distributed over MPI ranks.
 
-    ``scalars``, ``compare`` and ``evaluate`` are collective (call them on every rank) and return the same
-    values on every rank; the grid function and the mesh are each rank's part. Vertex arrays, data frames
+    ``scalars`` are reduced when the result is made, so any rank may read them alone; ``compare`` and
+    ``evaluate`` are collective (call them on every rank) and return the same values on every rank; the grid
+    function and the mesh are each rank's part. Vertex arrays, data frames
     and VTU output would need the parts gathered and are refused with an error saying so.
     """
 
     ranks: Serial = dataclasses.field(default_factory=Serial, repr=False)
+
+    def __post_init__(self):
+        # reduced now, on every rank: a lazy reduction read on rank 0 alone (``if rank == 0:
+        # print(res.scalars)``) would wait for the other ranks forever
+        self.scalars  # noqa: B018
 
     @functools.cached_property
     def scalars(self) -> dict:
