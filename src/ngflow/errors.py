@@ -59,19 +59,20 @@ MESSAGES = {
 def check_real(name: str, value: Any, *, low: float | None = None, high: float | None = None,
                low_open: bool = True, high_open: bool = True) -> float:
     """Return ``value`` as a float, or raise :class:`InputError` naming ``name`` and the range."""
-    rng = _range_text(low, high, low_open, high_open)
     if isinstance(value, (bool, str, bytes)):   # a string is text, not a number: '50' is refused, not parsed
-        raise InputError(f"{name} must be a real number {rng}, got {value!r}")
+        raise InputError(f"{name} must be a real number {_range_text(low, high, low_open, high_open)}, "
+                         f"got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a real number {rng}, got {value!r}") from None
+        raise InputError(f"{name} must be a real number {_range_text(low, high, low_open, high_open)}, "
+                         f"got {value!r}") from None
     if not math.isfinite(x):
-        raise InputError(f"{name} must be a finite number {rng}, got {value!r}")
-    if low is not None and (x <= low if low_open else x < low):
-        raise InputError(f"{name} must be {rng}, got {x:g}")
-    if high is not None and (x >= high if high_open else x > high):
-        raise InputError(f"{name} must be {rng}, got {x:g}")
+        raise InputError(f"{name} must be a finite number {_range_text(low, high, low_open, high_open)}, "
+                         f"got {value!r}")
+    if ((low is not None and (x <= low if low_open else x < low))
+            or (high is not None and (x >= high if high_open else x > high))):
+        raise InputError(f"{name} must be {_range_text(low, high, low_open, high_open)}, got {x:g}")
     return x
 
 

@@ -905,19 +905,8 @@ mesh_map_init(MeshMap *map, const double *p, const double *centres, Py_ssize_t m
 
 /* the interior points' term of phi and its first two derivatives at s = z - z_k. Graded: density
  * 1/sqrt((|s| + e)(|s| + di)), integral 2 sign(s) log((sqrt(|s| + e) + sqrt(|s| + di)) / (sqrt e + sqrt di));
- * smooth: density 1/sqrt(di^2 + s^2), integral asinh(s / di). The second derivative at s = 0 is the
- * right-hand one (the inversion predicts rightwards). */
-static inline double
-mesh_bump(const MeshMap *map, double s)
-{
-    if (map->graded) {
-        double a = fabs(s);
-        double v = 2.0 * log((sqrt(a + map->eps) + sqrt(a + map->di)) / map->roots);
-        return s > 0.0 ? v : (s < 0.0 ? -v : 0.0);
-    }
-    return asinh(s / map->di);
-}
-
+ * smooth: density 1/sqrt(di^2 + s^2), integral asinh(s / di) (the integrals are in mesh_phi). The second
+ * derivative at s = 0 is the right-hand one (the inversion predicts rightwards). */
 static inline double
 mesh_dbump(const MeshMap *map, double s)
 {
@@ -940,20 +929,37 @@ mesh_d2bump(const MeshMap *map, double s)
     return -s / (q * sqrt(q));
 }
 
+/* phi(z). Its logarithms are taken together, as the log of one product (walls' ratio, the graded points'
+ * squared ratios): one log per evaluation instead of one per term, with an absolute error of a few ulp of
+ * the product's log, far below the inversion's level (16 eps phi(1)). */
 static double
 mesh_phi(const MeshMap *map, double z)
 {
-    double out = map->slope * z;
-    if (map->has_a) {
+    double out = map->slope * z + map->offset, ratio = 1.0;
+    int logged = 0;
+    if (map->has_a && map->has_b) {
+        ratio = (1.0 + z / map->da) / (1.0 + (1.0 - z) / map->db);   /* log1p(z/da) - log1p((1-z)/db) */
+        out += map->lb;
+        logged = 1;
+    }
+    else if (map->has_a) {
         out += log1p(z / map->da);
     }
-    if (map->has_b) {
+    else if (map->has_b) {
         out += map->lb - log1p((1.0 - z) / map->db);
     }
     for (Py_ssize_t k = 0; k < map->m; k++) {
-        out += mesh_bump(map, z - map->centres[k]);
+        double s = z - map->centres[k];
+        if (map->graded) {
+            double a = fabs(s), r = (sqrt(a + map->eps) + sqrt(a + map->di)) / map->roots, r2 = r * r;
+            ratio = s > 0.0 ? ratio * r2 : (s < 0.0 ? ratio / r2 : ratio);   /* 2 sign(s) log r */
+            logged = 1;
+        }
+        else {
+            out += asinh(s / map->di);
+        }
     }
-    return out + map->offset;
+    return logged ? out + log(ratio) : out;
 }
 
 static double
