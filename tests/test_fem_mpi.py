@@ -7,14 +7,16 @@ script solves two cases with ``comm=MPI.COMM_WORLD`` and rank 0 prints what ever
   1D polar solution (``AnnularShear(outer_wall="zero_flux")``);
 * strip ``0 <= x <= 2``, ``0 <= y <= 20`` across planar shear with gravity, ``mu = S/(1 + w y)``,
   ``P = 1 + w y``, ``S = 0.5``, ``w = 0.05``, P2, moving wall local, fixed wall zero flux: the 1D
-  ``PlanarShear`` solution.
+  ``PlanarShear`` solution;
+* the meridian section ``10 <= r <= 20``, ``0 <= z <= 2`` of the annular cell, ``coordinates="axisymmetric"``,
+  the annulus's field and walls: the same 1D polar solution.
 
 NGSolve's rank 0 holds no elements, so 2 ranks put the whole mesh on rank 1 and 3 ranks are the first run
 with two parts (an interface, BDDC across it): both are compared with 1 rank. The conjugate-gradient
 tolerance is 1e-12 so that the preconditioners' different iterates agree far below the discretisation
-error. Measured (6 844 and 713 dofs, 19 and 18 BDDC iterations on 1, 2 and 3 ranks): scalars and point
-values agree to 1e-15 relative, the errors against the 1D solution (1.3e-4 and 2.1e-6) to 2e-11; the
-test allows 1e-10 and 1e-8.
+error. Measured (6 844, 713 and 353 dofs; 19, 18 and 17 BDDC iterations on 1, 2 and 3 ranks): scalars
+and point values agree to 3e-15 relative, the errors against the 1D solutions (1.3e-4, 2.1e-6, 4.3e-5) to
+2e-11; the test allows 1e-10 and 1e-8.
 """
 
 from __future__ import annotations
@@ -70,12 +72,17 @@ WORKER = textwrap.dedent('''
     strip = fem.FluidityProblem(fem.geometry.rectangle(0.0, 2.0, 0.0, H, names={"bottom": "moving", "top": "fixed"}),
                                 mu=lambda x, y: SP / (1.0 + W * y), pressure=lambda x, y: 1.0 + W * y,
                                 boundary={"moving": "local", "fixed": "zero_flux"})
+    section = fem.FluidityProblem(fem.geometry.annular_section(R, 2 * R, 2.0), mu=lambda r, z: S * R * R / (r * r),
+                                  coordinates="axisymmetric", boundary={"inner": "local", "outer": "zero_flux"})
     ring = [[10.5, 0.0], [0.0, 12.0], [-9.0, -9.0], [14.2, -3.1]]
+    meridian = [[10.5, 0.3], [12.0, 1.0], [15.1, 1.7], [19.5, 0.1]]
     column = [[1.0, 0.5], [0.3, 4.0], [1.7, 11.0], [1.0, 19.5]]
     out = {"ranks": comm.size,
            "annulus": report(solve(annulus, maxh=1.5, refinements=1), lambda x, y: annulus_1d(np.hypot(x, y)),
                              ring),
            "strip": report(solve(strip, maxh=1.0, refinements=1), lambda x, y: strip_1d(y), column),
+           "section": report(solve(section, maxh=1.0, refinements=1), lambda r, z: annulus_1d(r), meridian),
+           "section_1d": annulus_1d(np.array(meridian)[:, 0]).tolist(),
            "annulus_1d": annulus_1d(np.hypot(*np.array(ring).T)).tolist(),
            "strip_1d": strip_1d(np.array(column)[:, 1]).tolist()}
     res = solve(annulus, maxh=3.0)
@@ -123,7 +130,7 @@ def _close(a, b, rtol):
 
 
 @pytest.mark.parametrize("n", [2, 3])
-@pytest.mark.parametrize("case", ["annulus", "strip"])
+@pytest.mark.parametrize("case", ["annulus", "strip", "section"])
 def test_n_ranks_give_the_answer_of_one_rank(runs, n, case):
     one, many = runs[1][case], runs[n][case]
     assert runs[n]["ranks"] == n and runs[1]["ranks"] == 1   # not n singletons of a mismatched mpiexec
@@ -143,10 +150,11 @@ def test_n_ranks_give_the_answer_of_one_rank(runs, n, case):
         assert _close(a, b, 1e-10), (one["values"], many["values"])
 
 
-@pytest.mark.parametrize("case", ["annulus", "strip"])
+@pytest.mark.parametrize("case", ["annulus", "strip", "section"])
 def test_the_distributed_solve_is_the_1d_solution(runs, case):
-    """P2 after one refinement, relative L2 error measured 1.3e-4 (annulus, maxh 1.5) and 2.1e-6 (strip)."""
-    bound = {"annulus": 2e-4, "strip": 1e-5}[case]
+    """P2 after one refinement, relative L2 error measured 1.3e-4 (annulus, maxh 1.5), 2.1e-6 (strip) and
+    4.3e-5 (the axisymmetric section against the 1D polar solution: the weight r, reduced)."""
+    bound = {"annulus": 2e-4, "strip": 1e-5, "section": 1e-4}[case]
     for n in (1, 2, 3):
         res = runs[n][case]
         assert res["error"]["relative_l2"] < bound, (n, res["error"])
