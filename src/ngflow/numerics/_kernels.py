@@ -145,15 +145,20 @@ class CompiledLaw:
         self.powers = powers[:-1]
 
     def __call__(self, *inputs):
-        arrays = [_vector(a) for a in inputs]
-        n = arrays[0].size
+        try:
+            return self._evaluate(list(inputs))
+        except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+            return self._evaluate([_vector(a) for a in inputs])
+
+    def _evaluate(self, arrays):
+        n = len(arrays[0])
         exps = iter(self.exponents)
         for stage, count in enumerate(self.powers):
-            bases = [_empty(n) for _ in range(count)]
+            bases = _empty((count, n))     # one allocation; its rows are the C loop's outputs
             _c.law_stage(self.index, stage, self.params, *arrays, *bases)
             # the law's own ``ndarray ** float``: NumPy's (SIMD) power, as in the NumPy evaluation
             arrays.extend(base ** next(exps) for base in bases)
-        outputs = [_empty(n) for _ in range(self.n_outputs)]
+        outputs = _empty((self.n_outputs, n))
         _c.law_stage(self.index, len(self.powers), self.params, *arrays, *outputs)
         return tuple(outputs)
 
