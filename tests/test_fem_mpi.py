@@ -44,6 +44,7 @@ WORKER = textwrap.dedent('''
     import numpy as np
     from scipy.interpolate import CubicSpline
     from mpi4py import MPI
+    import ngsolve
     from ngsolve import IfPos
     import ngflow
     from ngflow import fem
@@ -86,10 +87,13 @@ WORKER = textwrap.dedent('''
            "annulus_1d": annulus_1d(np.hypot(*np.array(ring).T)).tolist(),
            "strip_1d": strip_1d(np.array(column)[:, 1]).tolist()}
     res = solve(annulus, maxh=3.0)
+    serial_mesh = ngsolve.Mesh(fem.geometry.annulus(R, 2 * R).GenerateMesh(maxh=3.0))   # this rank's own
+    psi = ngsolve.GridFunction(ngsolve.H1(serial_mesh, order=1))
     refused = {}
     for name, call in (("vertex arrays", lambda: res.fluidity), ("vtu", lambda: res.to_vtu("never.vtu")),
                        ("negative mu", lambda: solve(annulus.replace(mu=lambda x, y: IfPos(x - 13, -1.0, 0.4)),
-                                                     maxh=2.0))):
+                                                     maxh=2.0)),
+                       ("grid function", lambda: solve(annulus.replace(mu=psi), maxh=3.0))):
         try:
             call()
             refused[name] = None
@@ -170,6 +174,9 @@ def test_what_is_not_gathered_is_refused_on_every_rank_with_the_reason(runs):
         assert refused["vertex arrays"].startswith("NotImplementedError: under MPI each rank holds part")
         assert refused["vtu"].startswith("NotImplementedError: under MPI each rank holds part")
         assert refused["negative mu"].startswith("InputError: mu must be finite and >= 0 on the domain")
+        assert refused["grid function"] == ("InputError: mu contains a grid function, which lives on its own "
+                                            "mesh: solve without comm, giving that ngsolve.Mesh as the problem's "
+                                            "geometry with refinements=0")
         assert runs[n]["same_on_every_rank"]   # the messages too: no rank left waiting
 
 

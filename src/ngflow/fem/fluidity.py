@@ -142,7 +142,8 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
         mesh, owned = coarse_mesh(problem.geometry, maxh, refinements)
     else:
         tr = time.perf_counter()
-        mesh, owned = distributed_mesh(problem.geometry, maxh, refinements, order, ranks), False
+        mesh = distributed_mesh(problem.geometry, maxh, refinements, order, ranks)
+        owned = True   # the solver's own mesh, already refined and curved
         timings["refine"] = time.perf_counter() - tr   # distribution, netgen's refinements, curving
         preconditioner = DISTRIBUTED_PRECONDITIONERS[preconditioner]
         levels = 0
@@ -162,13 +163,15 @@ def solve_fluidity_fem(problem: FluidityProblem, *, order: int = 2, maxh: float 
                          f"{sorted(periodic)}, lines of constant r): the radius is not a periodic direction")
     if periodic and preconditioner == "multigrid":
         preconditioner = "bddc"   # a Periodic space has no prolongation ("did not get a prolongation")
-    if owned:
+    if owned and ranks.comm is None:
         curve(mesh, order)
     mu, pressure = problem.fields(dim)
     for name, cf in (("mu", mu), ("pressure", pressure)):
         if on_a_mesh(cf) and owned:
-            raise InputError(f"{name} contains a grid function, which lives on its own mesh: give that "
-                             f"ngsolve.Mesh as the problem's geometry and solve with refinements=0")
+            remedy = ("solve without comm, giving that ngsolve.Mesh as the problem's geometry with refinements=0"
+                      if ranks.comm is not None else
+                      "give that ngsolve.Mesh as the problem's geometry and solve with refinements=0")
+            raise InputError(f"{name} contains a grid function, which lives on its own mesh: {remedy}")
     _check_fields(mesh, mu, pressure, ranks)
     k, g_loc = law_coefficients(mu, pressure, problem.material)
     weight = problem.radial_weight()
