@@ -93,7 +93,7 @@ static void
 law_nonlocal_2d_plain_exponents(const double *restrict par, double *restrict exps)
 {
     (void)par; (void)exps;
-    const double p4 = par[4];
+    const double p4 = par[4];   /* alpha */
     const double s11 = 2.0 * p4;
     exps[0] = s11;
 }
@@ -175,7 +175,7 @@ static void
 law_nonlocal_2d_below_exponents(const double *restrict par, double *restrict exps)
 {
     (void)par; (void)exps;
-    const double p4 = par[4];
+    const double p4 = par[4];   /* alpha */
     const double s11 = 2.0 * p4;
     exps[0] = s11;
 }
@@ -251,7 +251,7 @@ static void
 law_nonlocal_3d_plain_exponents(const double *restrict par, double *restrict exps)
 {
     (void)par; (void)exps;
-    const double p4 = par[4];
+    const double p4 = par[4];   /* alpha */
     const double s11 = 2.0 * p4;
     exps[0] = s11;
 }
@@ -334,7 +334,7 @@ static void
 law_nonlocal_3d_below_exponents(const double *restrict par, double *restrict exps)
 {
     (void)par; (void)exps;
-    const double p4 = par[4];
+    const double p4 = par[4];   /* alpha */
     const double s11 = 2.0 * p4;
     exps[0] = s11;
 }

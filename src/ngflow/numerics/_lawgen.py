@@ -173,10 +173,6 @@ KERNELS = (
 VARIANTS = tuple(itertools.product((2, 3), (False, True)))
 
 
-def variant_index(dimension: int, subyield_scale: float) -> int:
-    return VARIANTS.index((dimension, subyield_scale != 1.0))
-
-
 def trace(kernel: Kernel, dimension: int, below: bool):
     """``(graph, input ids, output ids)`` of one variant of a kernel."""
     graph = Graph()
@@ -227,15 +223,17 @@ def _float(v: float) -> str:
     return text if ("." in text or "e" in text) else text + ".0"
 
 
-def _needed(graph, roots) -> set:
+def _needed(graph, roots, through_powers: bool = False) -> set:
+    """The nodes ``roots`` depend on (themselves included); an array power is where a stage starts, so
+    its operands are not followed unless ``through_powers``."""
     seen, stack = set(), list(roots)
     while stack:
         n = stack.pop()
         if n in seen:
             continue
         seen.add(n)
-        op, args, _ = graph.nodes[n]
-        if op == "pow" and graph.nodes[n][2]:
+        op, args, is_array = graph.nodes[n]
+        if op == "pow" and is_array and not through_powers:
             continue      # an array power is an input of its stage, computed by NumPy
         stack.extend(_operands(op, args))
     return seen
@@ -253,27 +251,15 @@ def _stages(graph, outputs):
         d = max([depth[a] for a in _operands(op, args)] + [0])
         depth[n] = d + (1 if op == "pow" and is_array else 0)
     # only the powers the outputs need
-    needed, stack = set(), list(outputs)
-    while stack:
-        n = stack.pop()
-        if n in needed:
-            continue
-        needed.add(n)
-        stack.extend(_operands(*graph.nodes[n][:2]))
+    needed = _needed(graph, outputs, through_powers=True)
     powers = [n for n in sorted(needed) if graph.nodes[n][0] == "pow" and graph.nodes[n][2]]
     levels = sorted({depth[n] for n in powers})
     return [[n for n in powers if depth[n] == lv] for lv in levels]
 
 
-def _function(graph, inputs, roots, powered, fname) -> list[str]:
-    """One C loop computing ``roots`` (array nodes) from the inputs, the params and the ``powered`` arrays:
-    a loop function whose arrays are ``restrict`` parameters (which lets the compiler vectorise it), and
-    ``fname`` with the table's uniform signature, which unpacks the arrays and calls it."""
-    need = _needed(graph, roots)
-    scalars = sorted(x for x in need if not graph.nodes[x][2])
-    arrays = sorted(x for x in need if graph.nodes[x][2])
-    used_inputs = sorted(graph.nodes[x][1][0] for x in need if graph.nodes[x][0] == "input")
-
+def _namer(graph, powered=()):
+    """The C name of a node: a parameter ``pK``, an input ``inK[i]``, a power computed by NumPy ``pwK[i]``,
+    a scalar temporary ``sN`` (hoisted out of the loop) or an array temporary ``tN``."""
     def name(x):
         op, args, is_array = graph.nodes[x]
         if op == "param":
@@ -281,20 +267,39 @@ def _function(graph, inputs, roots, powered, fname) -> list[str]:
         if op == "input":
             return f"in{args[0]}[i]"
         if x in powered:
-            return f"pw{powered.index(x)}[i]"
-        return f"s{x}" if not is_array else f"t{x}"
+            return f"pw{list(powered).index(x)}[i]"
+        return f"t{x}" if is_array else f"s{x}"
+    return name
+
+
+def _scalar_lines(graph, nodes, name) -> list[str]:
+    """Declarations of the scalar nodes among ``nodes``, in order: parameters read from ``par``, then
+    the expressions of the others."""
+    lines = []
+    for x in sorted(n for n in nodes if not graph.nodes[n][2]):
+        op, args, _ = graph.nodes[x]
+        if op == "param":
+            lines.append(f"    const double p{args[0]} = par[{args[0]}];   /* {PARAMETERS[args[0]]} */")
+        else:
+            lines.append(f"    const double s{x} = {_expr(graph, x, name)};")
+    return lines
+
+
+def _function(graph, inputs, roots, powered, fname) -> list[str]:
+    """One C loop computing ``roots`` (array nodes) from the inputs, the params and the ``powered`` arrays:
+    a loop function whose arrays are ``restrict`` parameters (which lets the compiler vectorise it), and
+    ``fname`` with the table's uniform signature, which unpacks the arrays and calls it."""
+    need = _needed(graph, roots)
+    arrays = sorted(x for x in need if graph.nodes[x][2])
+    used_inputs = sorted(graph.nodes[x][1][0] for x in need if graph.nodes[x][0] == "input")
+    name = _namer(graph, powered)
 
     params = ([f"const double *restrict in{i}" for i in used_inputs]
               + [f"const double *restrict pw{j}" for j in range(len(powered))]
               + [f"double *restrict out{j}" for j in range(len(roots))])
     lines = [f"static void\n{fname}_loop(Py_ssize_t n, const double *restrict par,",
              "        " + ", ".join(params) + ")", "{", "    (void)par;"]
-    for x in scalars:
-        op, args, _ = graph.nodes[x]
-        if op == "param":
-            lines.append(f"    const double p{args[0]} = par[{args[0]}];   /* {PARAMETERS[args[0]]} */")
-        else:
-            lines.append(f"    const double s{x} = {_expr(graph, x, name)};")
+    lines += _scalar_lines(graph, need, name)
     lines.append("    for (Py_ssize_t i = 0; i < n; i++) {")
     for x in arrays:
         if graph.nodes[x][0] == "input" or x in powered:
@@ -320,17 +325,8 @@ def _exponents(graph, pows, fname) -> list[str]:
     for r in roots:
         if isinstance(r, int):
             need |= _needed(graph, [r])
-
-    def name(x):
-        op, args, _ = graph.nodes[x]
-        return f"p{args[0]}" if op == "param" else f"s{x}"
-
-    for x in sorted(need):
-        op, args, _ = graph.nodes[x]
-        if op == "param":
-            lines.append(f"    const double p{args[0]} = par[{args[0]}];")
-        else:
-            lines.append(f"    const double s{x} = {_expr(graph, x, name)};")
+    name = _namer(graph)
+    lines += _scalar_lines(graph, need, name)
     for j, r in enumerate(roots):
         lines.append(f"    exps[{j}] = {name(r) if isinstance(r, int) else _float(r)};")
     lines.append("}")
