@@ -16,7 +16,7 @@ meshing on rank 0 and distribution; refine: netgen's refinements and curving; as
 average is printed before each line: the machine is shared, and busy cores slow MPI runs most (MPICH's
 ranks poll while they wait).
 
-    python benchmarks/fem_mpi.py                    # serial (2), mpi 1, mpi 2, mpi 3; about 2 minutes
+    python benchmarks/fem_mpi.py                    # serial (2), mpi 1, 2, 3; 2-4 minutes on the shared machine
     python benchmarks/fem_mpi.py --ranks 2 --refinements 3     # one MPI line at 254 824 dofs
 """
 

@@ -20,6 +20,10 @@ the other. Two quirks of that space are handled here: it has no prolongation, so
 preconditioner cannot be built on it (BDDC is used instead, and the result's ``extra["preconditioner"]``
 says so), and its vector keeps unused entries for the identified side's vertices, which are filled with
 their partners' values after the solve (the result reads vertex values from the vector).
+
+On MPI ranks (``comm=``) the mesh is made and distributed by :func:`ngflow.fem.meshing.distributed_mesh`,
+the preconditioner is one that works across the parts (BDDC for multigrid), and every number the status is
+decided on is reduced over the ranks by :mod:`ngflow.fem.mpi` (docs/fem-mpi.md).
 """
 
 from __future__ import annotations
