@@ -103,6 +103,16 @@ def test_cylindrical_packing_geometry(radius, width):
     assert np.all((r[flow] > rc_in) & (r[flow] < r[outer][0])) and np.all((z >= 0) & (z < width))
 
 
+def test_outer_wall_with_holes_is_refused():
+    """A wide size spread (d in [0.5, 1.5]) makes the loose start so loose that the outer cylinder starts where
+    its stretched grid has holes larger than the smallest flowing sphere: refused, naming the keys and file."""
+    spec = {"geometry": "annular", "dimension": 3, "cell": {"radius": 4.0, "width": 3.0},
+            "grains": {"count": annulus_grain_count(4.0, diameter_range=(0.5, 1.5), width=3.0),
+                       "diameter_range": [0.5, 1.5]}}
+    with pytest.raises(InputError, match=r"a3\.toml: grains\.wall_scale: .* holes of .*diameter_range"):
+        initial_packing(case_from_dict(spec, source="a3.toml"))
+
+
 def test_cylinder_wall_branches():
     """The mean surface is where it is asked on both branches of the pitch (theta or z the larger), for an
     outward and an inward facing wall."""

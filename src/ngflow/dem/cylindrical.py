@@ -39,6 +39,7 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
 from .cases import FIXED_WALL, FLOW, MOVING_WALL, DemCase, Packing
 
 __all__ = ["cylindrical_packing", "cylinder_wall", "wall_hole_diameter"]
@@ -99,7 +100,7 @@ def cylindrical_packing(case: DemCase) -> Packing:
     lo, hi = case.diameter_range
     R, W, ws = case.radius, case.width, case.wall_scale
     a_in, z_in, d_in, rc_in, _ = cylinder_wall(rng, ws * lo, ws * hi, R, +1, W, ws)
-    a_out, z_out, d_out, rc_out, _ = cylinder_wall(rng, ws * lo, ws * hi, 2.0 * R, -1, W, ws)
+    a_out, z_out, d_out, rc_out, (pt_out, pz_out) = cylinder_wall(rng, ws * lo, ws * hi, 2.0 * R, -1, W, ws)
     d_flow = rng.uniform(lo, hi, case.grains)
     spacing = 1.001 * hi
     n_layers = max(1, int(math.floor(W / spacing)))
@@ -124,6 +125,12 @@ def cylindrical_packing(case: DemCase) -> Packing:
     th = th + jitter[:, 1] / r_c          # an arc shift of at most the gap: the chord stays >= (d_i + d_j) / 2
     zc = zc + jitter[:, 2]
     r_out = max(rc_out, r_c.max() + 0.5 * hi + 0.5 * d_out.max() + 0.05)
+    hole = wall_hole_diameter(r_out, int(round(2.0 * math.pi * rc_out / pt_out)), pz_out, float(d_out.min()))
+    if hole >= lo:
+        raise InputError(f"{case._where('grains.wall_scale')}: the outer cylinder starts at r = {r_out:.4g} d, where "
+                         f"its grid has holes of {hole:.3g} d, not smaller than the smallest flowing sphere "
+                         f"({lo:g} d; the loose start, spacing 1.001 d_max, puts it that far out): narrow "
+                         "grains.diameter_range or change grains.wall_scale (in [0.5, 5])")
     radius = np.concatenate([r_c, np.full(d_in.size, rc_in), np.full(d_out.size, r_out)])
     angle = np.concatenate([th, a_in, a_out])
     z = np.concatenate([zc, z_in, z_out])

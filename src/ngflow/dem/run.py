@@ -374,7 +374,8 @@ def run_case(case: DemCase, folder, *, lmp: str | None = None, ranks: int = 1, r
 
         write_atomic(os.path.join(folder, f"in-{k:03d}.lammps"), script)
         t0 = elapsed()
-        say(f"chunk {k} ({phase}): t = {t0:.6g} -> {t0 + steps * dt:.6g} sqrt(m/P), {steps} steps")
+        unit = "sqrt(m/P)" if case.dimension == 2 else "sqrt(rho_s d^2/P)"
+        say(f"chunk {k} ({phase}): t = {t0:.6g} -> {t0 + steps * dt:.6g} {unit}, {steps} steps")
         info = run_lammps(f"in-{k:03d}.lammps", folder, f"log-{k:03d}.lammps", lmp=exe, ranks=ranks,
                           total_steps=steps,
                           progress=(lambda f: say(f"chunk {k} ({phase})", f)) if progress else None)
