@@ -398,3 +398,50 @@ def test_first_nonfinite_names_the_first_bad_array():
         assert first_nonfinite(good, bad, bad) == 1
         assert first_nonfinite(bad[1::2], good) == 0    # a strided view (holding index 57) is converted
         assert first_nonfinite(bad[::2], good) == -1    # ... and read as the view, not as its base
+
+
+def test_blend_weights_match_their_numpy_definition():
+    """The M-matrix blend (compiled) against the formula written here in NumPy, on a mesh too coarse
+    for a short xi (so that rows blend), and untouched where the cheap test passes."""
+    from ngflow.numerics.compact import M_MATRIX_LIMIT, SteadyOperator
+
+    x = np.linspace(1.0, 2.0, 41) ** 1.5
+    op = SteadyOperator(x, True, (True, True))
+    k = np.linspace(0.0, 4e3, x.size)
+    wl, wd, wu, count = op.weights(k)
+    q = k - op.liouville
+    load = np.maximum(op.wl * q[:-2] * op.hm, op.wu * q[2:] * op.hp)
+    theta = np.minimum(1.0, M_MATRIX_LIMIT / np.maximum(load, 1e-300))
+    second = 0.5 * (op.hp + op.hm)
+    assert count == np.count_nonzero(theta < 1.0) > 5
+    np.testing.assert_array_equal(wl, theta * op.wl)
+    np.testing.assert_array_equal(wd, theta * op.wd + (1.0 - theta) * second)
+    np.testing.assert_array_equal(wu, theta * op.wu)
+    small = op.weights(np.full(x.size, 1e-3))
+    assert small[3] == 0 and small[0] is op.wl
+
+
+def test_drive_iterate_is_the_pipeline_of_its_parts():
+    """The one-call drive iterate gives, bit for bit, the friction, the law, the weights and the
+    tridiagonal iterate evaluated one by one (the solver's former path)."""
+    import ngflow
+    from ngflow.numerics import _kernels
+    from ngflow.solvers import steady
+
+    case = ngflow.AnnularShear(radius=30.0, wall_speed=0.7)
+    ev = steady._Evaluator(case, steady._cached_operator(30.0, 60.0, 300, (0.01, 0.01), True, (True, True)))
+    s = 0.27
+    eps = s / case.yield_stress() - 1.0
+    u, speed, dspeed = ev.solve(s, True, eps)
+    mu, excess = ev.stress(s, eps)
+    k, dk, gl, dgl = ev.law(mu, ev.pressure, excess)
+    wl, wd, wu, _ = ev.op.weights(k)
+    bc = ev.op.bc_template.copy()
+    (bc[_kernels.BC_VALUE_A], bc[_kernels.BC_VALUE_B]), (bc[_kernels.BC_DVALUE_A], bc[_kernels.BC_DVALUE_B]) = \
+        ev._bc_values(gl, dgl)
+    op = ev.op
+    u2, speed2, dspeed2 = _kernels.iterate(k, dk, gl, dgl, ev.shape, op.sqrtJ, op.liouville, wl, wd, wu,
+                                           op.dl0, op.d0, op.du0, bc, ev.cu, s, True)
+    np.testing.assert_array_equal(u, u2)
+    assert (speed, dspeed) == (speed2, dspeed2)
+    np.testing.assert_array_equal(ev.last_rows[2], k)

@@ -19,6 +19,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* the material law's loops, generated from ngflow/rheology/laws.py (see ngflow.numerics._lawgen) */
+#include "_law_generated.h"
+
 #if defined(_MSC_VER) && !defined(__clang__)
 #define restrict __restrict   /* MSVC spells C99's restrict this way */
 #endif
@@ -545,6 +548,342 @@ py_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     }
     result = Py_BuildValue("(Odd)", args[17], a.speed, a.dspeed);
 done:
+    release_all(&b);
+    return result;
+}
+
+/* the generated law's table entry named by a Python int */
+static int
+law_index(PyObject *obj, const LawKernel **kernel)
+{
+    long index = PyLong_AsLong(obj);
+    if (index == -1 && PyErr_Occurred()) {
+        return -1;
+    }
+    if (index < 0 || index >= LAW_NKERNELS * LAW_NVARIANTS) {
+        PyErr_Format(PyExc_ValueError, "law kernel index must be in [0, %d), got %ld",
+                     LAW_NKERNELS * LAW_NVARIANTS, index);
+        return -1;
+    }
+    *kernel = &LAW_TABLE[index];
+    return 0;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* weights blended toward second order where the mesh under-resolves xi (the operator's M-matrix guard)  */
+
+/* The interior weights for 1/xi^2 = k: the compact ones if k_max * guard <= limit (k >= Q = k - c, so a
+ * cheap sufficient test), else blended row by row, theta = min(1, limit / max(load, 1e-300)) with
+ * load = max(wl q[i-1] h-, wu q[i+1] h+), toward the second-order scheme: theta wl,
+ * theta wd + (1 - theta)(h+ + h-)/2, theta wu. Writes the blend into bl, bd, bu and returns the number of
+ * blended rows, or 0 with nothing written (the caller keeps wl, wd, wu). NaN in k blends every row. */
+static Py_ssize_t
+blend_core(Py_ssize_t n, const double *restrict k, const double *restrict lv, const double *restrict wl,
+           const double *restrict wd, const double *restrict wu, const double *restrict hm,
+           const double *restrict hp, double guard, double limit, double *restrict bl, double *restrict bd,
+           double *restrict bu)
+{
+    double kmax = k[0];
+    for (Py_ssize_t i = 1; i < n; i++) {
+        kmax = (k[i] > kmax || k[i] != k[i]) ? k[i] : kmax;   /* NumPy's max: NaN propagates */
+    }
+    if (kmax * guard <= limit) {
+        return 0;
+    }
+    Py_ssize_t count = 0;
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        double lo = wl[j] * (k[j] - lv[j]) * hm[j], up = wu[j] * (k[j + 2] - lv[j + 2]) * hp[j];
+        double load = law_maximum(lo, up);
+        double theta = limit / law_maximum(load, 1e-300);
+        theta = (1.0 < theta || theta != theta) ? (theta != theta ? theta : 1.0) : theta;   /* np.minimum */
+        double second = 0.5 * (hp[j] + hm[j]);
+        bl[j] = theta * wl[j];
+        bd[j] = theta * wd[j] + (1.0 - theta) * second;
+        bu[j] = theta * wu[j];
+        count += theta < 1.0;
+    }
+    return count;
+}
+
+/* blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> blended rows (0: bl, bd,
+ * bu untouched; use wl, wd, wu) */
+static PyObject *
+py_blend_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("blend_weights", nargs, 12) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *k = vector(&b, args[0], &n, 0, "k");
+    if (k == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    const double *lv = input(&b, args[1], n, "liouville");
+    const double *inner[5];
+    static const char *names[] = {"wl", "wd", "wu", "hm", "hp"};
+    for (int i = 0; lv != NULL && i < 5; i++) {
+        if ((inner[i] = input(&b, args[2 + i], n - 2, names[i])) == NULL) {
+            goto done;
+        }
+    }
+    double guard = PyFloat_AsDouble(args[7]), limit = PyFloat_AsDouble(args[8]);
+    if (lv == NULL || PyErr_Occurred()) {
+        goto done;
+    }
+    double *bl = output(&b, args[9], n - 2, "bl"), *bd = NULL, *bu = NULL;
+    if (bl == NULL || (bd = output(&b, args[10], n - 2, "bd")) == NULL ||
+        (bu = output(&b, args[11], n - 2, "bu")) == NULL) {
+        goto done;
+    }
+    Py_ssize_t count;
+    Py_BEGIN_ALLOW_THREADS
+    count = blend_core(n, k, lv, inner[0], inner[1], inner[2], inner[3], inner[4], guard, limit, bl, bd, bu);
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromSsize_t(count);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* ------------------------------------------------------------------------------------------------------ */
+/* the friction at a drive stress, and one whole drive iterate in one call                               */
+
+/* mu = s shape and its excess over yield, mu - mu_s, or (with eps = s/S_y - 1 given, use_eps) formed
+ * without cancellation as mu_s (shape_dev + eps shape_rel) */
+static void
+stress_core(Py_ssize_t n, double s, double eps, int use_eps, double mu_s, const double *restrict shape,
+            const double *restrict dev, const double *restrict rel, double *restrict mu,
+            double *restrict excess)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        mu[i] = s * shape[i];
+        excess[i] = use_eps ? mu_s * (dev[i] + eps * rel[i]) : mu[i] - mu_s;
+    }
+}
+
+/* drive_stress(s, eps or None, mu_s, shape, shape_dev, shape_rel, mu, excess) */
+static PyObject *
+py_drive_stress(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("drive_stress", nargs, 8) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    double s = PyFloat_AsDouble(args[0]), mu_s = PyFloat_AsDouble(args[2]);
+    int use_eps = args[1] != Py_None;
+    double eps = use_eps ? PyFloat_AsDouble(args[1]) : 0.0;
+    if (PyErr_Occurred()) {
+        return NULL;
+    }
+    const double *shape = vector(&b, args[3], &n, 0, "shape");
+    const double *dev = shape == NULL ? NULL : input(&b, args[4], n, "shape_dev");
+    const double *rel = dev == NULL ? NULL : input(&b, args[5], n, "shape_rel");
+    double *mu = rel == NULL ? NULL : output(&b, args[6], n, "mu");
+    double *excess = mu == NULL ? NULL : output(&b, args[7], n, "excess");
+    if (excess == NULL) {
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    stress_core(n, s, eps, use_eps, mu_s, shape, dev, rel, mu, excess);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* the static data of one level (mesh) of a drive: DRIVE_* is its layout, a tuple built once per evaluator */
+enum {
+    DRIVE_LAW_INDEX = 0, DRIVE_LAW_PARAMS, DRIVE_EXPONENT, DRIVE_BASE, DRIVE_MU_S, DRIVE_SHAPE, DRIVE_SHAPE_DEV,
+    DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE, DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0,
+    DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP, DRIVE_GUARD, DRIVE_LIMIT, DRIVE_BC, DRIVE_ENDS, DRIVE_CU,
+    DRIVE_SIZE
+};
+/* kinds of a Dirichlet end in the DRIVE_ENDS vector (kind_a, value_a, kind_b, value_b) */
+enum { END_OTHER = 0, END_LOCAL = 1, END_VALUE = 2 };
+
+/* drive_iterate(static, s, eps or None, derivative, fields, weights, u) -> (V, dV/dS, blended rows, finite)
+ *
+ * One drive iterate at drive stress s in one call: the friction and its excess (stress_core), the law's
+ * coefficients (its generated loops, the power |mu - mu_s|^(2 alpha) by NumPy in between: the GIL is held
+ * for that one call), the weights (blend_core), the Dirichlet ends' values and their S-derivatives, and
+ * iterate_core: u'' = Q u - G and, with derivative, the sensitivity solve. ``fields`` (6 x n) receives
+ * k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s; ``weights`` (3 x (n - 2)) the blended weights when rows were
+ * blended; ``u`` the solution. ``finite`` is false if V or any u is not finite. */
+static PyObject *
+py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("drive_iterate", nargs, 7) < 0) {
+        return NULL;
+    }
+    PyObject *st = args[0];
+    if (!PyTuple_Check(st) || PyTuple_GET_SIZE(st) != DRIVE_SIZE) {
+        PyErr_SetString(PyExc_TypeError, "drive_iterate: the static data must be a tuple in the DRIVE_* layout");
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL, *powered = NULL;
+    Py_buffer pw_view = {0};
+    int have_pw = 0;
+    const LawKernel *kernel;
+    if (law_index(PyTuple_GET_ITEM(st, DRIVE_LAW_INDEX), &kernel) < 0) {
+        return NULL;
+    }
+    if (kernel->n_stages != 2 || kernel->n_powers[0] != 1 || kernel->n_inputs != 3 || kernel->n_outputs != 4) {
+        PyErr_SetString(PyExc_ValueError, "drive_iterate needs the law kernel 'nonlocal' (one array power)");
+        return NULL;
+    }
+    double s = PyFloat_AsDouble(args[1]);
+    int use_eps = args[2] != Py_None;
+    double eps = use_eps ? PyFloat_AsDouble(args[2]) : 0.0;
+    int derivative = PyObject_IsTrue(args[3]);
+    double mu_s = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_MU_S));
+    double guard = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_GUARD));
+    double limit = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_LIMIT));
+    if (derivative < 0 || PyErr_Occurred()) {
+        return NULL;
+    }
+    Py_ssize_t n = -1, m2;
+    const double *shape = vector(&b, PyTuple_GET_ITEM(st, DRIVE_SHAPE), &n, 0, "shape");
+    if (shape == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    m2 = n - 2;
+    const double *par = input(&b, PyTuple_GET_ITEM(st, DRIVE_LAW_PARAMS), LAW_NPARAMS, "law params");
+    PyObject *base_obj = PyTuple_GET_ITEM(st, DRIVE_BASE);
+    double *base = par == NULL ? NULL : output(&b, base_obj, n, "base");
+    const double *full[5];
+    static const int full_at[] = {DRIVE_SHAPE_DEV, DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE};
+    for (int i = 0; base != NULL && i < 5; i++) {
+        if ((full[i] = input(&b, PyTuple_GET_ITEM(st, full_at[i]), n, "a level array")) == NULL) {
+            goto done;
+        }
+    }
+    const double *inner[8];
+    static const int inner_at[] = {DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0, DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP};
+    for (int i = 0; base != NULL && i < 8; i++) {
+        if ((inner[i] = input(&b, PyTuple_GET_ITEM(st, inner_at[i]), m2, "a level weight")) == NULL) {
+            goto done;
+        }
+    }
+    const double *bc_template = base == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_BC), BC_SIZE, "bc");
+    const double *ends = bc_template == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_ENDS), 4, "ends");
+    const double *cu = ends == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_CU), n, "cu");
+    double *fields = NULL, *weights = NULL, *u = NULL;
+    if (cu != NULL) {
+        Py_ssize_t nf = 6 * n, nw = 3 * m2;
+        Py_buffer *v;
+        /* 2-D blocks, C-contiguous: read as flat memory */
+        if (b.count + 2 > MAX_BUFFERS) {
+            goto done;
+        }
+        v = &b.views[b.count];
+        if (PyObject_GetBuffer(args[4], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+            goto done;
+        }
+        b.count++;
+        if (v->len != nf * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+            PyErr_SetString(PyExc_ValueError, "fields must be a writable float64 block of 6 x n");
+            goto done;
+        }
+        fields = v->buf;
+        v = &b.views[b.count];
+        if (PyObject_GetBuffer(args[5], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+            goto done;
+        }
+        b.count++;
+        if (v->len != nw * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+            PyErr_SetString(PyExc_ValueError, "weights must be a writable float64 block of 3 x (n - 2)");
+            goto done;
+        }
+        weights = v->buf;
+        u = output(&b, args[6], n, "u");
+    }
+    if (u == NULL) {
+        goto done;
+    }
+    double *k = fields, *dk = fields + n, *gl = fields + 2 * n, *dgl = fields + 3 * n;
+    double *mu = fields + 4 * n, *excess = fields + 5 * n;
+    const double *pressure = full[2], *sj = full[3], *lv = full[4];
+    const LawKernel *kk = kernel;
+    {
+        const double *in0[3] = {mu, pressure, excess};
+        double *out0[1] = {base};
+        Py_BEGIN_ALLOW_THREADS
+        stress_core(n, s, eps, use_eps, mu_s, shape, full[0], full[1], mu, excess);
+        kk->stage[0](n, par, in0, out0);
+        Py_END_ALLOW_THREADS
+    }
+    /* the law's ``ndarray ** float``, by NumPy (bit for bit the Python law's evaluation) */
+    powered = PyNumber_Power(base_obj, PyTuple_GET_ITEM(st, DRIVE_EXPONENT), Py_None);
+    if (powered == NULL) {
+        goto done;
+    }
+    if (PyObject_GetBuffer(powered, &pw_view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        goto done;
+    }
+    have_pw = 1;
+    if (pw_view.len != n * (Py_ssize_t)sizeof(double) || !is_float64_format(pw_view.format)) {
+        PyErr_SetString(PyExc_TypeError, "the law's power did not give a float64 vector");
+        goto done;
+    }
+    double bc[BC_SIZE];
+    memcpy(bc, bc_template, sizeof(bc));
+    Iterate a = {.n = n, .k = k, .dk = dk, .gl = gl, .dgl = dgl, .shape = shape, .sqrt_j = sj,
+                 .liouville = lv, .dl0 = inner[3], .d0 = inner[4], .du0 = inner[5], .bc = bc, .cu = cu,
+                 .s = s, .derivative = derivative, .u = u};
+    Py_ssize_t blended = 0;
+    int status = 0, finite = 1;
+    {
+        const double *in1[4] = {mu, pressure, excess, pw_view.buf};
+        double *out1[4] = {k, dk, gl, dgl};
+        Py_BEGIN_ALLOW_THREADS
+        kk->stage[1](n, par, in1, out1);
+        blended = blend_core(n, k, lv, inner[0], inner[1], inner[2], inner[6], inner[7], guard, limit,
+                             weights, weights + m2, weights + 2 * m2);
+        a.wl = blended ? weights : inner[0];
+        a.wd = blended ? weights + m2 : inner[1];
+        a.wu = blended ? weights + 2 * m2 : inner[2];
+        /* the Dirichlet ends' values u = sqrt(J) g and du/dS: g_loc (local) or a given value */
+        for (int e = 0; e < 2; e++) {
+            Py_ssize_t i = e == 0 ? 0 : n - 1;
+            int kind = (int)ends[2 * e];
+            double value = 0.0, dvalue = 0.0;
+            if (kind == END_LOCAL) {
+                value = sj[i] * gl[i];
+                dvalue = sj[i] * dgl[i] * shape[i];
+            }
+            else if (kind == END_VALUE) {
+                value = sj[i] * ends[2 * e + 1];
+            }
+            bc[e == 0 ? BC_VALUE_A : BC_VALUE_B] = value;
+            bc[e == 0 ? BC_DVALUE_A : BC_DVALUE_B] = dvalue;
+        }
+        status = iterate_core(&a);
+        if (status == 0) {
+            finite = isfinite(a.speed);
+            double acc = 0.0;
+            for (Py_ssize_t i = 0; i < n; i++) {
+                acc += u[i] - u[i];
+            }
+            finite = finite && acc == 0.0;
+        }
+        Py_END_ALLOW_THREADS
+    }
+    if (status < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_BuildValue("(ddnO)", a.speed, a.dspeed, blended, finite ? Py_True : Py_False);
+done:
+    if (have_pw) {
+        PyBuffer_Release(&pw_view);
+    }
+    Py_XDECREF(powered);
     release_all(&b);
     return result;
 }
@@ -1280,24 +1619,6 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* the material law, generated from ngflow/rheology/laws.py (see ngflow.numerics._lawgen)                 */
 
-#include "_law_generated.h"
-
-static int
-law_index(PyObject *obj, const LawKernel **kernel)
-{
-    long index = PyLong_AsLong(obj);
-    if (index == -1 && PyErr_Occurred()) {
-        return -1;
-    }
-    if (index < 0 || index >= LAW_NKERNELS * LAW_NVARIANTS) {
-        PyErr_Format(PyExc_ValueError, "law kernel index must be in [0, %d), got %ld",
-                     LAW_NKERNELS * LAW_NVARIANTS, index);
-        return -1;
-    }
-    *kernel = &LAW_TABLE[index];
-    return 0;
-}
-
 /* law_info(index) -> (n_inputs, n_outputs, n_stages, n_powers of each stage) */
 static PyObject *
 py_law_info(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
@@ -1425,6 +1746,14 @@ static PyMethodDef methods[] = {
      "Largest relative residual of the interior rows; see ngflow.numerics._kernels.row_residual."},
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"blend_weights", (PyCFunction)(void (*)(void))py_blend_weights, METH_FASTCALL,
+     "blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> blended rows\n\n"
+     "See ngflow.numerics.compact.SteadyOperator.weights."},
+    {"drive_stress", (PyCFunction)(void (*)(void))py_drive_stress, METH_FASTCALL,
+     "drive_stress(s, eps, mu_s, shape, shape_dev, shape_rel, mu, excess)\n\nThe friction at a drive stress."},
+    {"drive_iterate", (PyCFunction)(void (*)(void))py_drive_iterate, METH_FASTCALL,
+     "drive_iterate(static, s, eps, derivative, fields, weights, u) -> (V, dV/dS, blended, finite)\n\n"
+     "One whole drive iterate; see ngflow.solvers.steady."},
     {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
      "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
     {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
@@ -1459,6 +1788,15 @@ exec_module(PyObject *m)
         {"MESH_SLOPE", MESH_SLOPE}, {"MESH_DA", MESH_DA}, {"MESH_DB", MESH_DB}, {"MESH_LB", MESH_LB},
         {"MESH_DI", MESH_DI}, {"MESH_EPS", MESH_EPS}, {"MESH_ROOTS", MESH_ROOTS},
         {"MESH_OFFSET", MESH_OFFSET}, {"MESH_SIZE", MESH_SIZE},
+        {"DRIVE_LAW_INDEX", DRIVE_LAW_INDEX}, {"DRIVE_LAW_PARAMS", DRIVE_LAW_PARAMS},
+        {"DRIVE_EXPONENT", DRIVE_EXPONENT}, {"DRIVE_BASE", DRIVE_BASE}, {"DRIVE_MU_S", DRIVE_MU_S},
+        {"DRIVE_SHAPE", DRIVE_SHAPE}, {"DRIVE_SHAPE_DEV", DRIVE_SHAPE_DEV}, {"DRIVE_SHAPE_REL", DRIVE_SHAPE_REL},
+        {"DRIVE_PRESSURE", DRIVE_PRESSURE}, {"DRIVE_SQRT_J", DRIVE_SQRT_J}, {"DRIVE_LIOUVILLE", DRIVE_LIOUVILLE},
+        {"DRIVE_WL", DRIVE_WL}, {"DRIVE_WD", DRIVE_WD}, {"DRIVE_WU", DRIVE_WU}, {"DRIVE_DL0", DRIVE_DL0},
+        {"DRIVE_D0", DRIVE_D0}, {"DRIVE_DU0", DRIVE_DU0}, {"DRIVE_HM", DRIVE_HM}, {"DRIVE_HP", DRIVE_HP},
+        {"DRIVE_GUARD", DRIVE_GUARD}, {"DRIVE_LIMIT", DRIVE_LIMIT}, {"DRIVE_BC", DRIVE_BC},
+        {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_CU", DRIVE_CU}, {"DRIVE_SIZE", DRIVE_SIZE},
+        {"END_OTHER", END_OTHER}, {"END_LOCAL", END_LOCAL}, {"END_VALUE", END_VALUE},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {
         if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) {

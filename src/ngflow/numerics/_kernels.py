@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "blend_weights", "drive_stress", "drive_iterate", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -110,6 +110,33 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
     """
     arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
     return _c.row_residual(*arrays, float(floor))
+
+
+def blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> int:
+    """The M-matrix blend of the compact weights into ``bl, bd, bu``; returns the blended rows (0: none
+    needed, outputs untouched). See :meth:`ngflow.numerics.compact.SteadyOperator.weights`."""
+    arrays = [_vector(a) for a in (k, liouville, wl, wd, wu, hm, hp)]
+    return _c.blend_weights(*arrays, float(guard), float(limit), bl, bd, bu)
+
+
+def drive_stress(s, eps, mu_s, shape, shape_dev, shape_rel):
+    """``(mu, mu - mu_s)`` at drive stress ``s``: ``mu = s shape``; the excess as ``mu - mu_s`` or, with
+    ``eps = s/S_y - 1`` given, ``mu_s (shape_dev + eps shape_rel)`` (no cancellation near yield)."""
+    out = _empty((2, len(shape)))
+    _c.drive_stress(s, eps, mu_s, shape, shape_dev, shape_rel, out[0], out[1])
+    return out[0], out[1]
+
+
+#: Layout of the static data of :func:`drive_iterate` (``DRIVE_*``) and its end kinds (``END_*``), from the C.
+DRIVE = {name: getattr(_c, name) for name in dir(_c) if name.startswith(("DRIVE_", "END_"))}
+
+
+def drive_iterate(level, s, eps, derivative, fields, weights, u):
+    """One whole drive iterate in one compiled call; ``level`` is the tuple in the :data:`DRIVE` layout
+    (built by the steady solver's evaluator). Returns ``(V, dV/dS, blended rows, finite)``; ``fields``
+    (6 x n) receives ``k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s``, ``weights`` (3 x (n - 2)) the blended
+    weights when rows were blended, ``u`` the solution."""
+    return _c.drive_iterate(level, s, eps, derivative, fields, weights, u)
 
 
 def first_nonfinite(*arrays) -> int:

@@ -24,7 +24,7 @@ from .quadrature import derivative_diagonals, integral_weights
 __all__ = ["SteadyOperator", "solve_fluidity"]
 
 #: Blend toward second order where a_+ Q h_+ (the size of an off-diagonal correction) exceeds this.
-_M_MATRIX_LIMIT = 0.5
+M_MATRIX_LIMIT = 0.5
 
 
 def _neumann_weights(h1: float, h2: float):
@@ -78,15 +78,16 @@ class SteadyOperator:
                 value.flags.writeable = False
 
     def weights(self, k: np.ndarray):
-        """Interior weights, blended toward second order only where the mesh under-resolves xi."""
-        wl, wd, wu = self.wl, self.wd, self.wu
-        if k.max() * self.guard <= _M_MATRIX_LIMIT:   # k >= Q = k - c: a cheap sufficient test
-            return wl, wd, wu, 0
-        q = k - self.liouville
-        load = np.maximum(wl * q[:-2] * self.hm, wu * q[2:] * self.hp)
-        theta = np.minimum(1.0, _M_MATRIX_LIMIT / np.maximum(load, 1e-300))
-        second = 0.5 * (self.hp + self.hm)
-        return theta * wl, theta * wd + (1.0 - theta) * second, theta * wu, int(np.count_nonzero(theta < 1.0))
+        """Interior weights, blended toward second order only where the mesh under-resolves xi: the compact
+        ones where ``k_max * guard <= 0.5`` (a cheap sufficient test for an M-matrix), else row by row
+        ``theta = min(1, 0.5 / load)`` toward the second-order scheme (compiled: ``_kernels.blend_weights``).
+        Returns ``(wl, wd, wu, blended rows)``."""
+        out = np.empty((3, self.x.size - 2))
+        count = _kernels.blend_weights(k, self.liouville, self.wl, self.wd, self.wu, self.hm, self.hp,
+                                       self.guard, M_MATRIX_LIMIT, *out)
+        if count == 0:   # not needed, or no row changed (theta = 1 leaves the weights' bits as they are)
+            return self.wl, self.wd, self.wu, 0
+        return out[0], out[1], out[2], count
 
 
 def solve_fluidity(x, inverse_xi_squared, target, metric: str = "cartesian", boundary=("local", "local")):

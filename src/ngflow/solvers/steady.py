@@ -38,7 +38,7 @@ from ..errors import MESSAGES, InputError, check_int, check_real
 from ..cases.base import FlowCase
 from ..results import SteadyResult
 from ..numerics import _kernels
-from ..numerics.compact import SteadyOperator, solve_fluidity
+from ..numerics.compact import M_MATRIX_LIMIT, SteadyOperator, solve_fluidity
 from ..numerics.mesh import clustered_mesh
 from ..numerics.quadrature import cumulative_integral
 
@@ -46,6 +46,7 @@ __all__ = ["solve_steady", "solve_fluidity", "SteadyOperator", "DEFAULT_POINTS",
            "WALL_SPACING_RANGE"]
 
 log = logging.getLogger(__name__)
+_empty = np.empty
 
 DEFAULT_POINTS = POINTS
 
@@ -200,14 +201,13 @@ class _Evaluator:
                 self.shape_rel = self.shape / m_max
                 self.shape_dev = (self.shape - m_max) / m_max
         self.blended = 0
+        self.level = self._level()
 
     def stress(self, s: float, eps: float | None = None):
         """Friction and its excess over yield at drive stress ``s``; with ``eps = s/S_y - 1`` given, the
-        excess is formed without cancellation, so that wall speeds down to 1e-8 and below stay exact."""
-        mu = s * self.shape
-        if eps is None:
-            return mu, mu - self.material.mu_s
-        return mu, self.material.mu_s * (self.shape_dev + eps * self.shape_rel)
+        excess is formed without cancellation, so that wall speeds down to 1e-8 and below stay exact
+        (compiled, ``_kernels.drive_stress``; the drive iterate uses the same C)."""
+        return _kernels.drive_stress(s, eps, self.material.mu_s, self.shape, self.shape_dev, self.shape_rel)
 
     def fields(self, s: float, eps: float | None = None):
         mu, excess = self.stress(s, eps)
@@ -231,21 +231,42 @@ class _Evaluator:
                 u[j] = self.op.sqrtJ[i] * bc.value
         return u, du
 
+    def _level(self) -> tuple:
+        """The static data of the compiled drive iterate (``_ckernels`` DRIVE_* layout), built once."""
+        op, c = self.op, _kernels.DRIVE
+        ends = []
+        for bc in self.bcs:
+            kind = {"local": c["END_LOCAL"], "value": c["END_VALUE"]}.get(bc.kind, c["END_OTHER"])
+            ends += [kind, bc.value if bc.kind == "value" else 0.0]
+        items = {"LAW_INDEX": self.law.index, "LAW_PARAMS": self.law.params, "EXPONENT": self.law.exponents[0],
+                 "BASE": np.empty(op.x.size), "MU_S": self.material.mu_s, "SHAPE": self.shape,
+                 "SHAPE_DEV": self.shape_dev, "SHAPE_REL": self.shape_rel, "PRESSURE": self.pressure,
+                 "SQRT_J": op.sqrtJ, "LIOUVILLE": op.liouville, "WL": op.wl, "WD": op.wd, "WU": op.wu,
+                 "DL0": op.dl0, "D0": op.d0, "DU0": op.du0, "HM": op.hm, "HP": op.hp, "GUARD": op.guard,
+                 "LIMIT": M_MATRIX_LIMIT, "BC": op.bc_template, "ENDS": np.array(ends, dtype=float),
+                 "CU": self.cu}
+        level = [None] * c["DRIVE_SIZE"]
+        for name, value in items.items():
+            level[c["DRIVE_" + name]] = value
+        return tuple(level)
+
     def solve(self, s: float, derivative: bool, eps: float | None = None):
-        """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite."""
-        op = self.op
-        mu, k, dk, gl, dgl = self.fields(s, eps)
-        wl, wd, wu, self.blended = op.weights(k)
+        """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite.
+
+        One compiled call (``_ckernels.drive_iterate``): the friction, the law (its generated loops), the
+        M-matrix blend of the weights, the Dirichlet ends' values, the rows and their solve, and the
+        sensitivity solve when ``derivative``."""
+        n = self.op.x.size
+        fields, weights, u = _empty((6, n)), _empty((3, n - 2)), _empty(n)
+        speed, dspeed, self.blended, finite = _kernels.drive_iterate(self.level, s, eps, derivative, fields,
+                                                                      weights, u)
+        if not finite:
+            return None
+        k, _, gl, dgl, _, _ = fields
+        w = tuple(weights) if self.blended else (self.op.wl, self.op.wd, self.op.wu)
         self.last_local = (s, gl)
         # kept for the self-check of the accepted iterate, which needs the same coefficients and weights
-        self.last_rows = (s, eps, k, gl, dgl, (wl, wd, wu))
-        bc = op.bc_template.copy()
-        (bc[_kernels.BC_VALUE_A], bc[_kernels.BC_VALUE_B]), (bc[_kernels.BC_DVALUE_A], bc[_kernels.BC_DVALUE_B]) = \
-            self._bc_values(gl, dgl)
-        u, speed, dspeed = _kernels.iterate(k, dk, gl, dgl, self.shape, op.sqrtJ, op.liouville, wl, wd, wu,
-                                            op.dl0, op.d0, op.du0, bc, self.cu, s, derivative)
-        if not (math.isfinite(speed) and math.isfinite(float(u.sum()))):
-            return None
+        self.last_rows = (s, eps, k, gl, dgl, w)
         return u, speed, (dspeed if derivative else None)
 
 
