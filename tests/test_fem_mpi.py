@@ -208,7 +208,7 @@ def test_the_documented_command_writes_the_same_scalars_on_2_ranks_as_on_1(tmp_p
     case.write_text(CASE)
     docs = {}
     for n in (1, 2):
-        out = _launch(["-m", "ngflow.fem.mpi_run", str(case), "--out", str(tmp_path / f"out{n}")], n, tmp_path)
+        out = _launch(["-m", "ngflow.commands.fem_mpi", str(case), "--out", str(tmp_path / f"out{n}")], n, tmp_path)
         assert out.returncode == 0, out.stderr[-3000:]
         assert out.stdout.count("ndof = ") == 1   # rank 0 alone prints
         files = sorted(os.listdir(tmp_path / f"out{n}"))
@@ -219,7 +219,8 @@ def test_the_documented_command_writes_the_same_scalars_on_2_ranks_as_on_1(tmp_p
     for key, value in docs[1]["scalars"].items():
         if key != "ranks":
             assert _close(docs[2]["scalars"][key], value, 1e-10), key
-    again = _launch(["-m", "ngflow.fem.mpi_run", str(case), "--out", str(tmp_path / "out2")], 2, tmp_path)
+    # the console command's path (python -m ngflow = the ngflow program)
+    again = _launch(["-m", "ngflow", "fem-mpi", str(case), "--out", str(tmp_path / "out2")], 2, tmp_path)
     assert again.returncode == 2
-    assert again.stderr.strip().splitlines()[-1] == (f"ngflow.fem.mpi_run: error: --out {tmp_path / 'out2'} exists "
+    assert again.stderr.strip().splitlines()[-1] == (f"ngflow fem-mpi: error: --out {tmp_path / 'out2'} exists "
                                                      f"and is not empty; choose another folder or pass --force")

@@ -23,7 +23,7 @@ import os
 from ..errors import InputError
 from . import check_not_interrupted, check_out_folder, out_not_empty
 
-__all__ = ["add_parser", "outputs"]
+__all__ = ["add_parser", "outputs", "plain", "scalar_rows"]
 
 
 def add_parser(sub) -> None:
@@ -102,9 +102,9 @@ def outputs(result, case, plots: bool = True) -> dict:
     files = {"case.toml": case.text}
     summary = {"case": os.path.basename(case.path), "kind": case.kind, "label": getattr(case.problem, "label", ""),
                "success": bool(result.success), "status": int(result.status), "message": result.message,
-               "niter": int(result.niter), "residual": _plain(result.residual),
-               "scalars": {k: _plain(v) for k, v in result.scalars.items()},
-               "timings": {k: _plain(v) for k, v in result.extra.get("timings", {}).items()},
+               "niter": int(result.niter), "residual": plain(result.residual),
+               "scalars": {k: plain(v) for k, v in result.scalars.items()},
+               "timings": {k: plain(v) for k, v in result.extra.get("timings", {}).items()},
                "options": dict(case.options), "ngflow": __version__}
     if has_fields:
         with tempfile.TemporaryDirectory() as tmp:
@@ -115,7 +115,7 @@ def outputs(result, case, plots: bool = True) -> dict:
         summary["xi_cap"] = xi_cap(result.mesh)
         summary["xi_note"] = "xi is written as min(xi, xi_cap); inverse_xi_squared is exact (0 where mu = mu_s)"
         if hasattr(result, "regularisation"):
-            summary["regularisation"] = _plain(result.regularisation)
+            summary["regularisation"] = plain(result.regularisation)
         files["vertices.csv"] = result.to_dataframe().to_csv(index=False)
         if plots and result.mesh.dim == 2:
             from ..fem.plots import field_figures
@@ -128,14 +128,19 @@ def outputs(result, case, plots: bool = True) -> dict:
         elif plots:
             summary["plots"] = "none: the plots are of 2D meshes; slice fields.vtu in ParaView"
     files["scalars.json"] = json.dumps(summary, indent=2) + "\n"
-    rows = ["name,value"] + [f"{k},{'' if v is None else v}" for k, v in summary["scalars"].items()]
-    rows += [f"success,{int(result.success)}", f"status,{result.status}", f"niter,{result.niter}",
-             f"residual,{_plain(result.residual)}"]
-    files["scalars.csv"] = "\n".join(rows) + "\n"
+    files["scalars.csv"] = scalar_rows(summary["scalars"], result.success, result.status, result.niter,
+                                       plain(result.residual))
     return files
 
 
-def _plain(value):
+def scalar_rows(scalars: dict, success, status, niter, residual) -> str:
+    """``scalars.csv``: ``name,value`` rows of the scalars, then the solve's status (also ``ngflow fem-mpi``)."""
+    rows = ["name,value"] + [f"{k},{'' if v is None else v}" for k, v in scalars.items()]
+    rows += [f"success,{int(success)}", f"status,{status}", f"niter,{niter}", f"residual,{residual}"]
+    return "\n".join(rows) + "\n"
+
+
+def plain(value):
     """A JSON-safe scalar (NaN and infinities as None)."""
     import math
 

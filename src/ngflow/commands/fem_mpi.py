@@ -1,4 +1,4 @@
-"""A fluidity case file solved on MPI ranks: ``mpiexec -n N python -m ngflow.fem.mpi_run CASE.toml``.
+"""``mpiexec -n N ngflow fem-mpi CASE.toml``: a fluidity case file solved on MPI ranks.
 
 The case file is that of ``ngflow fem`` (:mod:`ngflow.fem.case_file`, docs/fem.md), ``kind = "fluidity"``
 (the coupled flow has no MPI path). Every rank reads it and calls :func:`ngflow.solve` with
@@ -8,49 +8,73 @@ the others hold the parts). Rank 0 alone prints and writes the output folder, wh
 timings, options, the number of ranks), ``scalars.csv`` and ``case.toml``. No VTU, plots or vertex table:
 under MPI the fields are split over the ranks and are not gathered (docs/fem-mpi.md).
 
-    mpiexec -n 3 python -m ngflow.fem.mpi_run CASE.toml [--out DIR] [--force]
+    mpiexec -n 3 ngflow fem-mpi CASE.toml [--out DIR] [--force]
+    mpiexec -n 3 python -m ngflow.commands.fem_mpi CASE.toml      # the same, without the console script
 
 Exit status, the same on every rank: 0 solved, 1 not converged (files written, with the status), 2 bad
-input (one line on stderr from rank 0, ``ngflow.fem.mpi_run: error: CASE.toml: <key>: <what is wrong>``).
+input (one line on stderr from rank 0, ``ngflow fem-mpi: error: CASE.toml: <key>: <what is wrong>``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 
 from ..errors import InputError
+from . import check_out_folder, out_not_empty
+from .fem import plain, scalar_rows
 
-__all__ = ["main", "summary"]
+__all__ = ["add_parser", "main", "summary"]
 
-PROG = "ngflow.fem.mpi_run"
+PROG = "ngflow fem-mpi"
+
+
+def _arguments(parser) -> None:
+    parser.add_argument("case", metavar="CASE", help="finite-element case file (TOML, kind = 'fluidity')")
+    parser.add_argument("--out", metavar="DIR", help="output folder (default: the case's output.folder, relative "
+                                                     "to the case file, else <CASE stem>-fem-mpi here)")
+    parser.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fem-mpi", help="solve a fluidity case file on MPI ranks (under mpiexec -n N; needs "
+                                       "ngflow[fem,mpi])",
+                       description="Solve a finite-element fluidity case file (kind = 'fluidity') on the ranks "
+                                   "of mpiexec: rank 0 meshes and distributes, and writes the scalars; see "
+                                   "docs/fem-mpi.md.")
+    _arguments(p)
+    p.set_defaults(run=lambda args: _guarded(args))
 
 
 def summary(result, case, ranks: int) -> dict:
     """The plain-data summary of a solved case (what ``scalars.json`` holds)."""
     return {"case": os.path.basename(case.path), "kind": case.kind, "label": case.problem.label,
             "ranks": int(ranks), "success": bool(result.success), "status": int(result.status),
-            "message": result.message, "niter": int(result.niter), "residual": _plain(result.residual),
+            "message": result.message, "niter": int(result.niter), "residual": plain(result.residual),
             "preconditioner": result.extra["preconditioner"],
-            "scalars": {k: _plain(v) for k, v in result.scalars.items()},
-            "timings": {k: _plain(v) for k, v in result.extra.get("timings", {}).items()},
+            "scalars": {k: plain(v) for k, v in result.scalars.items()},
+            "timings": {k: plain(v) for k, v in result.extra.get("timings", {}).items()},
             "options": dict(case.options),
             "fields": "not written: under MPI the fields are split over the ranks (docs/fem-mpi.md)"}
 
 
 def main(argv=None) -> int:
-    """Run on every rank; return the exit status (the same on every rank).
+    """``python -m ngflow.commands.fem_mpi``: run on every rank; return the exit status (the same on every
+    rank)."""
+    parser = argparse.ArgumentParser(prog=f"mpiexec -n N python -m {__name__}", description=__doc__.splitlines()[0])
+    _arguments(parser)
+    return _guarded(parser.parse_args(argv))
 
-    An unexpected exception on one rank aborts every rank (``MPI_Abort``, after its traceback): the
-    others would otherwise wait for it in a collective call forever.
-    """
+
+def _guarded(args) -> int:
+    """:func:`_main` on every rank. An unexpected exception on one rank aborts every rank (``MPI_Abort``,
+    after its traceback): the others would otherwise wait for it in a collective call forever."""
     from mpi4py import MPI
 
     try:
-        return _main(argv, MPI)
+        return _main(args, MPI)
     except (Exception, KeyboardInterrupt):
         import traceback
 
@@ -60,16 +84,9 @@ def main(argv=None) -> int:
         raise   # not reached
 
 
-def _main(argv, MPI) -> int:
-    from .mpi import ranks as _ranks
+def _main(args, MPI) -> int:
+    from ..fem.mpi import ranks as _ranks
 
-    parser = argparse.ArgumentParser(prog=f"mpiexec -n N python -m {PROG}",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("case", metavar="CASE", help="finite-element case file (TOML, kind = 'fluidity')")
-    parser.add_argument("--out", metavar="DIR", help="output folder (default: the case's output.folder, relative "
-                                                     "to the case file, else <CASE stem>-fem-mpi here)")
-    parser.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
-    args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     ranks = _ranks(comm)
     try:
@@ -98,8 +115,7 @@ def _main(argv, MPI) -> int:
 
 
 def _prepare(args, ranks):
-    from ..commands import check_out_folder
-    from .case_file import load_case
+    from ..fem.case_file import load_case
 
     case = load_case(args.case)
     if case.kind != "fluidity":
@@ -122,14 +138,11 @@ def _prepare(args, ranks):
 
 def _write(out, case, doc, force) -> str | None:
     """Write the folder (rank 0); the error's message if it cannot be."""
-    from ..commands import out_not_empty
     from ..io.atomic import write_folder
 
-    rows = ["name,value"] + [f"{k},{'' if v is None else v}" for k, v in doc["scalars"].items()]
-    rows += [f"success,{int(doc['success'])}", f"status,{doc['status']}", f"niter,{doc['niter']}",
-             f"residual,{doc['residual']}"]
     files = {"case.toml": case.text, "scalars.json": json.dumps(doc, indent=2) + "\n",
-             "scalars.csv": "\n".join(rows) + "\n"}
+             "scalars.csv": scalar_rows(doc["scalars"], doc["success"], doc["status"], doc["niter"],
+                                        doc["residual"])}
     try:
         write_folder(os.path.abspath(out), files, replace=force)
     except FileExistsError:
@@ -137,16 +150,6 @@ def _write(out, case, doc, force) -> str | None:
     except OSError as exc:
         return f"--out {out}: {exc}"
     return None
-
-
-def _plain(value):
-    """A JSON-safe scalar (NaN and infinities as None)."""
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, int):
-        return int(value)
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 if __name__ == "__main__":
