@@ -22,7 +22,7 @@ from . import _ngsolve_ops  # noqa: F401  (first: NGSolve, or what to install; t
 import ngsolve
 
 from ..errors import InputError
-from .result import FluidityResult
+from .result import FluidityResult, quadrature_difference
 
 __all__ = ["ranks", "Serial", "Ranks", "DistributedFluidityResult", "DISTRIBUTED_PRECONDITIONERS"]
 
@@ -162,7 +162,7 @@ class DistributedFluidityResult(FluidityResult):
         largest, message = 0.0, None
         if self.mesh.ne:
             try:
-                err, ref, weights = _quadrature(self.mesh, self.gridfunction, reference, degree,
+                err, ref, weights = quadrature_difference(self.mesh, self.gridfunction, reference, degree,
                                                 self.problem.coordinates == "axisymmetric")
             except InputError as exc:   # refused on every rank, or the others would wait in the sum
                 message = str(exc)
@@ -187,25 +187,3 @@ class DistributedFluidityResult(FluidityResult):
         raise NotImplementedError(_LOCAL_ONLY.format(what="VTU files"))
 
 
-def _quadrature(mesh, cf, reference, degree, axisymmetric):
-    """``(cf - reference, reference, weights)`` at the quadrature points of this rank's elements.
-
-    The same rule as :func:`ngflow.fem.result.l2_difference`, which returns the finished norms of one
-    process; here the sums are reduced by the caller.
-    """
-    kind = {2: ngsolve.ET.TRIG, 3: ngsolve.ET.TET}[mesh.dim]
-    elements = mesh.ngmesh.Elements2D() if mesh.dim == 2 else mesh.ngmesh.Elements3D()
-    if np.any(elements.NumPy()["type"] != int(kind)):
-        raise InputError("compare needs a mesh of triangles (2D) or tetrahedra (3D)")
-    rule = ngsolve.IntegrationRule(kind, degree)
-    mips = mesh.MapToAllElements(rule, ngsolve.VOL)
-    jac = np.abs(np.asarray(ngsolve.Det(ngsolve.specialcf.JacobianMatrix(mesh.dim))(mips)).ravel())
-    weights = jac * np.tile(np.asarray(rule.weights), mesh.ne)
-    coords = [np.asarray(c(mips)).ravel() for c in (ngsolve.x, ngsolve.y, ngsolve.z)[: mesh.dim]]
-    if axisymmetric:
-        weights = weights * coords[0]
-    values = np.asarray(cf(mips)).ravel()
-    ref = np.asarray(reference(*coords), dtype=float).ravel()
-    if ref.shape != values.shape:
-        raise InputError(f"reference must return one value per point (shape {values.shape}), got {ref.shape}")
-    return values - ref, ref, weights

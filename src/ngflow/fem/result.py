@@ -199,6 +199,16 @@ def evaluate_at(mesh, cf, points) -> np.ndarray:
 def l2_difference(mesh, cf, reference, degree: int, axisymmetric: bool = False) -> dict:
     """``l2``, ``relative_l2`` and ``max`` of ``cf - reference`` by quadrature (degree ``degree``) on a simplicial
     mesh; ``reference`` is a NumPy function of the coordinate arrays; weight ``r = x`` if axisymmetric."""
+    err, ref, weights = quadrature_difference(mesh, cf, reference, degree, axisymmetric)
+    l2 = float(np.sqrt(np.sum(weights * err * err)))
+    norm = float(np.sqrt(np.sum(weights * ref * ref)))
+    return {"l2": l2, "relative_l2": l2 / norm if norm > 0 else float("inf"), "max": float(np.max(np.abs(err)))}
+
+
+def quadrature_difference(mesh, cf, reference, degree: int, axisymmetric: bool = False):
+    """``(cf - reference, reference, weights)`` at the quadrature points of the mesh's elements (of this
+    process's part, on a distributed mesh, whose caller reduces the sums): the rule of
+    :func:`l2_difference`."""
     kind = {2: ngsolve.ET.TRIG, 3: ngsolve.ET.TET}[mesh.dim]
     elements = mesh.ngmesh.Elements2D() if mesh.dim == 2 else mesh.ngmesh.Elements3D()
     if np.any(elements.NumPy()["type"] != int(kind)):
@@ -214,10 +224,7 @@ def l2_difference(mesh, cf, reference, degree: int, axisymmetric: bool = False) 
     ref = np.asarray(reference(*coords), dtype=float).ravel()
     if ref.shape != values.shape:
         raise InputError(f"reference must return one value per point (shape {values.shape}), got {ref.shape}")
-    err = values - ref
-    l2 = float(np.sqrt(np.sum(weights * err * err)))
-    norm = float(np.sqrt(np.sum(weights * ref * ref)))
-    return {"l2": l2, "relative_l2": l2 / norm if norm > 0 else float("inf"), "max": float(np.max(np.abs(err)))}
+    return values - ref, ref, weights
 
 
 def write_vtu(path, mesh, fields: dict, subdivision: int = 0) -> None:
