@@ -10,10 +10,12 @@ Prints
 * the first solve in a fresh process with nothing of ngflow cached (a copy of the package without bytecode,
   as right after ``pip install``), import included;
 * the warm driven annular solve ``ngflow.solve(AnnularShear(radius=50, wall_speed=2.5), points=N)`` at
-  N = 2000 and 400 (mesh cached, repeated), and one drive iterate and one tridiagonal solve on their own,
-  each against the pure NumPy/LAPACK path (``scipy.linalg.lapack.dgttrf``/``dgttrs``, i.e. ``dgtsv`` with
-  the factors kept for the sensitivity solve) written below for the same rows; ratios > 1 mean the
-  compiled kernels are faster.
+  N = 2000 and 400 (mesh cached, repeated) with the solver's compiled drive iterate (one C call: friction,
+  the law's generated loops, weights, rows, solves) against the same solve with that iterate done the
+  NumPy way (the law in NumPy, the rows by the NumPy/LAPACK path below); and one drive iterate's rows and
+  one tridiagonal solve on their own, each against the pure NumPy/LAPACK path
+  (``scipy.linalg.lapack.dgttrf``/``dgttrs``, i.e. ``dgtsv`` with the factors kept for the sensitivity
+  solve) written below for the same rows; ratios > 1 mean the compiled kernels are faster.
 
 Why C compiled at install time (issue 8). The kernels were numba functions, which cost 0.25-0.4 s at
 ``import``, 0.2-0.3 s in every process to load their on-disk cache and 3-4 s of compilation in each fresh
@@ -45,6 +47,7 @@ iteration, its post-solve self-check) and the material law (``ngflow.rheology``)
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import statistics
@@ -58,7 +61,9 @@ import numpy as np
 from scipy.linalg import lapack
 
 import ngflow
+from ngflow import rheology as rh
 from ngflow.numerics import _kernels
+from ngflow.solvers import steady
 
 CASE = ngflow.AnnularShear(radius=50, wall_speed=2.5)
 K = _kernels
@@ -163,44 +168,69 @@ def first_solve(repeats):
     return statistics.median(inner), statistics.median(outer)
 
 
+_CAPTURE: list | None = None
+
+
+def numpy_solve(self, s, derivative, eps=None):
+    """The steady evaluator's drive iterate the NumPy way (the baseline of the compiled one-call iterate):
+    the friction and the law in NumPy (``rheology.nonlocal_coefficients``), the weights, the ends' values,
+    then the rows and their solve by :func:`numpy_iterate` (NumPy/LAPACK)."""
+    op = self.op
+    mu = s * self.shape
+    excess = mu - self.material.mu_s if eps is None else self.material.mu_s * (self.shape_dev + eps * self.shape_rel)
+    k, dk, gl, dgl = rh.nonlocal_coefficients(mu, self.pressure, self.material, excess)
+    wl, wd, wu, self.blended = op.weights(k)
+    bc = op.bc_template.copy()
+    (bc[K.BC_VALUE_A], bc[K.BC_VALUE_B]), (bc[K.BC_DVALUE_A], bc[K.BC_DVALUE_B]) = self._bc_values(gl, dgl)
+    args = (k, dk, gl, dgl, self.shape, op.sqrtJ, op.liouville, wl, wd, wu, op.dl0, op.d0, op.du0, bc, self.cu,
+            s, derivative)
+    if _CAPTURE is not None:
+        _CAPTURE.append(args)
+    u, speed, dspeed = numpy_iterate(*args)
+    if not (math.isfinite(speed) and np.all(np.isfinite(u))):
+        return None
+    self.last_local = (s, gl)
+    self.last_rows = (s, eps, k, gl, dgl, (wl, wd, wu))
+    return u, speed, (dspeed if derivative else None)
+
+
 def time_solves(points, repeats, block=20):
     """Seconds per warm solve (the fastest block: other jobs on the machine only ever add time) with the
-    compiled kernels and with the NumPy/LAPACK iterate, measured in alternating blocks so that a change of
-    machine load hits both alike; and both results."""
-    compiled = K.iterate
+    compiled drive iterate (one C call: friction, generated law, weights, rows, solves) and with the NumPy
+    one (:func:`numpy_solve`), measured in alternating blocks so that a change of machine load hits both
+    alike; and both results."""
+    compiled = steady._Evaluator.solve
     times = {"C": [], "numpy": []}
     results = {}
-    for kernel in (compiled, numpy_iterate):   # warm: mesh cache, first-call costs
-        K.iterate = kernel
+    for method in (compiled, numpy_solve):   # warm: mesh cache, first-call costs
+        steady._Evaluator.solve = method
         for _ in range(5):
             ngflow.solve(CASE, points=points)
     try:
         for _ in range(max(1, repeats // block)):
-            for name, kernel in (("C", compiled), ("numpy", numpy_iterate)):
-                K.iterate = kernel
+            for name, method in (("C", compiled), ("numpy", numpy_solve)):
+                steady._Evaluator.solve = method
                 t0 = time.perf_counter()
                 for _ in range(block):
                     results[name] = ngflow.solve(CASE, points=points)
                 times[name].append((time.perf_counter() - t0) / block)
     finally:
-        K.iterate = compiled
+        steady._Evaluator.solve = compiled
     return {k: min(v) for k, v in times.items()}, results
 
 
 def captured_iterates(points):
-    """The arguments of the drive iterates of one warm solve (the last is on the full mesh)."""
-    calls = []
-    compiled = K.iterate
-
-    def spy(*args):
-        calls.append([np.array(a) if isinstance(a, np.ndarray) else a for a in args])
-        return compiled(*args)
-
-    K.iterate = spy
+    """The arguments of the rows' solves of one warm solve (NumPy path), those on the full mesh."""
+    global _CAPTURE
+    compiled = steady._Evaluator.solve
+    _CAPTURE = []
+    steady._Evaluator.solve = numpy_solve
     try:
         ngflow.solve(CASE, points=points)
+        calls = [list(c) for c in _CAPTURE]
     finally:
-        K.iterate = compiled
+        steady._Evaluator.solve = compiled
+        _CAPTURE = None
     return [c for c in calls if c[0].size == points]
 
 
