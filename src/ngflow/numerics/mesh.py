@@ -114,19 +114,19 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     total = logs + slope
     # targets uniform in t = phi(z), in pieces between the graded points, each a whole number of cells
     # (largest remainders); one piece otherwise
+    # (a handful of pieces: plain Python, which is faster than NumPy on arrays this short)
     if interior_nodes and centres:
-        marks = np.concatenate([[0.0], _map(params, cz, cz)[0], [total]])
-        share = np.diff(marks) / total * (n - 1)
-        cells = np.maximum(np.floor(share).astype(np.int64), 1)
-        for j in np.argsort(cells - share)[: max(0, n - 1 - int(cells.sum()))]:
+        marks = [0.0, *_map(params, cz, cz)[0].tolist(), total]
+        share = [(hi - lo) / total * (n - 1) for lo, hi in zip(marks[:-1], marks[1:])]
+        cells = [max(math.floor(v), 1) for v in share]
+        for j in sorted(range(len(cells)), key=lambda j: cells[j] - share[j])[: max(0, n - 1 - sum(cells))]:
             cells[j] += 1
-        while cells.sum() > n - 1:        # only when some piece needed its one cell more than its share
-            cells[np.argmax(cells)] -= 1
+        while sum(cells) > n - 1:        # only when some piece needed its one cell more than its share
+            cells[cells.index(max(cells))] -= 1
     else:
-        marks = np.array([0.0, total])
-        cells = np.array([n - 1])
+        marks, cells = [0.0, total], [n - 1]
     z = np.empty(n)
-    steps = _c.mesh_nodes(params, cz, marks, cells.astype(float), _INVERSION_TOL, z)
+    steps = _c.mesh_nodes(params, cz, np.array(marks), np.array(cells, dtype=float), _INVERSION_TOL, z)
     x = a + length * z
     x[0], x[-1] = a, b
     if steps < 0 or not np.all(np.diff(x) > 0.0):
