@@ -222,6 +222,8 @@ class _Evaluator:
         return s * base, base + s * float(self.local_weights @ (dgl * self.shape))
 
     def _bc_values(self, gl, dgl):
+        """The Dirichlet ends' ``u = sqrt(J) g`` and ``du/dS`` from the case's conditions: the self-check's
+        own derivation of what the compiled drive iterate imposed there."""
         u, du = [0.0, 0.0], [0.0, 0.0]
         for j, (bc, i) in enumerate(zip(self.bcs, (0, -1))):
             if bc.kind == "local":
