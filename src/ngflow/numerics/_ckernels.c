@@ -1384,19 +1384,154 @@ done:
 }
 
 #define MESH_MAXITER 200
+/* every MESH_STRIDE-th node of a piece is solved first, in order; the nodes between start from the cubic
+ * Hermite interpolant of z(t) through them and are refined independently of each other (which the
+ * processor overlaps: a map evaluation's latency no longer chains from node to node) */
+#define MESH_STRIDE 8
+#define MESH_PASSES 3
+
+/* Is phi(z) - t = f resolved: below the level, or a Newton correction below two ulp of z? */
+static inline int
+mesh_resolved(double f, double z, double d, double level)
+{
+    return fabs(f) <= level || fabs(f) <= 2.0 * DBL_EPSILON * fabs(z) * d;
+}
+
+/* phi(z) = t by Newton's method kept inside [lo, hi] (phi(lo) <= t <= phi(hi)), bisecting whenever a step
+ * would leave it; from z. Returns z, or NAN if MESH_MAXITER steps did not resolve it. */
+static double
+mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections)
+{
+    if (!(z > lo && z < hi)) {
+        z = 0.5 * (lo + hi);
+    }
+    for (int it = 0; it < MESH_MAXITER; it++) {
+        double f = mesh_phi(map, z) - t, d = mesh_dphi(map, z);
+        if (mesh_resolved(f, z, d, level)) {
+            return z;
+        }
+        if (f < 0.0) {
+            lo = z;
+        }
+        else {
+            hi = z;
+        }
+        if (hi - lo <= 2.0 * DBL_EPSILON * fmax(fabs(hi), 1e-300)) {
+            return z;   /* the bracket has closed to adjacent doubles */
+        }
+        double next = z - f / d;
+        if (next > lo && next < hi) {
+            z = next;
+        }
+        else {
+            z = 0.5 * (lo + hi);
+            (*bisections)++;
+        }
+    }
+    return NAN;
+}
+
+/* The nodes of one piece: z[0] (its start, known) to z[count] (its end: known when fixed_end, else
+ * solved), targets t0 + step c. Returns 0, -1 if a node did not converge, -2 without memory. */
+static int
+mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double step, double z_end, int fixed_end,
+           double tol, double floor_, long *bisections)
+{
+    const double level = fmax(tol * step, floor_);
+    /* 1. the anchors c = 0, S, 2S, ..., count, in order, each from the second-order inverse Taylor step of
+     *    the one before */
+    double za = z[0], ta = t0, d1 = mesh_dphi(map, za), d2 = mesh_d2phi(map, za);
+    for (Py_ssize_t c = MESH_STRIDE < count ? MESH_STRIDE : count;; c += MESH_STRIDE) {
+        if (c > count) {
+            c = count;
+        }
+        double t = t0 + step * (double)c;
+        if (c == count && fixed_end) {
+            z[c] = z_end;
+        }
+        else {
+            double dt = t - ta;
+            double start = za + dt / d1 - 0.5 * d2 * dt * dt / (d1 * d1 * d1);
+            double zc = mesh_solve_node(map, t, za, z_end, level, start, bisections);
+            if (zc != zc) {
+                return -1;
+            }
+            z[c] = zc;
+        }
+        za = z[c];
+        ta = t;
+        d1 = mesh_dphi(map, za);
+        d2 = mesh_d2phi(map, za);
+        if (c == count) {
+            break;
+        }
+    }
+    /* 2. the nodes between anchors: Hermite start, then Newton passes over all of them (independent) */
+    for (Py_ssize_t a = 0; a < count; a += MESH_STRIDE) {
+        Py_ssize_t bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
+        double z0 = z[a], z1 = z[bnd], span = step * (double)(bnd - a);
+        double s0 = span / mesh_dphi(map, z0), s1 = span / mesh_dphi(map, z1);
+        for (Py_ssize_t c = a + 1; c < bnd; c++) {
+            double tau = (double)(c - a) / (double)(bnd - a), u = 1.0 - tau;
+            double h = z0 * (1.0 + 2.0 * tau) * u * u + s0 * tau * u * u + z1 * tau * tau * (3.0 - 2.0 * tau)
+                       - s1 * tau * tau * u;
+            z[c] = (h > z0 && h < z1) ? h : z0 + (z1 - z0) * tau;
+        }
+    }
+    unsigned char *open_ = malloc((size_t)count + 1);   /* 1: the node still needs a step */
+    if (open_ == NULL) {
+        return -2;
+    }
+    memset(open_, 1, (size_t)count + 1);
+    int pending = 1;
+    for (int pass = 0; pass < MESH_PASSES && pending; pass++) {
+        pending = 0;
+        for (Py_ssize_t c = 1; c < count; c++) {
+            if (c % MESH_STRIDE == 0 || !open_[c]) {
+                continue;
+            }
+            double zc = z[c], t = t0 + step * (double)c;
+            double f = mesh_phi(map, zc) - t, d = mesh_dphi(map, zc);
+            if (mesh_resolved(f, zc, d, level)) {
+                open_[c] = 0;
+                continue;
+            }
+            pending = 1;
+            Py_ssize_t a = c - c % MESH_STRIDE, bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
+            double next = zc - f / d;
+            z[c] = (next > z[a] && next < z[bnd]) ? next : 0.5 * (z[a] + z[bnd]);
+        }
+    }
+    /* 3. what the passes left: the bracketed Newton from where they got, inside the anchors */
+    int status = 0;
+    for (Py_ssize_t c = 1; pending && c < count && status == 0; c++) {
+        if (c % MESH_STRIDE == 0 || !open_[c]) {
+            continue;
+        }
+        Py_ssize_t a = c - c % MESH_STRIDE, bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
+        double zc = mesh_solve_node(map, t0 + step * (double)c, z[a], z[bnd], level, z[c], bisections);
+        if (zc != zc) {
+            status = -1;
+        }
+        z[c] = zc;
+    }
+    free(open_);
+    return status;
+}
 
 /* mesh_nodes(params, centres, marks, cells, tol, out) -> number of bisection steps taken, or -1 if a node
  * did not converge.
  *
  * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
  * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
- * node is z_k itself. Each node is found by Newton's method inside the bracket [previous node, next
- * fixed node], started from the second-order inverse Taylor step from the previous node, with bisection
- * whenever a step would leave the bracket; it is accepted when |phi(z) - t| is below tol times the node's
- * smaller target gap (or the rounding level 16 eps phi(1)), or when the Newton correction is below two
- * ulp of z (phi so steep that z cannot resolve that level), or when the bracket has closed to adjacent
- * doubles. Sequential; the start is close enough that most nodes take one Newton step (1.3 evaluations
- * of phi per node on the paper's meshes at N = 2000). */
+ * node is z_k itself. Every node is accepted when |phi(z) - t| is below tol times its cell in t (or the
+ * rounding level 16 eps phi(1)), or when the Newton correction is below two ulp of z (phi so steep that z
+ * cannot resolve that level), or when its bracket has closed to adjacent doubles. Every MESH_STRIDE-th
+ * node of a piece (an anchor) is found first, in order, by Newton's method inside [previous anchor, end
+ * of the piece] from the second-order inverse Taylor step, bisecting when a step would leave the bracket;
+ * the nodes between start from the cubic Hermite interpolant of z(t) through the anchors (slopes
+ * 1/phi') and take Newton steps inside their anchors' interval, independently of each other; any left
+ * after MESH_PASSES passes get the bracketed Newton of the anchors. */
 static PyObject *
 py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1438,70 +1573,25 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     long bisections = 0;
     int failed = 0;
     Py_BEGIN_ALLOW_THREADS
-    const double total = marks[n_marks - 1], floor_ = 16.0 * DBL_EPSILON * total;
+    const double floor_ = 16.0 * DBL_EPSILON * marks[n_marks - 1];
     Py_ssize_t i = 0;
     z[0] = 0.0;
-    double z_prev = 0.0, t_prev = 0.0;
-    double d1 = mesh_dphi(&map, 0.0), d2 = mesh_d2phi(&map, 0.0);
     for (Py_ssize_t j = 0; j + 1 < n_marks && !failed; j++) {
         Py_ssize_t count = (Py_ssize_t)cells[j];
-        double t0 = marks[j], step_t = (marks[j + 1] - t0) / (double)count;
-        int fixed_end = map.graded && j + 2 < n_marks;   /* the piece ends on a graded point's node */
-        double z_end = j + 2 < n_marks ? (map.graded ? map.centres[j] : 1.0) : 1.0;
-        for (Py_ssize_t c = 1; c <= count; c++) {
-            i++;
-            if (c == count && (fixed_end || j + 2 == n_marks)) {
-                z[i] = z_end;   /* a graded point, or z = 1 */
-            }
-            else {
-                double t = t0 + step_t * (double)c;
-                double gap = fmin(t - t_prev, step_t);
-                double level = fmax(tol * gap, floor_);
-                double lo = z_prev, hi = z_end;
-                double dt = t - t_prev;
-                double zi = z_prev + dt / d1 - 0.5 * d2 * dt * dt / (d1 * d1 * d1);
-                if (!(zi > lo && zi < hi)) {
-                    zi = 0.5 * (lo + hi);
-                }
-                int done_ = 0;
-                for (int it = 0; it < MESH_MAXITER; it++) {
-                    double f = mesh_phi(&map, zi) - t, d = mesh_dphi(&map, zi);
-                    if (fabs(f) <= level || fabs(f) <= 2.0 * DBL_EPSILON * fabs(zi) * d) {
-                        done_ = 1;
-                        break;
-                    }
-                    if (f < 0.0) {
-                        lo = zi;
-                    }
-                    else {
-                        hi = zi;
-                    }
-                    if (hi - lo <= 2.0 * DBL_EPSILON * fmax(fabs(hi), 1e-300)) {
-                        done_ = 1;
-                        break;
-                    }
-                    double next = zi - f / d;
-                    if (next > lo && next < hi) {
-                        zi = next;
-                    }
-                    else {
-                        zi = 0.5 * (lo + hi);
-                        bisections++;
-                    }
-                }
-                if (!done_) {
-                    failed = 1;
-                    break;
-                }
-                z[i] = zi;
-            }
-            z_prev = z[i];
-            t_prev = t0 + step_t * (double)c;
-            d1 = mesh_dphi(&map, z_prev);
-            d2 = mesh_d2phi(&map, z_prev);
+        int last = j + 2 == n_marks;
+        double z_end = last ? 1.0 : map.centres[j];   /* inner marks exist only for a graded map */
+        double step = (marks[j + 1] - marks[j]) / (double)count;
+        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, 1, tol, floor_, &bisections);
+        if (status < 0) {
+            failed = status;
         }
+        i += count;
     }
     Py_END_ALLOW_THREADS
+    if (failed == -2) {
+        PyErr_NoMemory();
+        goto done;
+    }
     result = failed ? PyLong_FromLong(-1) : PyLong_FromLong(bisections);
 done:
     release_all(&b);
