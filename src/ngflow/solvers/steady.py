@@ -159,6 +159,17 @@ def _drive_free(case: FlowCase) -> bool:
     return case.drive().kind != "speed"
 
 
+#: The fields of :meth:`_Evaluator._level`, in its order, which must be the C's DRIVE_* order.
+_LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "SHAPE_DEV", "SHAPE_REL", "PRESSURE",
+          "SQRT_J", "LIOUVILLE", "WL", "WD", "WU", "DL0", "D0", "DU0", "HM", "HP", "GUARD", "LIMIT", "BC", "ENDS",
+          "CU")
+if [_kernels.DRIVE["DRIVE_" + name] for name in _LEVEL] != list(range(_kernels.DRIVE["DRIVE_SIZE"])):
+    raise ImportError("ngflow.solvers.steady and the compiled kernels disagree on the drive iterate's layout: "
+                      "reinstall the package (pip install -e .)")
+_END_KINDS = {"local": _kernels.DRIVE["END_LOCAL"], "value": _kernels.DRIVE["END_VALUE"]}
+_END_OTHER = _kernels.DRIVE["END_OTHER"]
+
+
 class _Evaluator:
     """Solves the linear fluidity problem at a given drive stress S, with dV/dS on request."""
 
@@ -234,23 +245,16 @@ class _Evaluator:
         return u, du
 
     def _level(self) -> tuple:
-        """The static data of the compiled drive iterate (``_ckernels`` DRIVE_* layout), built once."""
-        op, c = self.op, _kernels.DRIVE
+        """The static data of the compiled drive iterate, in the ``_ckernels`` DRIVE_* layout (the order of
+        :data:`_LEVEL`, checked against the C at import), built once."""
+        op = self.op
         ends = []
         for bc in self.bcs:
-            kind = {"local": c["END_LOCAL"], "value": c["END_VALUE"]}.get(bc.kind, c["END_OTHER"])
-            ends += [kind, bc.value if bc.kind == "value" else 0.0]
-        items = {"LAW_INDEX": self.law.index, "LAW_PARAMS": self.law.params, "EXPONENT": self.law.exponents[0],
-                 "BASE": np.empty(op.x.size), "MU_S": self.material.mu_s, "SHAPE": self.shape,
-                 "SHAPE_DEV": self.shape_dev, "SHAPE_REL": self.shape_rel, "PRESSURE": self.pressure,
-                 "SQRT_J": op.sqrtJ, "LIOUVILLE": op.liouville, "WL": op.wl, "WD": op.wd, "WU": op.wu,
-                 "DL0": op.dl0, "D0": op.d0, "DU0": op.du0, "HM": op.hm, "HP": op.hp, "GUARD": op.guard,
-                 "LIMIT": M_MATRIX_LIMIT, "BC": op.bc_template, "ENDS": np.array(ends, dtype=float),
-                 "CU": self.cu}
-        level = [None] * c["DRIVE_SIZE"]
-        for name, value in items.items():
-            level[c["DRIVE_" + name]] = value
-        return tuple(level)
+            ends += [_END_KINDS.get(bc.kind, _END_OTHER), bc.value if bc.kind == "value" else 0.0]
+        return (self.law.index, self.law.params, self.law.exponents[0], np.empty(op.x.size), self.material.mu_s,
+                self.shape, self.shape_dev, self.shape_rel, self.pressure, op.sqrtJ, op.liouville, op.wl, op.wd,
+                op.wu, op.dl0, op.d0, op.du0, op.hm, op.hp, op.guard, M_MATRIX_LIMIT, op.bc_template,
+                np.array(ends, dtype=float), self.cu)
 
     def solve(self, s: float, derivative: bool, eps: float | None = None):
         """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite.
@@ -548,8 +552,9 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     i_drive = 0 if case.drive_end == "a" else -1
     if w[i_fixed] != 0.0:
         return "the velocity at the fixed wall is not zero"
-    steps = np.diff(w) if kin.fixed_end == "b" else -np.diff(w)
-    if np.any(steps > 0.0) or np.any(w < 0.0):
+    # non-increasing towards the fixed wall, where it is 0: so also >= 0 everywhere (NaN fails the test)
+    falls = np.less_equal(w[1:], w[:-1]) if kin.fixed_end == "b" else np.less_equal(w[:-1], w[1:])
+    if not falls.all():
         return "the velocity is not monotone between its wall values"
     v_drive = float(fields["velocity"][i_drive])
     if abs(v_drive - speed) > _PROFILE_SPEED_LIMIT * abs(speed):
