@@ -953,6 +953,32 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* mesh-dependent weights                                                                                 */
 
+/* The compact scheme's interior weights on nodes x into w[0..5] = wl, wd, wu, dl0, d0, du0 (length n - 2);
+ * returns the M-matrix test's scale max(wu h+, wl h-). */
+static double
+compact_core(Py_ssize_t n, const double *x, double *const *w)
+{
+    double guard = 0.0;
+    double *wl = w[0], *wd = w[1], *wu = w[2], *dl0 = w[3], *d0 = w[4], *du0 = w[5];
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
+        wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
+        wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
+        wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j];
+        dl0[j] = 1.0 / hm;
+        du0[j] = 1.0 / hp;
+        d0[j] = -(dl0[j] + du0[j]);
+        double up = wu[j] * hp, low = wl[j] * hm;
+        if (up > guard) {
+            guard = up;
+        }
+        if (low > guard) {
+            guard = low;
+        }
+    }
+    return guard;
+}
+
 /* compact_weights(x, wl, wd, wu, dl0, d0, du0) -> guard; the outputs have length n - 2 */
 static PyObject *
 py_compact_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
@@ -974,25 +1000,9 @@ py_compact_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
             goto done;
         }
     }
-    double guard = 0.0;
+    double guard;
     Py_BEGIN_ALLOW_THREADS
-    double *wl = w[0], *wd = w[1], *wu = w[2], *dl0 = w[3], *d0 = w[4], *du0 = w[5];
-    for (Py_ssize_t j = 0; j < n - 2; j++) {
-        double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
-        wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
-        wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
-        wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j];
-        dl0[j] = 1.0 / hm;
-        du0[j] = 1.0 / hp;
-        d0[j] = -(dl0[j] + du0[j]);
-        double up = wu[j] * hp, low = wl[j] * hm;
-        if (up > guard) {
-            guard = up;
-        }
-        if (low > guard) {
-            guard = low;
-        }
-    }
+    guard = compact_core(n, x, w);
     Py_END_ALLOW_THREADS
     result = PyFloat_FromDouble(guard);
 done:
@@ -1022,6 +1032,22 @@ derivative_args(Buffers *b, PyObject *const *args, Py_ssize_t n, Derivative *D)
             (D->ends_r = input(b, args[4], 3, "ends_r")) == NULL) ? -1 : 0;
 }
 
+/* The three-point first-derivative weights on nodes x (see derivative_diagonals) */
+static void
+diagonals_core(Py_ssize_t n, const double *x, double *wm, double *w0, double *wp, double *ends, double *ends_r)
+{
+    wm[0] = w0[0] = wp[0] = 0.0;
+    wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        double hm = x[i] - x[i - 1], hp = x[i + 1] - x[i];
+        wm[i] = -hp / (hm * (hm + hp));
+        w0[i] = (hp - hm) / (hm * hp);
+        wp[i] = hm / (hp * (hm + hp));
+    }
+    one_sided(x[1] - x[0], x[2] - x[1], 1.0, ends);
+    one_sided(x[n - 1] - x[n - 2], x[n - 2] - x[n - 3], -1.0, ends_r);   /* mirrored: the sign flips */
+}
+
 /* derivative_diagonals(x, wm, w0, wp, ends, ends_r): fills the outputs */
 static PyObject *
 py_derivative_diagonals(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
@@ -1040,16 +1066,7 @@ py_derivative_diagonals(PyObject *module, PyObject *const *args, Py_ssize_t narg
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    wm[0] = w0[0] = wp[0] = 0.0;
-    wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
-    for (Py_ssize_t i = 1; i < n - 1; i++) {
-        double hm = x[i] - x[i - 1], hp = x[i + 1] - x[i];
-        wm[i] = -hp / (hm * (hm + hp));
-        w0[i] = (hp - hm) / (hm * hp);
-        wp[i] = hm / (hp * (hm + hp));
-    }
-    one_sided(x[1] - x[0], x[2] - x[1], 1.0, ends);
-    one_sided(x[n - 1] - x[n - 2], x[n - 2] - x[n - 3], -1.0, ends_r);   /* mirrored: the sign flips */
+    diagonals_core(n, x, wm, w0, wp, ends, ends_r);
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
 done:
@@ -1157,6 +1174,37 @@ done:
     return result;
 }
 
+/* The weights w with w @ f = the fourth-order integral of f over x (see integral_weights); 0 without memory */
+static int
+integral_core(Py_ssize_t n, const double *x, const Derivative *Dp, double *w)
+{
+    const Derivative D = *Dp;
+    double *e = calloc((size_t)n, sizeof(double));
+    if (e == NULL) {
+        return 0;
+    }
+    /* trapezoid weights, and the end correction -sum_j e_j f'_j with e_j = (h_{j-1}**2 - h_j**2)/12 */
+    memset(w, 0, (size_t)n * sizeof(double));
+    for (Py_ssize_t i = 0; i < n - 1; i++) {
+        double h = x[i + 1] - x[i];
+        w[i] += 0.5 * h;
+        w[i + 1] += 0.5 * h;
+        e[i + 1] += h * h / 12.0;
+        e[i] -= h * h / 12.0;
+    }
+    for (Py_ssize_t i = 1; i < n - 1; i++) {   /* transpose of the derivative operator applied to e */
+        w[i - 1] -= e[i] * D.wm[i];
+        w[i] -= e[i] * D.w0[i];
+        w[i + 1] -= e[i] * D.wp[i];
+    }
+    for (int j = 0; j < 3; j++) {
+        w[j] -= e[0] * D.ends[j];
+        w[n - 1 - j] -= e[n - 1] * D.ends_r[j];
+    }
+    free(e);
+    return 1;
+}
+
 /* integral_weights(x, wm, w0, wp, ends, ends_r, out) */
 static PyObject *
 py_integral_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
@@ -1176,35 +1224,87 @@ py_integral_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     }
     int ok;
     Py_BEGIN_ALLOW_THREADS
-    double *e = calloc((size_t)n, sizeof(double));
-    ok = e != NULL;
-    if (ok) {
-        /* trapezoid weights, and the end correction -sum_j e_j f'_j with e_j = (h_{j-1}**2 - h_j**2)/12 */
-        memset(w, 0, (size_t)n * sizeof(double));
-        for (Py_ssize_t i = 0; i < n - 1; i++) {
-            double h = x[i + 1] - x[i];
-            w[i] += 0.5 * h;
-            w[i + 1] += 0.5 * h;
-            e[i + 1] += h * h / 12.0;
-            e[i] -= h * h / 12.0;
-        }
-        for (Py_ssize_t i = 1; i < n - 1; i++) {   /* transpose of the derivative operator applied to e */
-            w[i - 1] -= e[i] * D.wm[i];
-            w[i] -= e[i] * D.w0[i];
-            w[i + 1] -= e[i] * D.wp[i];
-        }
-        for (int j = 0; j < 3; j++) {
-            w[j] -= e[0] * D.ends[j];
-            w[n - 1 - j] -= e[n - 1] * D.ends_r[j];
-        }
-        free(e);
-    }
+    ok = integral_core(n, x, &D, w);
     Py_END_ALLOW_THREADS
     if (!ok) {
         PyErr_NoMemory();
         goto done;
     }
     result = Py_NewRef(args[6]);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* steady_operator(x, polar, full, inner, ends) -> (guard, increasing): every mesh array of the steady
+ * operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville term c, beta = J'/(2J),
+ * phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights; ``inner``
+ * (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends`` (2 x 3) the
+ * one-sided derivative weights at each end. J = x (polar) or 1. ``increasing``: the nodes are finite and
+ * strictly increasing (else nothing else is meaningful). */
+static PyObject *
+py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("steady_operator", nargs, 5) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    int polar = PyObject_IsTrue(args[1]);
+    if (x == NULL || polar < 0 || check_nodes(n) < 0) {
+        goto done;
+    }
+    double *blocks[3];
+    Py_ssize_t sizes[3] = {8 * n, 8 * (n - 2), 6};
+    static const char *names[] = {"full", "inner", "ends"};
+    for (int j = 0; j < 3; j++) {
+        Py_buffer *v = &b.views[b.count];
+        if (PyObject_GetBuffer(args[2 + j], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+            goto done;
+        }
+        b.count++;
+        if (v->len != sizes[j] * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+            PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", names[j], sizes[j]);
+            goto done;
+        }
+        blocks[j] = v->buf;
+    }
+    double guard = 0.0;
+    int increasing = 1, ok = 1;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        increasing = increasing && isfinite(x[i]) && (i == 0 || x[i] > x[i - 1]);
+    }
+    if (increasing) {
+        double *full = blocks[0], *inner = blocks[1], *ends = blocks[2];
+        const Py_ssize_t m = n - 2;
+        double *w[6] = {inner, inner + m, inner + 2 * m, inner + 3 * m, inner + 4 * m, inner + 5 * m};
+        double *hm = inner + 6 * m, *hp = inner + 7 * m;
+        guard = compact_core(n, x, w);
+        for (Py_ssize_t j = 0; j < m; j++) {
+            hm[j] = x[j + 1] - x[j];
+            hp[j] = x[j + 2] - x[j + 1];
+        }
+        double *sj = full, *lv = full + n, *beta = full + 2 * n, *phi = full + 3 * n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            sj[i] = polar ? sqrt(x[i]) : 1.0;
+            lv[i] = polar ? 0.25 / (x[i] * x[i]) : 0.0;
+            beta[i] = polar ? 0.5 / x[i] : 0.0;
+            phi[i] = 1.0 / sj[i];
+        }
+        double *wm = full + 4 * n, *w0 = full + 5 * n, *wp = full + 6 * n, *quad = full + 7 * n;
+        diagonals_core(n, x, wm, w0, wp, ends, ends + 3);
+        Derivative D = {wm, w0, wp, ends, ends + 3};
+        ok = integral_core(n, x, &D, quad);
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_BuildValue("(dO)", guard, increasing ? Py_True : Py_False);
 done:
     release_all(&b);
     return result;
@@ -1836,6 +1936,9 @@ static PyMethodDef methods[] = {
      "Largest relative residual of the interior rows; see ngflow.numerics._kernels.row_residual."},
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
+    {"steady_operator", (PyCFunction)(void (*)(void))py_steady_operator, METH_FASTCALL,
+     "steady_operator(x, polar, full, inner, ends) -> (guard, increasing)\n\nThe steady operator's mesh "
+     "arrays in one call; see ngflow.numerics.compact.SteadyOperator."},
     {"blend_weights", (PyCFunction)(void (*)(void))py_blend_weights, METH_FASTCALL,
      "blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> blended rows\n\n"
      "See ngflow.numerics.compact.SteadyOperator.weights."},

@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "blend_weights", "drive_stress", "drive_iterate", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -110,6 +110,12 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
     """
     arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
     return _c.row_residual(*arrays, float(floor))
+
+
+def steady_operator(x, polar, full, inner, ends):
+    """Every mesh array of the steady operator into the blocks ``full`` (8 x n), ``inner`` (8 x (n - 2)) and
+    ``ends`` (2 x 3); returns ``(guard, increasing)``. See :class:`ngflow.numerics.compact.SteadyOperator`."""
+    return _c.steady_operator(x, polar, full, inner, ends)
 
 
 def blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> int:

@@ -45,32 +45,36 @@ class SteadyOperator:
     dirichlet: tuple[bool, bool]
 
     def __post_init__(self):
-        x = self.x
-        h = np.diff(x)
-        # checked once per operator (cached with its mesh), read by every solve's self-check
-        self.nodes_increasing = bool(np.all(np.isfinite(x)) and h.min() > 0.0)
-        hm, hp = h[:-1], h[1:]
-        self.hm, self.hp = hm, hp
-        # compact weights (exact for polynomials of degree 4 on any mesh)
-        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.guard = _kernels.compact_weights(x)
-        if self.polar:
-            self.sqrtJ = np.sqrt(x)
-            self.liouville = 0.25 / (x * x)
-            self.beta = 0.5 / x
-        else:
-            self.sqrtJ = np.ones_like(x)
-            self.liouville = np.zeros_like(x)
-            self.beta = np.zeros_like(x)
-        self.phi = 1.0 / self.sqrtJ
-        self.neu_left = _neumann_weights(h[0], h[1])
-        self.neu_right = _neumann_weights(h[-1], h[-2])
-        self.deriv = derivative_diagonals(x)
-        self.quad = integral_weights(x, self.deriv)
+        x = np.ascontiguousarray(self.x, dtype=float)
+        n = x.size
+        if n < 3:
+            raise ValueError(f"the operator needs at least 3 nodes, got {n}")
+        # every mesh array in one compiled call (rows of three blocks)
+        full, inner, ends = np.empty((8, n)), np.empty((8, n - 2)), np.empty((2, 3))
+        self.guard, increasing = _kernels.steady_operator(x, self.polar, full, inner, ends)
+        # checked once per operator (cached with its mesh), read by every solve's self-check; without it the
+        # blocks are meaningless, so NaN (a solve on them fails as not finite)
+        self.nodes_increasing = bool(increasing)
+        if not increasing:
+            for block in (full, inner, ends):
+                block.fill(np.nan)
+        # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
+        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = inner
+        # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
+        self.sqrtJ, self.liouville, self.beta, self.phi = full[:4]
+        # fourth-order derivative and quadrature (numerics.quadrature)
+        self.deriv = (full[4], full[5], full[6], ends[0], ends[1])
+        self.quad = full[7]
+        h0, h1 = float(x[1] - x[0]), float(x[2] - x[1])
+        hl, hl2 = float(x[-1] - x[-2]), float(x[-2] - x[-3])
+        self.neu_left = _neumann_weights(h0, h1)
+        self.neu_right = _neumann_weights(hl, hl2)
+        h = (h0, hl)
         bc = np.zeros(_kernels.BC_SIZE)
         bc[_kernels.BC_DIRICHLET_A], bc[_kernels.BC_DIRICHLET_B] = self.dirichlet
         bc[_kernels.BC_NEUMANN_A:_kernels.BC_NEUMANN_A + 3] = self.neu_left
         bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3] = self.neu_right
-        bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h[0], h[-1]
+        bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h
         bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B] = self.beta[0], self.beta[-1]
         self.bc_template = bc
         for value in vars(self).values():
