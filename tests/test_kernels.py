@@ -445,3 +445,30 @@ def test_drive_iterate_is_the_pipeline_of_its_parts():
     np.testing.assert_array_equal(u, u2)
     assert (speed, dspeed) == (speed2, dspeed2)
     np.testing.assert_array_equal(ev.last_rows[2], k)
+
+
+@pytest.mark.parametrize("polar", [False, True])
+def test_steady_operator_arrays_are_the_separate_kernels(polar):
+    """The operator's one-call mesh arrays equal the separate kernels' and the metric formulas, bit for bit."""
+    from ngflow.numerics import _kernels
+    from ngflow.numerics.compact import SteadyOperator
+    from ngflow.numerics.quadrature import derivative_diagonals, integral_weights
+
+    x = 3.0 + np.cumsum(np.random.default_rng(5).uniform(0.01, 0.2, 300))
+    op = SteadyOperator(x, polar, (True, False))
+    wl, wd, wu, dl0, d0, du0, guard = _kernels.compact_weights(x)
+    for got, ref in zip((op.wl, op.wd, op.wu, op.dl0, op.d0, op.du0, op.hm, op.hp),
+                        (wl, wd, wu, dl0, d0, du0, np.diff(x)[:-1], np.diff(x)[1:])):
+        np.testing.assert_array_equal(got, ref)
+    assert op.guard == guard and op.nodes_increasing
+    diag = derivative_diagonals(x)
+    for got, ref in zip(op.deriv, diag):
+        np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(op.quad, integral_weights(x, diag))
+    sj = np.sqrt(x) if polar else np.ones_like(x)
+    np.testing.assert_array_equal(op.sqrtJ, sj)
+    np.testing.assert_array_equal(op.liouville, 0.25 / (x * x) if polar else np.zeros_like(x))
+    np.testing.assert_array_equal(op.beta, 0.5 / x if polar else np.zeros_like(x))
+    np.testing.assert_array_equal(op.phi, 1.0 / sj)
+    backwards = SteadyOperator(x[::-1].copy(), polar, (True, False))
+    assert not backwards.nodes_increasing and np.all(np.isnan(backwards.wl))
