@@ -1619,8 +1619,9 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     return status;
 }
 
-/* mesh_nodes(params, centres, marks, cells, tol, out) -> number of bisection steps taken, or -1 if a node
- * did not converge.
+/* mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> number of bisection steps taken; -1 if a
+ * node did not converge, -3 if the nodes x = a + (b - a) z written to ``out`` (x[0] = a, x[-1] = b) are
+ * not strictly increasing (their rounding, ulp(x), reaches the smallest cell).
  *
  * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
  * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
@@ -1635,7 +1636,7 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
 static PyObject *
 py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("mesh_nodes", nargs, 6) < 0) {
+    if (check_nargs("mesh_nodes", nargs, 8) < 0) {
         return NULL;
     }
     Buffers b = {.count = 0};
@@ -1654,10 +1655,15 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (cells == NULL || (tol == -1.0 && PyErr_Occurred())) {
         goto done;
     }
-    double *z = vector(&b, args[5], &n, 1, "out");
-    if (z == NULL) {
+    double xa = PyFloat_AsDouble(args[5]), xb = PyFloat_AsDouble(args[6]);
+    if (PyErr_Occurred()) {
         goto done;
     }
+    double *x = vector(&b, args[7], &n, 1, "out");
+    if (x == NULL) {
+        goto done;
+    }
+    double *z = x;   /* z in place, then mapped to x */
     Py_ssize_t total_cells = 0;
     for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
         if (!(cells[j] >= 1.0)) {
@@ -1687,12 +1693,25 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
         i += count;
     }
+    if (!failed) {
+        const double length = xb - xa;
+        for (Py_ssize_t k = 0; k < n; k++) {
+            x[k] = xa + length * z[k];
+        }
+        x[0] = xa;
+        x[n - 1] = xb;
+        for (Py_ssize_t k = 1; k < n && !failed; k++) {
+            if (!(x[k] > x[k - 1])) {
+                failed = -3;
+            }
+        }
+    }
     Py_END_ALLOW_THREADS
     if (failed == -2) {
         PyErr_NoMemory();
         goto done;
     }
-    result = failed ? PyLong_FromLong(-1) : PyLong_FromLong(bisections);
+    result = PyLong_FromLong(failed ? (failed == -3 ? -3 : -1) : bisections);
 done:
     release_all(&b);
     return result;
@@ -1950,7 +1969,8 @@ static PyMethodDef methods[] = {
     {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
      "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
     {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
-     "mesh_nodes(params, centres, marks, cells, tol, out) -> bisections (-1: not converged)\n\n"
+     "mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> bisections (-1: not converged, -3: not "
+     "increasing)\n\n"
      "The clustered mesh's nodes; see ngflow.numerics.mesh."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
      "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},

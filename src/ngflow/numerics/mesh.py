@@ -125,11 +125,9 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
             cells[cells.index(max(cells))] -= 1
     else:
         marks, cells = [0.0, total], [n - 1]
-    z = np.empty(n)
-    steps = _c.mesh_nodes(params, cz, np.array(marks), np.array(cells, dtype=float), _INVERSION_TOL, z)
-    x = a + length * z
-    x[0], x[-1] = a, b
-    if steps < 0 or not np.all(np.diff(x) > 0.0):
+    x = np.empty(n)   # x = a + length z, strictly increasing, checked in the same call
+    steps = _c.mesh_nodes(params, cz, np.array(marks), np.array(cells, dtype=float), _INVERSION_TOL, a, b, x)
+    if steps < 0:
         # only when the nodes' own rounding (ulp of |x|) reaches the smallest spacing
         raise InputError(f"the mesh of {n} nodes on [{a:g}, {b:g}] with clustering lengths {spacing_a}, "
                          f"{spacing_b}, {interior_spacing} cannot be represented in double precision: "
