@@ -1,4 +1,10 @@
-"""What the silo attempt (issue 9, item 4) left in the solvers: a fluidity wall value from a kinked field.
+"""The silo (issue 9, item 4): ngflow.fem.Silo's steady drainage, and what the first attempt left in the solvers.
+
+The silo tests (below) solve a small silo (W = 12, H = 8, D = 4, 527 dofs, ~3 s) and assert what can fail:
+the steady state's mass balance, the flow rate's convergence as the pressure floor is refined, a stagnant
+corner, the local law beside the nonlocal one, a failed march reported as such, and the refused inputs.
+
+The first attempt's leftover: a fluidity wall value from a kinked field.
 
 The coupled solve's initial state gives the fluidity solve a pressure held above a floor,
 ``IfPos(p - floor, p, floor)`` of a grid function ``p``; near a silo's orifice ``p`` is negative, and the
@@ -131,3 +137,101 @@ def test_a_case_file_without_driven_wall_runs_the_gravity_driven_chute(tmp_path,
     vx = np.array([float(r["velocity_x"]) for r in rows])
     v_1d = np.interp(y, ref.x, ref.velocity)
     assert np.max(np.abs(vx - v_1d)) < 1e-3 * ref.scalars["center_velocity"]
+
+
+# -- the silo draining through an orifice (ngflow.fem.Silo, issue 9 item 4) ----------------------------------
+
+SMALL = dict(orifice=4.0, width=12.0, height=8.0)   # a small silo: W = 12, H = 8, D = 4 (527 dofs at these sizes)
+MESH = dict(maxh=1.5, orifice_maxh=0.4)
+
+
+@pytest.fixture(scope="module")
+def small_silo():
+    return ngflow.solve(fem.Silo(**SMALL), pressure_floor=0.025, **MESH)
+
+
+def _floor_history(res):
+    """The flow rate at the end of each pressure-floor stage: {delta: Q}."""
+    out = {}
+    for h in res.extra["history"]:
+        if h.get("accepted"):
+            out[h["pressure_floor"]] = h["flow_rate"]
+    return out
+
+
+def test_silo_reaches_a_steady_state_that_conserves_mass(small_silo):
+    """Steady state of the pseudo-time march; what enters through the top leaves through the orifice (the
+    Taylor-Hood velocity is discretely divergence free: int div u = 0 for the constant pressure test function),
+    and nothing through the walls."""
+    res = small_silo
+    assert res.success and res.status == 24, res.message
+    s = res.scalars
+    assert s["flow_rate"] > 0.0 and s["mass_balance"] < 1e-9, s
+    assert res.pressure_floor == 0.025 and res.regularisation == 0.01
+    assert np.isfinite(res.speed).all() and np.isfinite(res.fluidity).all()
+    # the corner of the floor and the wall is stagnant; the orifice's centre drains fastest
+    slow = 0.01 * s["flow_rate"] / SMALL["width"]
+    assert res.evaluate(np.array([[5.5, 0.5]]), "speed")[0] < slow
+    assert 0.0 < s["stagnant_fraction"] < 0.3
+    assert -res.evaluate(np.array([[0.0, 0.0]]), "velocity")[0, 1] > s["orifice_velocity"]
+
+
+def test_silo_flow_rate_converges_as_the_pressure_floor_is_refined(small_silo):
+    """The law's pressure floor P_+ = (P + sqrt(P**2 + delta**2))/2 (the orifice is at P = 0, where g_loc ~
+    sqrt(P) is singular): halving delta from 0.1 to 0.05 to 0.025 changes Q by less each time (measured
+    5.2963, 5.2743, 5.2583: steps 4.2e-3 and 3.0e-3 relative, ratio 0.73), the last by under 0.5 %."""
+    q = _floor_history(small_silo)
+    assert sorted(q) == [0.025, 0.05, 0.1]
+    first, second = abs(q[0.05] - q[0.1]), abs(q[0.025] - q[0.05])
+    assert second < 0.85 * first
+    assert second < 5e-3 * q[0.025]
+    np.testing.assert_allclose(small_silo.scalars["flow_rate"], 5.258305, rtol=1e-4)   # regression (this mesh)
+
+
+def test_the_nonlocal_silo_drains_slower_and_creeps_where_the_local_law_is_stagnant(small_silo):
+    """The same silo with the local law (g = g_loc pointwise, no cooperativity) at the same pressure floor 0.1
+    (where its solve converges): the nonlocal flow rate is lower (measured 5.2963 against 5.9037, ratio
+    0.897; on the 30 d silo of examples/fem/silo.py 0.94 at D = 4 to 0.97 at D = 10) and its stagnant zones
+    smaller, the nonlocal material creeping there (stagnant fractions 0.041 against 0.090)."""
+    local = ngflow.solve(fem.Silo(**SMALL, law="local"), pressure_floor=0.1, **MESH)
+    assert local.success, local.message
+    q_nonlocal = _floor_history(small_silo)[0.1]
+    ratio = q_nonlocal / local.scalars["flow_rate"]
+    assert 0.85 < ratio < 0.95, ratio
+    assert small_silo.scalars["stagnant_fraction"] < 0.6 * local.scalars["stagnant_fraction"]
+
+
+def test_a_silo_march_cut_short_is_a_failed_result_with_finite_fields():
+    res = ngflow.solve(fem.Silo(**SMALL), max_steps=2, **MESH)
+    assert not res.success and res.status == 26 and "step limit" in res.message
+    assert np.isfinite(res.speed).all() and np.isnan(res.pressure_floor)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"orifice": 1.0}, r"orifice must be in \[2, 6\]"),
+    ({"orifice": 7.0}, r"orifice must be in \[2, 6\]"),
+    ({"width": 5.0}, r"width must be in \[10, 200\]"),
+    ({"top_pressure": 0.0}, r"top_pressure must be in \[0.5, 100\]"),
+    ({"law": "plastic"}, "law must be one of"),
+    ({"wall_fluidity": "sticky"}, "wall_fluidity must be one of"),
+    ({"material": "hk2013-glass-beads"}, "material must be a 2D material"),
+])
+def test_bad_silos_are_refused(change, match):
+    from ngflow.errors import InputError
+
+    with pytest.raises(InputError, match=match):
+        fem.Silo(**{**SMALL, **change})
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"order": 4}, "order must be an integer in"),
+    ({"pressure_floor": 0.5}, r"pressure_floor must be in \[0.0001, 0.1\]"),
+    ({"regularisation": 1e-4}, r"regularisation must be in \[0.001, 0.1\]"),
+    ({"orifice_maxh": 3.0}, r"orifice_maxh must be in \(0, 1.5\]"),
+    ({"max_steps": 0}, "max_steps must be an integer >= 1"),
+])
+def test_bad_silo_options_are_refused(options, match):
+    from ngflow.errors import InputError
+
+    with pytest.raises(InputError, match=match):
+        ngflow.solve(fem.Silo(**SMALL), **{**MESH, **options})

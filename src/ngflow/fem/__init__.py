@@ -27,9 +27,10 @@ _EXPORTS = {
     **dict.fromkeys(("FlowProblem", "FlowBC", "NewtonStep", "FlowResult", "solve_flow_fem", "FLOW_MESSAGES"),
                     ".flow"),
     **dict.fromkeys(("SplitBottom", "SplitBottomResult", "solve_split_bottom"), ".split_bottom"),
+    **dict.fromkeys(("Silo", "SiloResult", "solve_silo", "beverloo_fit"), ".silo"),
 }
 _SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "flow", "methods", "export", "case_file",
-               "plots", "split_bottom")
+               "plots", "split_bottom", "silo")
 
 __all__ = [*_EXPORTS, "geometry"]
 

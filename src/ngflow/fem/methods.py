@@ -6,7 +6,7 @@ This module imports nothing heavy, so ``ngflow.solvers`` can register the method
 
 from __future__ import annotations
 
-__all__ = ["FEM_METHODS", "fem_fluidity", "fem_flow", "fem_split_bottom"]
+__all__ = ["FEM_METHODS", "fem_fluidity", "fem_flow", "fem_split_bottom", "fem_silo"]
 
 
 def fem_fluidity(problem, **options):
@@ -30,5 +30,13 @@ def fem_split_bottom(case, **options):
     return solve_split_bottom(case, **options)
 
 
+def fem_silo(case, **options):
+    """:func:`ngflow.fem.silo.solve_silo` (the 2D silo draining through an orifice, with inertia)."""
+    from .silo import solve_silo
+
+    return solve_silo(case, **options)
+
+
 #: method name -> entry point, merged into :data:`ngflow.solvers.METHODS`
-FEM_METHODS = {"fem-fluidity": fem_fluidity, "fem-flow": fem_flow, "fem-split-bottom": fem_split_bottom}
+FEM_METHODS = {"fem-fluidity": fem_fluidity, "fem-flow": fem_flow, "fem-split-bottom": fem_split_bottom,
+               "fem-silo": fem_silo}
