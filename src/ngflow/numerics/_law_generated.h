@@ -99,24 +99,6 @@ law_nonlocal_2d_plain_exponents(const double *restrict par, double *restrict exp
 }
 
 static void
-law_nonlocal_2d_below_stage0_loop(Py_ssize_t n, const double *restrict par,
-        const double *restrict in2, double *restrict out0)
-{
-    (void)par;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double t12 = fabs(in2[i]);
-        out0[i] = t12;
-    }
-}
-
-static void
-law_nonlocal_2d_below_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
-{
-    (void)in;
-    law_nonlocal_2d_below_stage0_loop(n, par, in[2], out[0]);
-}
-
-static void
 law_nonlocal_2d_below_stage1_loop(Py_ssize_t n, const double *restrict par,
         const double *restrict in0, const double *restrict in1, const double *restrict in2, const double *restrict pw0, double *restrict out0, double *restrict out1, double *restrict out2, double *restrict out3)
 {
@@ -172,33 +154,6 @@ law_nonlocal_2d_below_stage1(Py_ssize_t n, const double *par, const double *cons
 }
 
 static void
-law_nonlocal_2d_below_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-    const double p4 = par[4];   /* alpha */
-    const double s11 = 2.0 * p4;
-    exps[0] = s11;
-}
-
-static void
-law_nonlocal_3d_plain_stage0_loop(Py_ssize_t n, const double *restrict par,
-        const double *restrict in2, double *restrict out0)
-{
-    (void)par;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double t12 = fabs(in2[i]);
-        out0[i] = t12;
-    }
-}
-
-static void
-law_nonlocal_3d_plain_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
-{
-    (void)in;
-    law_nonlocal_3d_plain_stage0_loop(n, par, in[2], out[0]);
-}
-
-static void
 law_nonlocal_3d_plain_stage1_loop(Py_ssize_t n, const double *restrict par,
         const double *restrict in0, const double *restrict in1, const double *restrict in2, const double *restrict pw0, double *restrict out0, double *restrict out1, double *restrict out2, double *restrict out3)
 {
@@ -245,33 +200,6 @@ law_nonlocal_3d_plain_stage1(Py_ssize_t n, const double *par, const double *cons
 {
     (void)in;
     law_nonlocal_3d_plain_stage1_loop(n, par, in[0], in[1], in[2], in[3], out[0], out[1], out[2], out[3]);
-}
-
-static void
-law_nonlocal_3d_plain_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-    const double p4 = par[4];   /* alpha */
-    const double s11 = 2.0 * p4;
-    exps[0] = s11;
-}
-
-static void
-law_nonlocal_3d_below_stage0_loop(Py_ssize_t n, const double *restrict par,
-        const double *restrict in2, double *restrict out0)
-{
-    (void)par;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double t12 = fabs(in2[i]);
-        out0[i] = t12;
-    }
-}
-
-static void
-law_nonlocal_3d_below_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
-{
-    (void)in;
-    law_nonlocal_3d_below_stage0_loop(n, par, in[2], out[0]);
 }
 
 static void
@@ -331,15 +259,6 @@ law_nonlocal_3d_below_stage1(Py_ssize_t n, const double *par, const double *cons
 }
 
 static void
-law_nonlocal_3d_below_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-    const double p4 = par[4];   /* alpha */
-    const double s11 = 2.0 * p4;
-    exps[0] = s11;
-}
-
-static void
 law_local_2d_plain_stage0_loop(Py_ssize_t n, const double *restrict par,
         const double *restrict in0, const double *restrict in1, const double *restrict in2, double *restrict out0, double *restrict out1, double *restrict out2)
 {
@@ -381,47 +300,6 @@ law_local_2d_plain_exponents(const double *restrict par, double *restrict exps)
 }
 
 static void
-law_local_2d_below_stage0_loop(Py_ssize_t n, const double *restrict par,
-        const double *restrict in0, const double *restrict in1, const double *restrict in2, double *restrict out0, double *restrict out1, double *restrict out2)
-{
-    (void)par;
-    const double p0 = par[0];   /* mu_s */
-    const double p1 = par[1];   /* b */
-    const double p5 = par[5];   /* mass */
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double t11 = law_maximum(in0[i], p0);
-        const double t12 = in1[i] / p5;
-        const double t13 = sqrt(t12);
-        const double t14 = p1 * t11;
-        const double t15 = t13 / t14;
-        const double t16 = law_maximum(in2[i], 0.0);
-        const double t17 = t16 * t15;
-        const double t18 = (in2[i] > 0.0 ? 1.0 : 0.0);
-        const double t19 = p0 * t15;
-        const double t20 = t19 / t11;
-        const double t21 = t18 * t20;
-        const double t22 = 2.0 * in1[i];
-        const double t23 = t17 / t22;
-        out0[i] = t17;
-        out1[i] = t21;
-        out2[i] = t23;
-    }
-}
-
-static void
-law_local_2d_below_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
-{
-    (void)in;
-    law_local_2d_below_stage0_loop(n, par, in[0], in[1], in[2], out[0], out[1], out[2]);
-}
-
-static void
-law_local_2d_below_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-}
-
-static void
 law_local_3d_plain_stage0_loop(Py_ssize_t n, const double *restrict par,
         const double *restrict in0, const double *restrict in1, const double *restrict in2, double *restrict out0, double *restrict out1, double *restrict out2)
 {
@@ -458,55 +336,6 @@ law_local_3d_plain_stage0(Py_ssize_t n, const double *par, const double *const *
     law_local_3d_plain_stage0_loop(n, par, in[0], in[1], in[2], out[0], out[1], out[2]);
 }
 
-static void
-law_local_3d_plain_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-}
-
-static void
-law_local_3d_below_stage0_loop(Py_ssize_t n, const double *restrict par,
-        const double *restrict in0, const double *restrict in1, const double *restrict in2, double *restrict out0, double *restrict out1, double *restrict out2)
-{
-    (void)par;
-    const double p0 = par[0];   /* mu_s */
-    const double p1 = par[1];   /* b */
-    const double p3 = par[3];   /* d */
-    const double p6 = par[6];   /* density */
-    for (Py_ssize_t i = 0; i < n; i++) {
-        const double t11 = law_maximum(in0[i], p0);
-        const double t12 = in1[i] / p6;
-        const double t13 = sqrt(t12);
-        const double t14 = t13 / p3;
-        const double t15 = p1 * t11;
-        const double t16 = t14 / t15;
-        const double t17 = law_maximum(in2[i], 0.0);
-        const double t18 = t17 * t16;
-        const double t19 = (in2[i] > 0.0 ? 1.0 : 0.0);
-        const double t20 = p0 * t16;
-        const double t21 = t20 / t11;
-        const double t22 = t19 * t21;
-        const double t23 = 2.0 * in1[i];
-        const double t24 = t18 / t23;
-        out0[i] = t18;
-        out1[i] = t22;
-        out2[i] = t24;
-    }
-}
-
-static void
-law_local_3d_below_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
-{
-    (void)in;
-    law_local_3d_below_stage0_loop(n, par, in[0], in[1], in[2], out[0], out[1], out[2]);
-}
-
-static void
-law_local_3d_below_exponents(const double *restrict par, double *restrict exps)
-{
-    (void)par; (void)exps;
-}
-
 static const char *const LAW_KERNEL_NAMES[LAW_NKERNELS] = {"nonlocal", "local"};
 static const char *const LAW_PARAMETER_NAMES[LAW_NPARAMS] = {"mu_s", "b", "A", "d", "alpha", "mass", "density", "subyield_scale"};
 /* variant: (dimension, sub-yield factor applied) */
@@ -517,17 +346,17 @@ static const LawKernel LAW_TABLE[LAW_NKERNELS * LAW_NVARIANTS] = {
     /* nonlocal, dimension 2, sub-yield factor none */
     {3, 4, 2, {1, 0}, {law_nonlocal_2d_plain_stage0, law_nonlocal_2d_plain_stage1}, law_nonlocal_2d_plain_exponents},
     /* nonlocal, dimension 2, sub-yield factor applied */
-    {3, 4, 2, {1, 0}, {law_nonlocal_2d_below_stage0, law_nonlocal_2d_below_stage1}, law_nonlocal_2d_below_exponents},
+    {3, 4, 2, {1, 0}, {law_nonlocal_2d_plain_stage0, law_nonlocal_2d_below_stage1}, law_nonlocal_2d_plain_exponents},
     /* nonlocal, dimension 3, sub-yield factor none */
-    {3, 4, 2, {1, 0}, {law_nonlocal_3d_plain_stage0, law_nonlocal_3d_plain_stage1}, law_nonlocal_3d_plain_exponents},
+    {3, 4, 2, {1, 0}, {law_nonlocal_2d_plain_stage0, law_nonlocal_3d_plain_stage1}, law_nonlocal_2d_plain_exponents},
     /* nonlocal, dimension 3, sub-yield factor applied */
-    {3, 4, 2, {1, 0}, {law_nonlocal_3d_below_stage0, law_nonlocal_3d_below_stage1}, law_nonlocal_3d_below_exponents},
+    {3, 4, 2, {1, 0}, {law_nonlocal_2d_plain_stage0, law_nonlocal_3d_below_stage1}, law_nonlocal_2d_plain_exponents},
     /* local, dimension 2, sub-yield factor none */
     {3, 3, 1, {0, 0}, {law_local_2d_plain_stage0, NULL}, law_local_2d_plain_exponents},
     /* local, dimension 2, sub-yield factor applied */
-    {3, 3, 1, {0, 0}, {law_local_2d_below_stage0, NULL}, law_local_2d_below_exponents},
+    {3, 3, 1, {0, 0}, {law_local_2d_plain_stage0, NULL}, law_local_2d_plain_exponents},
     /* local, dimension 3, sub-yield factor none */
-    {3, 3, 1, {0, 0}, {law_local_3d_plain_stage0, NULL}, law_local_3d_plain_exponents},
+    {3, 3, 1, {0, 0}, {law_local_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
     /* local, dimension 3, sub-yield factor applied */
-    {3, 3, 1, {0, 0}, {law_local_3d_below_stage0, NULL}, law_local_3d_below_exponents},
+    {3, 3, 1, {0, 0}, {law_local_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
 };

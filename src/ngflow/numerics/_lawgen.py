@@ -363,6 +363,18 @@ def generate() -> str:
         "",
     ]
     table = []
+    emitted: dict[str, str] = {}   # a function's text with its name blanked -> the name it was emitted as
+
+    def emit(lines: list[str], name: str) -> str:
+        """Emit a function once: a variant whose code is another's (the sub-yield flag where the kernel
+        does not read it, a stage that is the same in both) refers to the first."""
+        key = "\n".join(lines).replace(name, "@")
+        if key not in emitted:
+            emitted[key] = name
+            out.extend(lines)
+            out.append("")
+        return emitted[key]
+
     for ki, kernel in enumerate(KERNELS):
         for vi, (dim, below) in enumerate(VARIANTS):
             graph, inputs, outputs = trace(kernel, dim, below)
@@ -375,19 +387,16 @@ def generate() -> str:
             for s, level in enumerate(pows + [None]):
                 roots = outputs if level is None else [graph.nodes[p][1][0] for p in level]
                 fname = f"{tag}_stage{s}"
-                out.extend(_function(graph, inputs, roots, list(powered), fname))
-                out.append("")
-                stage_names.append(fname)
+                stage_names.append(emit(_function(graph, inputs, roots, list(powered), fname), fname))
                 n_powers.append(0 if level is None else len(level))
                 if level is not None:
                     powered.extend(level)
-            out.extend(_exponents(graph, pows, f"{tag}_exponents"))
-            out.append("")
+            exponents = emit(_exponents(graph, pows, f"{tag}_exponents"), f"{tag}_exponents")
             stages = ", ".join(stage_names + ["NULL"] * (2 - len(stage_names)))
             counts = ", ".join(str(c) for c in n_powers + [0] * (2 - len(n_powers)))
             table.append(f"    /* {kernel.name}, dimension {dim}, sub-yield factor {'applied' if below else 'none'} */\n"
                          f"    {{{len(inputs)}, {len(outputs)}, {len(stage_names)}, {{{counts}}}, {{{stages}}}, "
-                         f"{tag}_exponents}},")
+                         f"{exponents}}},")
     quoted = lambda names: ", ".join(f'"{n}"' for n in names)   # noqa: E731
     out.append(f"static const char *const LAW_KERNEL_NAMES[LAW_NKERNELS] = {{{quoted(k.name for k in KERNELS)}}};")
     out.append(f"static const char *const LAW_PARAMETER_NAMES[LAW_NPARAMS] = {{{quoted(PARAMETERS)}}};")
