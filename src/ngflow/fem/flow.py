@@ -9,7 +9,8 @@ Equations (Kamrin & Koval 2012; the flow rule of Henann & Kamrin 2013), quasi-st
 (``sigma' = 2 (P/g) D`` is ``gamma_dot = mu g`` with the stress codirectional with the strain rate;
 ``tau = |sigma'|/sqrt(2) = mu P``). Each boundary is a wall with a given velocity (no slip), or has some
 velocity components free with a prescribed traction on them (:class:`FlowBC`: a pressure ``-P n``, a
-traction vector, a free surface, a free-slip line), or is one side of a periodic pair (a geometry whose
+traction vector, a free surface, a free-slip line), or is a mirror line of the flow
+(``FlowBC(symmetry=True)``: ``u . n = 0``, zero shear traction, ``dg/dn = 0``), or is one side of a periodic pair (a geometry whose
 sides are identified, e.g. ``ngflow.fem.geometry.rectangle(..., periodic=True)``). When every wall fixes
 the normal velocity the equations leave the pressure level free (an annular cell sheared at one speed can
 be run at any confinement) and the confining pressure enters as the mean of ``P``; a boundary with a free
