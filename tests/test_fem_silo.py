@@ -229,6 +229,8 @@ def test_bad_silos_are_refused(change, match):
     ({"regularisation": 1e-4}, r"regularisation must be in \[0.001, 0.1\]"),
     ({"orifice_maxh": 3.0}, r"orifice_maxh must be in \(0, 1.5\]"),
     ({"max_steps": 0}, "max_steps must be an integer >= 1"),
+    ({"quadrature_bonus": 21}, "quadrature_bonus must be an integer in"),
+    ({"whole": "yes"}, "whole must be"),
 ])
 def test_bad_silo_options_are_refused(options, match):
     from ngflow.errors import InputError

@@ -97,3 +97,30 @@ def test_a_symmetry_line_refuses_a_velocity_a_dirichlet_fluidity_and_an_inclined
                               driven_wall=None, body_force=(0.0, -0.1))
     with pytest.raises(InputError, match=r"walls\['inner'\]: a symmetry line must be straight and parallel"):
         ngflow.solve(annulus, order=2, maxh=3.0)
+
+
+def test_the_half_silo_on_its_symmetry_line_matches_the_whole_silo_on_the_mirrored_mesh():
+    """A flow with inertia, stagnant zones and a free outlet (ngflow.fem.Silo, W = 12, H = 8, D = 4): the
+    half silo with the symmetry line x = 0 against the whole silo on the half mesh and its mirror image (the
+    whole discrete problem is symmetric but for the quadrature rules, which are not: hence the raised
+    quadrature bonus). Measured (527 / 1 008 dofs): flow rates 1.4e-5 apart, velocities within 1.0e-4 of the
+    largest speed, the whole silo's velocity mirror symmetric to 1.4e-4, fluidity within 1.7e-4 of max g; the
+    same stagnant fraction. With the default bonus 7e-4, 1e-3 and 9e-4."""
+    options = dict(maxh=1.5, orifice_maxh=0.4, pressure_floor=0.025, quadrature_bonus=12)
+    case = fem.Silo(orifice=4.0, width=12.0, height=8.0)
+    half = ngflow.solve(case, **options)
+    whole = ngflow.solve(case, whole=True, **options)
+    assert half.success and whole.success, (half.message, whole.message)
+    assert whole.scalars["ndof"] > 1.8 * half.scalars["ndof"]
+    q_half, q_whole = half.scalars["flow_rate"], whole.scalars["flow_rate"]
+    assert abs(q_half - q_whole) < 1e-4 * q_whole
+    assert abs(half.scalars["stagnant_fraction"] - whole.scalars["stagnant_fraction"]) < 1e-3
+    points = np.array([[x, y] for x in np.linspace(0.05, 5.9, 12) for y in np.linspace(0.05, 7.9, 12)])
+    u_half, u_whole = half.evaluate(points, "velocity"), whole.evaluate(points, "velocity")
+    u_image = whole.evaluate(points * [-1.0, 1.0], "velocity")
+    scale = np.abs(u_half).max()
+    assert np.abs(u_half - u_whole).max() < 5e-4 * scale
+    assert np.abs(u_image[:, 0] + u_whole[:, 0]).max() < 5e-4 * scale
+    assert np.abs(u_image[:, 1] - u_whole[:, 1]).max() < 5e-4 * scale
+    g_gap = half.evaluate(points, "fluidity") - whole.evaluate(points, "fluidity")
+    assert np.abs(g_gap).max() < 1e-3 * half.fluidity.max()

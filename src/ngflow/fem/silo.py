@@ -67,7 +67,7 @@ from ngsolve import BND, InnerProduct, Sym, Trace, ds, dx, grad
 
 from .. import errors
 from .. import rheology as rh
-from ..errors import InputError, check_choice, check_int, check_real
+from ..errors import InputError, check_bool, check_choice, check_int, check_real
 from ..results.base import FieldResult
 from ..rheology import Material, get_material
 from .result import evaluate_at, write_vtu
@@ -192,10 +192,14 @@ def _smooth_max(a, e):
 class _Forms:
     """The discrete problem on one mesh: spaces, the residual form (with a pseudo-time term), the state."""
 
-    def __init__(self, case: Silo, mesh, order: int, eps: float, delta: float, rate_floor: float):
+    def __init__(self, case: Silo, mesh, order: int, eps: float, delta: float, rate_floor: float,
+                 bonus: int | None = None):
         self.case, self.mesh, self.order = case, mesh, order
         mat = case.material
-        velocity = ngsolve.VectorH1(mesh, order=order, dirichletx="axis|floor|wall", dirichlety="floor|wall")
+        half = "axis" in mesh.GetBoundaries()   # the half silo (symmetry line x = 0) or the whole one
+        self.copies = 2.0 if half else 1.0
+        velocity = ngsolve.VectorH1(mesh, order=order, dirichletx="axis|floor|wall" if half else "floor|wall",
+                                    dirichlety="floor|wall")
         self.space = velocity * ngsolve.H1(mesh, order=order - 1) * ngsolve.H1(mesh, order=order)
         self.nvel = velocity.ndof
         (u, p, g), (v, q, w) = self.space.TnT()
@@ -216,7 +220,7 @@ class _Forms:
                  - q * Trace(grad(u)) + v[1]).Compile() * dx
         form += case.top_pressure * v[1] * ds(definedon=mesh.Boundaries("top"))   # traction -P_top n, n = e_y
         form += self.inv_dt * ((u - u_old) * v + (g - g_old) * w) * dx
-        bonus = 2 * order
+        bonus = 2 * order if bonus is None else bonus   # extra quadrature degrees for the law's kinks
         if case.law == "nonlocal":
             k = rh.inverse_squared_cooperativity_length(mu, mat)
             g_loc = rh.local_fluidity(mu, pp, mat)
@@ -294,7 +298,7 @@ class _Forms:
     def flux(self, name: str) -> float:
         """Downward flux through a boundary of the whole silo (twice the half's), ``-int u_y``."""
         uy = self.state.components[0][1]
-        return -2.0 * float(ngsolve.Integrate(uy, self.mesh, BND, definedon=self.mesh.Boundaries(name)))
+        return -self.copies * float(ngsolve.Integrate(uy, self.mesh, BND, definedon=self.mesh.Boundaries(name)))
 
 
 def _march(forms: _Forms, dt: float, tol: float, max_steps: int, history: list, stage: dict, reference: float):
@@ -333,13 +337,44 @@ def _march(forms: _Forms, dt: float, tol: float, max_steps: int, history: list, 
     return 26, max_steps, newton_its, forms.steady_residual() / r0
 
 
-def _mesh(case, maxh, orifice_maxh):
-    return ngsolve.Mesh(silo_geometry(case, orifice_maxh).GenerateMesh(maxh=maxh, grading=0.25))
+def _mesh(case, maxh, orifice_maxh, whole=False):
+    mesh = silo_geometry(case, orifice_maxh).GenerateMesh(maxh=maxh, grading=0.25)
+    return ngsolve.Mesh(_mirrored(mesh) if whole else mesh)
+
+
+def _mirrored(half):
+    """The whole silo's mesh: the half mesh and its mirror image in ``x = 0``, joined on the axis (which is
+    no longer a boundary), so that the whole silo's discrete problem is exactly symmetric."""
+    from netgen.meshing import Element1D, Element2D, FaceDescriptor, Mesh, MeshPoint, Pnt
+
+    out = Mesh(dim=2)
+    coords = half.Coordinates()
+    points = [out.Add(MeshPoint(Pnt(x, y, 0.0))) for x, y in coords[:, :2]]
+    images = [points[i] if abs(x) < 1e-12 else out.Add(MeshPoint(Pnt(-x, y, 0.0)))
+              for i, (x, y) in enumerate(coords[:, :2])]
+    out.Add(FaceDescriptor(surfnr=1, domin=1, bc=1))
+    for el in half.Elements2D():
+        v = [p.nr - 1 for p in el.vertices]
+        out.Add(Element2D(1, [points[i] for i in v]))
+        out.Add(Element2D(1, [images[i] for i in v[::-1]]))   # reversed: the image keeps the orientation
+    names = {}
+    for el in half.Elements1D():
+        name = half.GetBCName(el.index - 1)
+        if name == "axis":
+            continue
+        if name not in names:
+            names[name] = len(names) + 1
+            out.SetBCName(names[name] - 1, name)
+        v = [p.nr - 1 for p in el.vertices]
+        out.Add(Element1D([points[i] for i in v], index=names[name]))
+        out.Add(Element1D([images[i] for i in v[::-1]], index=names[name]))
+    return out
 
 
 def solve_silo(case: Silo, *, order: int = 2, maxh: float = 2.0, orifice_maxh: float = 0.25,
                pressure_floor: float = 1e-2, regularisation: float = 1e-2, rate_floor: float = 1e-10,
-               tol: float = 1e-8, max_steps: int = 400) -> SiloResult:
+               tol: float = 1e-8, max_steps: int = 400, whole: bool = False,
+               quadrature_bonus: int | None = None) -> SiloResult:
     """Solve the silo's steady flow by pseudo-time marching and continuation in the pressure floor.
 
     See :mod:`ngflow.fem.silo` for the equations.
@@ -363,6 +398,15 @@ def solve_silo(case: Silo, *, order: int = 2, maxh: float = 2.0, orifice_maxh: f
         Each stage stops when the steady residual has fallen by this factor, in (0, 1e-4].
     max_steps : int
         Pseudo-time steps per stage, >= 1.
+    whole : bool
+        Solve the whole silo, on the half mesh and its mirror image, instead of the half with the symmetry
+        line (twice the dofs; a check of the symmetry condition). The two agree to the quadrature error of
+        the law's kinks, which NGSolve's triangle rules, not symmetric under the mirror, integrate slightly
+        differently on the two halves (measured on the small silo of the tests: Q 7e-4 apart with the default
+        bonus, 1.4e-5 with ``quadrature_bonus = 6 order``).
+    quadrature_bonus : int, optional
+        Extra quadrature degrees for the fluidity equation's terms (``k``, ``g_loc``: kinked at
+        ``mu = mu_s``), 0-20; default ``2 order``.
 
     Returns
     -------
@@ -382,13 +426,16 @@ def solve_silo(case: Silo, *, order: int = 2, maxh: float = 2.0, orifice_maxh: f
     rate_floor = check_real("rate_floor", rate_floor, low=0.0, high=1e-3, high_open=False)
     tol = check_real("tol", tol, low=0.0, high=1e-4, high_open=False)
     max_steps = check_int("max_steps", max_steps, low=1)
+    whole = check_bool("whole", whole)
+    bonus = 2 * order if quadrature_bonus is None else check_int("quadrature_bonus", quadrature_bonus, low=0,
+                                                                 high=20)
 
     t_start = time.perf_counter()
     floors = [_DELTA_START]
     while floors[-1] > delta * (1.0 + 1e-9):
         floors.append(max(floors[-1] / 2.0, delta))
     history: list = []
-    forms = _Forms(case, _mesh(case, maxh, orifice_maxh), order, eps, _DELTA_START, rate_floor)
+    forms = _Forms(case, _mesh(case, maxh, orifice_maxh, whole), order, eps, _DELTA_START, rate_floor, bonus)
     t_mesh = time.perf_counter() - t_start
     forms.rest()
     reference = forms.steady_residual()   # the residual of the silo at rest: the scale of the tolerance
@@ -506,7 +553,7 @@ class SiloResult(FieldResult):
         forms, case = self.forms, self.case
         q, q_top = forms.flux("orifice"), forms.flux("top")
         slow = self.STAGNANT_SPEED * abs(q) / case.width
-        area = case.width * case.height / 2.0
+        area = case.width * case.height / forms.copies
         stagnant = ngsolve.Integrate(ngsolve.IfPos(slow - ngsolve.Norm(forms.state.components[0]), 1.0, 0.0),
                                      forms.mesh, order=2 * self.order + 2) / area
         probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
