@@ -360,3 +360,31 @@ def test_stored_example_case_loads():
                               pk.diameter[outer].min())
     assert hole < 0.8
 
+
+def test_stored_run_reads_and_balances():
+    """examples/dem/paper3d/annular3d-R10-W4-V1 (regenerate: ngflow dem run annular3d_R10_W4_V1.toml; 36 min):
+    its profile reads as the model's annular case at R = 10 (rows r <= 2R, provenance dimension 3, flagged not
+    steady); in its profiles the outer wall sits within 0.1 d of 2R and the torque 2 pi r^2 W Pi_rt of the
+    shells more than 1.5 d from the walls is within 5 % of the inner wall's 2 pi R^2 W S from its series
+    (3.7 % measured); v_theta falls by more than two decades across the gap."""
+    from ngflow.io.spec import read_dataset
+    from ngflow.io.tables import read_table
+
+    folder = os.path.join(ROOT, "examples", "dem", "paper3d", "annular3d-R10-W4-V1")
+    ds = read_dataset(os.path.join(folder, "profile.toml"))
+    assert ds.geometry == "annular" and ds.parameters["radius"] == pytest.approx(10.0, abs=1e-9)
+    assert np.all(ds.x <= 20.0) and ds.provenance["inputs"]["dimension"] == 3 and ds.provenance["steady"] is False
+    import json
+
+    with open(os.path.join(folder, "summary.json"), encoding="utf-8") as fh:
+        summary = json.load(fh)
+    sc = summary["scalars"]
+    assert abs(sc["outer_surface"] - 20.0) < 0.1
+    t = read_table(os.path.join(folder, "profiles.csv"))
+    series = read_table(os.path.join(folder, "series.csv"))
+    s_wall = series["wall_shear_stress"][series["time"] > summary["average"][0]].mean()
+    inner = (t["r"] > sc["inner_surface"] + 1.5) & (t["r"] < sc["outer_surface"] - 1.5)
+    wall = 2 * math.pi * sc["inner_surface"] ** 2 * sc["width"] * s_wall
+    assert t["torque"][inner].mean() == pytest.approx(wall, rel=0.05)
+    assert t["velocity"][0] / t["velocity"][-1] > 100
+
