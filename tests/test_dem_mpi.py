@@ -42,6 +42,24 @@ def test_ranks_launch_mpiexec_beside_lmp_and_read_the_rate(tmp_path):
     assert run_lammps("in.x", str(tmp_path), "log.x", lmp=lmp)["atom_steps_per_second"] == pytest.approx(6.283e6)
 
 
+def test_bad_ranks_are_refused(tmp_path, capsys):
+    """ranks < 1 is refused before anything runs: run_case raises InputError naming ranks; the CLI's
+    --ranks 0 prints one line naming --ranks and its range and exits 2."""
+    from ngflow.cli import main
+    from ngflow.dem.run import run_case
+    from ngflow.errors import InputError
+
+    with pytest.raises(InputError, match="ranks"):
+        run_case(case_from_dict(_CASE), tmp_path / "run", ranks=0)
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "c.toml").write_text('geometry = "planar_shear"\n')
+    with pytest.raises(SystemExit) as info:
+        main(["dem", "run", str(tmp_path / "c.toml"), "--ranks", "0"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--ranks" in err[0] and "[1, 4096]" in err[0]
+
+
 # ---------------------------------------------------------------------------------------------------------
 # 1 and 2 ranks of one tiny case
 # ---------------------------------------------------------------------------------------------------------
