@@ -194,6 +194,10 @@ def test_cylindrical_coarse_grain_known_answers():
                        ("stress_rz", q), ("pressure", (2 * p0 + p1) / 3), ("torque", T)):
         assert f[key][inner] == pytest.approx(value, rel=0.02), key
     assert np.abs(f["stress_tz"][inner]).max() < 0.01
+    # the contact part alone: the imposed virial (the kinetic part, 0.01^2 rho, is 1e-6 of it)
+    for key, value in (("contact_normal_stress_rr", p0), ("contact_normal_stress_zz", p1), ("contact_stress_rz", q)):
+        assert f[key][inner] == pytest.approx(value, rel=0.02), key
+    assert f["contact_shear_stress"][inner] == pytest.approx(T / (2 * math.pi * r[inner] ** 2 * W), rel=0.02)
     assert f["mu"][inner] == pytest.approx(np.abs(f["shear_stress"][inner]) / f["pressure"][inner], rel=1e-12)
     assert f["inertial_number"][inner] == pytest.approx(np.abs(f["shear_rate"][inner]) / np.sqrt(
         f["pressure"][inner]), rel=1e-12)

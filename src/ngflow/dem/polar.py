@@ -51,6 +51,7 @@ POLAR_FIELDS = {
     "velocity": "d sqrt(P/m)", "radial_velocity": "d sqrt(P/m)", "angular_velocity": "sqrt(P/m)",
     "packing_fraction": "1", "density": "m / d^2", "pressure": "P", "shear_stress": "P", "tau": "P",
     "normal_stress_rr": "P", "normal_stress_tt": "P", "kinetic_pressure": "P", "contact_shear_stress": "P",
+    "contact_normal_stress_rr": "P", "contact_normal_stress_tt": "P",
     "mu": "1", "mu_tau": "1", "shear_rate": "sqrt(P/m)", "inertial_number": "1", "fluctuation": "d sqrt(P/m)",
     "torque": "P d^2",
 }
@@ -59,7 +60,7 @@ POLAR_FIELDS_3D = {
     "velocity": "sqrt(P/rho_s)", "radial_velocity": "sqrt(P/rho_s)", "axial_velocity": "sqrt(P/rho_s)",
     "angular_velocity": "sqrt(P/rho_s) / d", "density": "rho_s", "shear_rate": "sqrt(P/rho_s) / d",
     "fluctuation": "sqrt(P/rho_s)", "torque": "P d^3", "normal_stress_zz": "P", "stress_rz": "P",
-    "stress_tz": "P",
+    "stress_tz": "P", "contact_normal_stress_zz": "P", "contact_stress_rz": "P", "contact_stress_tz": "P",
 }
 
 
@@ -207,13 +208,16 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
                 "axial_velocity": uz, "normal_stress_zz": pzz,
                 "stress_rz": (tot["Krz"] - M * ur * uz) / A + tot["Crz"] / A,
                 "stress_tz": (tot["Ktz"] - M * ut * uz) / A + tot["Ctz"] / A,
+                "contact_normal_stress_zz": tot["Czz"] / A, "contact_stress_rz": tot["Crz"] / A,
+                "contact_stress_tz": tot["Ctz"] / A,
             }
             return {**extra,
                 "velocity": ut, "radial_velocity": ur, "angular_velocity": omega,
                 "packing_fraction": tot["V"] / A, "density": tot["M"] / A, "pressure": p, "shear_stress": prt,
                 "tau": np.sqrt((0.5 * (prr - ptt)) ** 2 + prt ** 2), "normal_stress_rr": prr,
                 "normal_stress_tt": ptt, "kinetic_pressure": (krr + ktt + kzz) / dimension,
-                "contact_shear_stress": tot["Crt"] / A,
+                "contact_shear_stress": tot["Crt"] / A, "contact_normal_stress_rr": tot["Crr"] / A,
+                "contact_normal_stress_tt": tot["Ctt"] / A,
                 "mu": np.abs(prt) / p, "mu_tau": np.sqrt((0.5 * (prr - ptt)) ** 2 + prt ** 2) / p,
                 "shear_rate": rate, "inertial_number": np.abs(rate) / np.sqrt(np.where(p > 0, p, np.nan)),
                 "fluctuation": np.sqrt(np.maximum((krr + ktt + kzz) * A / M, 0.0)),
