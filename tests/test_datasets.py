@@ -291,3 +291,16 @@ def test_measured_stress_positions_equal_to_rounding_are_one_sample():
     probe = np.linspace(1.0, 19.0, 37)
     np.testing.assert_allclose(f_mu(probe), 0.02 * probe, rtol=1e-12)
     np.testing.assert_allclose(f_p(probe), 1.0, rtol=1e-12)
+
+
+def test_a_measured_stress_with_every_row_next_to_a_wall_is_refused_by_name(tmp_path):
+    """All rows within stress.exclude_walls of a wall (a narrow DEM cell) leave no sample: an InputError
+    naming the setting, not NumPy's error from an empty selection."""
+    x = np.linspace(0.5, 3.5, 4)
+    f = _profile_csv(tmp_path, x, np.linspace(0.1, 1.0, x.size), {"mu": np.full_like(x, 0.4), "P": np.ones_like(x)})
+    ds = dataset_from_spec({"file": f, "geometry": {"type": "planar", "height": 4.0, "wall_speed": 1.0},
+                            "columns": {"mu": "mu", "pressure": "P"}, "stress": {"source": "measured",
+                                                                                 "exclude_walls": 2.0}})
+    with pytest.raises(InputError, match=r"needs >= 4 distinct positions away from the walls "
+                                         r"\(stress.exclude_walls\), got 0"):
+        ds.stress_interpolants()

@@ -438,12 +438,13 @@ class ProfileDataset:
         # positions equal to within rounding (a folded chute's -x and x written to 15 digits) are one sample:
         # kept apart, their 1e-15 spacing makes the interpolant's slopes blow up
         scale = max(1.0, float(np.max(np.abs(x)))) if x.size else 1.0
-        new_group = np.concatenate([[True], np.diff(x) > 1e-9 * scale])
+        new_group = np.diff(x, prepend=-np.inf) > 1e-9 * scale   # (an empty selection has no group at all)
         inv = np.cumsum(new_group) - 1
-        ux = np.bincount(inv, weights=x) / np.bincount(inv)
-        if ux.size < 4:
+        distinct = int(new_group.sum())
+        if distinct < 4:
             raise InputError(f"{self.name}: the measured stress needs >= 4 distinct positions away from the "
-                             f"walls (stress.exclude_walls), got {ux.size}")
+                             f"walls (stress.exclude_walls), got {distinct}")
+        ux = np.bincount(inv, weights=x) / np.bincount(inv)
         mu_u = np.bincount(inv, weights=mu) / np.bincount(inv)
         p_u = np.bincount(inv, weights=p) / np.bincount(inv)
         # the pressure is continued linearly to the walls, but never below half its smallest measured value:
