@@ -237,3 +237,23 @@ def test_bad_silo_options_are_refused(options, match):
 
     with pytest.raises(InputError, match=match):
         ngflow.solve(fem.Silo(**SMALL), **{**MESH, **options})
+
+
+def test_the_silo_example_runs_and_its_flow_rates_follow_beverloo(monkeypatch, tmp_path, capsys):
+    """examples/fem/silo.py in its short run (D = 4, 6, 8, maxh 3, orifice edges 0.5; ~20 s): every solve
+    converges, both laws fit Q = C (D - k)**1.5 to better than 2 % (measured rms 0.63 % and 0.51 %, C 1.41
+    and 1.44, k 1.44 and 1.31), the nonlocal law drains slower than the local one at every D, and the table
+    and the figure are written."""
+    import pathlib
+    import runpy
+    import sys
+
+    script = pathlib.Path(__file__).resolve().parent.parent / "examples" / "fem" / "silo.py"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [str(script)])
+    rows, fits = runpy.run_path(str(script), run_name="silo_example")["main"]([])
+    assert all(r["nonlocal_converged"] and r["local_converged"] for r in rows)
+    assert set(fits) == {"nonlocal", "local (delta 0.1)"}
+    assert all(f["rms"] < 0.02 and 1.0 < f["C"] < 2.0 and 0.5 < f["k"] < 2.5 for f in fits.values()), fits
+    assert all(r["Q_nonlocal_delta0.1"] < r["Q_local_delta0.1"] for r in rows)
+    assert (tmp_path / "silo.csv").exists() and (tmp_path / "silo.png").stat().st_size > 0

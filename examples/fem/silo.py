@@ -22,8 +22,9 @@ and Q(D) with the Beverloo fits).
 Run::
 
     python examples/fem/silo.py --full     # D = 3, 4, 5, 6, 8, 10; the stored table and figure,
-                                           # examples/fem/silo/ (~20-30 min on two busy cores)
-    python examples/fem/silo.py            # D = 4, 6, 8 on a coarser mesh, into the current folder (~5 min)
+                                           # examples/fem/silo/ (~5 min on two busy cores)
+    python examples/fem/silo.py            # D = 4, 6, 8 on a coarser mesh (maxh 3, orifice edges 0.5),
+                                           # into the current folder (~20 s)
 
 Reference: Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15, 260 (1961); Kamrin & Koval, PRL 108,
 178301 (2012); Staron, Lagree & Popinet, Phys. Fluids 24, 103301 (2012); Dunatunga & Kamrin, JFM 779,
