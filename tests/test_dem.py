@@ -12,8 +12,10 @@ import shutil
 import numpy as np
 import pytest
 
-from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, initial_packing, load_case
-from ngflow.dem.coarse import Frame, coarse_grain, disk_strip_weights, read_dump, write_profile_datasets
+from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, load_case
+from ngflow.dem.packing import initial_packing
+from ngflow.dem.coarse import Frame, coarse_grain, disk_strip_weights, read_dump
+from ngflow.dem.pipeline import write_profile_datasets
 from ngflow.dem.lammps_input import data_file, input_script
 from ngflow.dem.run import detect_steady
 from ngflow.errors import InputError

@@ -10,7 +10,8 @@ import os
 import numpy as np
 import pytest
 
-from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, initial_packing, load_case
+from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, load_case
+from ngflow.dem.packing import initial_packing
 from ngflow.dem.coarse import Frame, coarse_grain, sphere_slab_weights
 from ngflow.dem.lammps_input import data_file, input_script
 from ngflow.errors import InputError
@@ -187,7 +188,7 @@ def test_chute_of_spheres_balances_momentum(tmp_path):
     the shear stress grows across the chute as rho (g - a) (a from the centre-velocity series, the run still
     accelerating) within 15 %."""
     exe = _lmp()
-    from ngflow.dem.coarse import coarse_grain_case
+    from ngflow.dem.pipeline import coarse_grain_case
     from ngflow.dem.run import read_series, run_case
 
     case = case_from_dict({"geometry": "chute", "dimension": 3, "grains": {"count": 200},

@@ -12,8 +12,8 @@ import os
 import numpy as np
 import pytest
 
-from ngflow.dem.cases import (FIXED_WALL, FLOW, MOVING_WALL, annulus_grain_count, case_from_dict, case_to_toml,
-                              initial_packing, load_case)
+from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, load_case
+from ngflow.dem.packing import annulus_grain_count, initial_packing
 from ngflow.dem.coarse import Frame, read_dump
 from ngflow.dem.lammps_input import data_file, input_script
 from ngflow.dem.polar import coarse_grain_polar, write_annular_datasets
@@ -305,7 +305,7 @@ def test_annulus_dataset_reads_and_fits(annulus, tmp_path):
     the boundary velocity is the wall speed less the measured slip, rows stop at r = 2R; written again with the
     stress of rings 1 d from the walls kept (this gap is 5 d), ngflow.fit runs on it as written."""
     import ngflow
-    from ngflow.dem.coarse import coarse_grain_case
+    from ngflow.dem.pipeline import coarse_grain_case
     from ngflow.io.spec import read_dataset
     from ngflow.io.tables import read_table
 

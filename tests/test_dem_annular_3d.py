@@ -15,8 +15,8 @@ import pytest
 from scipy import stats
 from scipy.spatial import cKDTree
 
-from ngflow.dem.cases import (FIXED_WALL, FLOW, MOVING_WALL, annulus_grain_count, case_from_dict, case_to_toml,
-                              initial_packing, load_case)
+from ngflow.dem.cases import FIXED_WALL, FLOW, MOVING_WALL, case_from_dict, case_to_toml, load_case
+from ngflow.dem.packing import annulus_grain_count, initial_packing
 from ngflow.dem.coarse import Frame, read_dump
 from ngflow.dem.cylindrical import cylinder_wall, wall_hole_diameter
 from ngflow.dem.lammps_input import data_file, input_script
@@ -324,7 +324,7 @@ def test_dataset_round_trip_through_the_fit_reader(annulus3d, tmp_path):
     boundary velocity V less the measured slip, provenance dimension 3; written again with the stress of
     shells 1 d from the walls kept (this gap is 4 d), ngflow.fit with a 3D material fits A on it."""
     import ngflow
-    from ngflow.dem.coarse import coarse_grain_case
+    from ngflow.dem.pipeline import coarse_grain_case
     from ngflow.io.spec import read_dataset
     from ngflow.io.tables import read_table
 

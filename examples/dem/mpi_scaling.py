@@ -26,7 +26,8 @@ import subprocess
 
 
 def main(argv=None) -> dict:
-    from ngflow.dem.cases import case_from_dict, initial_packing
+    from ngflow.dem.cases import case_from_dict
+    from ngflow.dem.packing import initial_packing
     from ngflow.dem.lammps_input import chunk_steps, input_script, write_inputs
     from ngflow.dem.run import run_lammps
 

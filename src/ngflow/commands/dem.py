@@ -131,7 +131,7 @@ def run_and_write(case, run_dir, out, *, lmp=None, ranks=1, resume=False, force=
     import numpy as np
 
     from ..dem.cases import case_to_toml
-    from ..dem.coarse import coarse_grain_case, write_profile_datasets
+    from ..dem.pipeline import coarse_grain_case, write_profile_datasets
     from ..dem.run import read_series, run_case
     from ..io.atomic import write_folder
     from ..io.tables import write_csv

@@ -29,9 +29,9 @@ __all__ = ["DemCase", "load_case", "initial_packing", "write_inputs", "run_case"
            "write_profile_datasets", "annulus_grain_count"]
 
 __getattr__, __dir__ = lazy_namespace(__name__, {
-    "DemCase": ".cases", "load_case": ".cases", "initial_packing": ".cases", "annulus_grain_count": ".cases",
+    "DemCase": ".cases", "load_case": ".cases", "initial_packing": ".packing", "annulus_grain_count": ".packing",
     "write_inputs": ".lammps_input",
     "run_case": ".run", "detect_steady": ".run",
     "read_dump": ".coarse", "coarse_grain": ".coarse", "Profiles": ".coarse",
-    "write_profile_datasets": ".coarse", "coarse_grain_case": ".coarse", "coarse_grain_polar": ".polar",
+    "write_profile_datasets": ".pipeline", "coarse_grain_case": ".pipeline", "coarse_grain_polar": ".polar",
 }, ("cases", "lammps_input", "run", "coarse", "polar", "cylindrical"))

@@ -35,8 +35,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Frame", "read_dump", "at_wall", "disk_strip_weights", "coarse_grain", "coarse_grain_case", "Profiles",
-           "write_profile_datasets", "PROFILE_FIELDS"]
+__all__ = ["Frame", "read_dump", "at_wall", "disk_strip_weights", "coarse_grain", "Profiles", "write_slab_datasets",
+           "PROFILE_FIELDS"]
 
 #: Fields of a :class:`Profiles`, each with an ``_error``: name -> unit.
 PROFILE_FIELDS = {
@@ -372,17 +372,6 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
                     flow_axis=fa)
 
 
-def coarse_grain_case(case, frames) -> Profiles:
-    """The profiles of a case's dumps with its averaging settings: strips across the flow (:func:`coarse_grain`)
-    or, for the annulus, rings or cylindrical shells (:func:`ngflow.dem.polar.coarse_grain_polar`)."""
-    options = {"bin_width": case.bin_width, "blocks": case.average_blocks, "pressure_unit": case.wall_pressure}
-    if case.geometry == "annular":
-        from .polar import coarse_grain_polar
-
-        return coarse_grain_polar(frames, dimension=case.dimension, **options)
-    return coarse_grain(frames, case.flow_axis, dimension=case.dimension, **options)
-
-
 def check_axis(axis) -> int:
     if axis not in (0, 1) or isinstance(axis, bool):
         raise InputError(f"flow_axis must be 0 (x) or 1 (y), got {axis!r}")
@@ -403,8 +392,9 @@ def _measured_wall(key: str, value, error) -> dict:
     return out
 
 
-def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *, exclude_walls: float = 2.0) -> list:
-    """Write the datasets of a case's profiles into ``folder`` (which must exist); return the TOML paths.
+def write_slab_datasets(profiles: Profiles, case, folder, provenance: dict, *, exclude_walls: float = 2.0) -> list:
+    """Write the datasets of a planar or chute case's profiles into ``folder`` (which must exist); return the
+    TOML paths (:func:`ngflow.dem.pipeline.write_profile_datasets` picks this or the annulus's writer).
 
     ``profile`` (every case): the model's geometry (``planar`` for both planar cases, with ``weight``
     ``= rho g d / P``, ``rho`` the binned mass over the cell's area; ``chute``), positions in the model coordinate (depth
@@ -415,8 +405,7 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     walls), each with its block error as ``_error`` (so the fit treats them as measured, with a prior).
     ``mu_I`` (``planar_shear`` only): the bins further than ``exclude_walls`` from both walls
     as (I, mu) pairs for the local law. ``profiles.csv``: every field with its error. A planar case at wall
-    speed 0 (a static packing) writes ``profiles.csv`` only. The annulus's datasets are
-    :func:`ngflow.dem.polar.write_annular_datasets`'.
+    speed 0 (a static packing) writes ``profiles.csv`` only.
 
     Parameters
     ----------
@@ -428,10 +417,6 @@ def write_profile_datasets(profiles: Profiles, case, folder, provenance: dict, *
     exclude_walls : float
         Distance [d] from a wall within which bins are left out of the stress field and of ``mu_I``.
     """
-    if case.geometry == "annular":
-        from .polar import write_annular_datasets
-
-        return write_annular_datasets(profiles, case, folder, provenance, exclude_walls=exclude_walls)
     from ..io.spec import write_dataset
     from ..io.tables import write_csv
 

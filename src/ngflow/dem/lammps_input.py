@@ -29,7 +29,8 @@ import math
 
 import numpy as np
 
-from .cases import DISK_DENSITY, FIXED_WALL, FLOW, MOVING_WALL, DemCase, Packing, initial_packing
+from .cases import DISK_DENSITY, FIXED_WALL, FLOW, MOVING_WALL, DemCase, Packing
+from .packing import initial_packing
 
 __all__ = ["data_file", "input_script", "write_inputs", "SERIES_COLUMNS", "DUMP_COLUMNS", "chunk_steps"]
 
