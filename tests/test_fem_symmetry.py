@@ -124,3 +124,50 @@ def test_the_half_silo_on_its_symmetry_line_matches_the_whole_silo_on_the_mirror
     assert np.abs(u_image[:, 1] - u_whole[:, 1]).max() < 5e-4 * scale
     g_gap = half.evaluate(points, "fluidity") - whole.evaluate(points, "fluidity")
     assert np.abs(g_gap).max() < 1e-3 * half.fluidity.max()
+
+
+HALF_CHUTE_CASE = f"""
+kind = "flow"
+label = "half chute"
+
+[geometry]
+shape = "rectangle"
+x0 = 0.0
+x1 = 2.0
+y0 = 0.0
+y1 = {W / 2}
+periodic = true
+
+[flow]
+body_force = [{WG}, 0.0]
+
+[boundary.bottom]
+symmetry = true
+
+[boundary.top]
+velocity = [0.0, 0.0]
+fluidity = "local"
+
+[solve]
+order = 3
+maxh = 1.0
+"""
+
+
+def test_a_case_file_symmetry_table_is_the_symmetry_line(tmp_path):
+    """``symmetry = true`` in a [boundary.NAME] table of a flow case is FlowBC(symmetry=True): the case file's
+    half chute gives the API's half chute (to rounding); anything else in that table is refused by name."""
+    from ngflow.fem.case_file import load_case
+
+    path = tmp_path / "half.toml"
+    path.write_text(HALF_CHUTE_CASE)
+    case = load_case(str(path))
+    assert case.problem.walls["bottom"] == fem.FlowBC(symmetry=True)
+    from_file = ngflow.solve(case.problem, **case.options)
+    direct = ngflow.solve(_chute(0.0), order=3, maxh=1.0)
+    assert from_file.success and from_file.scalars.keys() == direct.scalars.keys()
+    for key, value in direct.scalars.items():
+        assert from_file.scalars[key] == (None if value is None else pytest.approx(value, rel=1e-12)), key
+    path.write_text(HALF_CHUTE_CASE.replace("symmetry = true", "symmetry = true\nvelocity = [0.0, 0.0]"))
+    with pytest.raises(InputError, match=r"boundary.bottom.symmetry must be true, alone in its table"):
+        load_case(str(path))

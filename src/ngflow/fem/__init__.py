@@ -28,9 +28,10 @@ _EXPORTS = {
                     ".flow"),
     **dict.fromkeys(("SplitBottom", "SplitBottomResult", "solve_split_bottom"), ".split_bottom"),
     **dict.fromkeys(("Silo", "SiloResult", "solve_silo", "beverloo_fit"), ".silo"),
+    "DistributedFluidityResult": ".mpi",
 }
 _SUBMODULES = ("geometry", "meshing", "problem", "fluidity", "result", "flow", "methods", "export", "case_file",
-               "plots", "split_bottom", "silo")
+               "plots", "split_bottom", "silo", "mpi")
 
 __all__ = [*_EXPORTS, "geometry"]
 

@@ -67,7 +67,7 @@ _TOP_KEYS = ("kind", "label", "material", "geometry", "fluidity", "flow", "bound
 _OUTPUT_KEYS = ("folder", "subdivision", "plots")
 _FLUIDITY_KEYS = ("mu", "pressure", "coordinates", "default_boundary")
 _FLOW_KEYS = ("driven_wall", "pressure", "body_force", "default_fluidity")
-_WALL_KEYS = ("velocity", "pressure", "traction", "fluidity")
+_WALL_KEYS = ("velocity", "pressure", "traction", "fluidity", "symmetry")
 _FREE = "free"
 
 
@@ -182,6 +182,12 @@ def _flow_problem(spec, boundary, geometry, material, label):
             raise InputError(f"{where} must be a table ([{where}] with velocity, pressure, traction, fluidity) for "
                              f"kind = 'flow', got {wall!r}")
         check_keys(wall, _WALL_KEYS, where)
+        if "symmetry" in wall:   # a mirror line of the flow: FlowBC(symmetry=True), nothing else given there
+            if wall["symmetry"] is not True or set(wall) - {"symmetry"}:
+                raise InputError(f"{where}.symmetry must be true, alone in its table (a mirror line takes no "
+                                 f"velocity, pressure, traction or fluidity), got {dict(wall)!r}")
+            walls[name] = FlowBC(symmetry=True)
+            continue
         velocity = wall.get("velocity", [_FREE, _FREE])
         if not (isinstance(velocity, list) and len(velocity) == 2):
             raise InputError(f"{where}.velocity must be a list of two components (numbers, expressions or "
