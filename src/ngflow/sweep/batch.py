@@ -200,7 +200,10 @@ def case_inputs(cases) -> dict:
     n = len(cases)
 
     def put(name, i, value):
-        columns.setdefault(name, [None] * n)[i] = value
+        column = columns.get(name)
+        if column is None:   # (not setdefault: its default, a list of n, would be built at every call)
+            column = columns[name] = [None] * n
+        column[i] = value
 
     for i, case in enumerate(cases):
         if case is None:
