@@ -55,9 +55,10 @@ class SteadyOperator:
         # checked once per operator (cached with its mesh), read by every solve's self-check; without it the
         # blocks are meaningless, so NaN (a solve on them fails as not finite)
         self.nodes_increasing = bool(increasing)
-        if not increasing:
-            for block in (full, inner, ends):
+        for block in (full, inner, ends):
+            if not increasing:
                 block.fill(np.nan)
+            block.flags.writeable = False   # cached and shared: the rows below are read-only views
         # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
         self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = inner
         # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
@@ -76,10 +77,10 @@ class SteadyOperator:
         bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3] = self.neu_right
         bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h
         bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B] = self.beta[0], self.beta[-1]
+        bc.flags.writeable = False
         self.bc_template = bc
-        for value in vars(self).values():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
+        if isinstance(self.x, np.ndarray):
+            self.x.flags.writeable = False
 
     def weights(self, k: np.ndarray):
         """Interior weights, blended toward second order only where the mesh under-resolves xi: the compact
