@@ -1435,6 +1435,39 @@ mesh_d2phi(const MeshMap *map, double z)
     return out;
 }
 
+/* An upper bound of |phi''| on [z0, z1] (either order): the sum over phi's terms of each term's largest
+ * |second derivative| there. Each wall term's is monotone in z; a graded point's falls with |z - z_k| on
+ * either side; a smooth point's, |s| / (di^2 + s^2)^(3/2), peaks at |s| = di / sqrt(2). */
+static double
+mesh_d2bound(const MeshMap *map, double z0, double z1)
+{
+    double lo = fmin(z0, z1), hi = fmax(z0, z1), bound = 0.0;
+    if (map->has_a) {
+        double q = map->da + lo;
+        bound += 1.0 / (q * q);
+    }
+    if (map->has_b) {
+        double q = map->db + 1.0 - hi;
+        bound += 1.0 / (q * q);
+    }
+    for (Py_ssize_t k = 0; k < map->m; k++) {
+        double s0 = lo - map->centres[k], s1 = hi - map->centres[k];
+        double near = (s0 <= 0.0 && s1 >= 0.0) ? 0.0 : fmin(fabs(s0), fabs(s1));
+        double far = fmax(fabs(s0), fabs(s1));
+        if (map->graded) {
+            double u = near + map->eps, w = near + map->di, q = u * w;
+            bound += 0.5 * (u + w) / (q * sqrt(q));
+        }
+        else {
+            double peak = map->di / sqrt(2.0);
+            double a = (peak >= near && peak <= far) ? peak : (fabs(near - peak) < fabs(far - peak) ? near : far);
+            double q = map->di * map->di + a * a;
+            bound += a / (q * sqrt(q));
+        }
+    }
+    return bound;
+}
+
 static int
 mesh_arguments(Buffers *b, PyObject *const *args, MeshMap *map)
 {
@@ -1596,10 +1629,21 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
                 open_[c] = 0;
                 continue;
             }
-            pending = 1;
             Py_ssize_t a = c - c % MESH_STRIDE, bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
-            double next = zc - f / d;
-            z[c] = (next > z[a] && next < z[bnd]) ? next : 0.5 * (z[a] + z[bnd]);
+            double step_z = f / d, next = zc - step_z;
+            if (next > z[a] && next < z[bnd]) {
+                z[c] = next;
+                /* after the step phi(next) - t = phi''(xi) step^2 / 2 for some xi between: below a quarter of
+                 * the level by the bound of |phi''| there, it is resolved without another evaluation */
+                if (0.5 * mesh_d2bound(map, zc, next) * step_z * step_z <= 0.25 * level) {
+                    open_[c] = 0;
+                    continue;
+                }
+            }
+            else {
+                z[c] = 0.5 * (z[a] + z[bnd]);
+            }
+            pending = 1;
         }
     }
     /* 3. what the passes left: the bracketed Newton from where they got, inside the anchors */
