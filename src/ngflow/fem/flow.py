@@ -68,7 +68,7 @@ from ..rheology import Material, get_material
 from .meshing import check_mesh_options, coarse_mesh, curve, refine
 from .geometry import periodic_boundaries
 from .problem import FluidityProblem, _bc_text, _parse_bc, check_geometry, dirichlet_pattern, parse_conditions
-from .result import evaluate_at, l2_difference
+from .result import evaluate_at, l2_difference, vertex_attribute
 
 __all__ = ["FlowProblem", "FlowBC", "FlowResult", "NewtonStep", "solve_flow_fem", "FLOW_MESSAGES"]
 
@@ -790,17 +790,7 @@ class FlowResult(FieldResult):
         return out
 
     def __getattr__(self, name):
-        if name.startswith("_") or name in ("problem", "mesh", "state"):
-            raise AttributeError(name)
-        if name in ("x", "y"):
-            return np.array(self.mesh.ngmesh.Coordinates()[:, "xy".index(name)])
-        if name == "vertex":
-            return np.arange(self.mesh.nv)
-        if name in FLOW_FIELDS:
-            probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
-            probe.Interpolate(self.coefficient(name))
-            return np.array(probe.vec.FV().NumPy())
-        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+        return vertex_attribute(self, name, ("problem", "mesh", "state"), ("x", "y"), FLOW_FIELDS)
 
     def evaluate(self, points, field: str = "fluidity") -> np.ndarray:
         """A field at points inside the mesh, shape ``(n, 2)``; ``"velocity"`` gives shape ``(n, 2)``."""

@@ -183,6 +183,24 @@ class FluidityResult(FieldResult):
         write_vtu(path, self.mesh, {n: self.coefficient(n) for n in FIELD_UNITS}, sub)
 
 
+def vertex_attribute(result, name: str, own: tuple, axes: tuple, fields) -> np.ndarray:
+    """The vertex array a field result offers as the attribute ``name`` (its ``__getattr__``): a coordinate
+    (one of ``axes``, e.g. ``("x", "y")``), ``vertex`` (the indices), or one of ``fields`` interpolated to P1
+    at the vertices; AttributeError otherwise, and for ``own`` (attributes set in ``__init__``, looked up here
+    only while unpickling) and private names."""
+    if name.startswith("_") or name in own:
+        raise AttributeError(name)
+    if name in axes:
+        return np.array(result.mesh.ngmesh.Coordinates()[:, axes.index(name)])
+    if name == "vertex":
+        return np.arange(result.mesh.nv)
+    if name in fields:
+        probe = ngsolve.GridFunction(ngsolve.H1(result.mesh, order=1))
+        probe.Interpolate(result.coefficient(name))
+        return np.array(probe.vec.FV().NumPy())
+    raise AttributeError(f"{type(result).__name__} has no attribute {name!r}")
+
+
 def evaluate_at(mesh, cf, points) -> np.ndarray:
     """``cf`` at points of ``mesh``, shape ``(n, dim)`` (or ``(dim,)``); refused if a point is outside."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))

@@ -70,7 +70,7 @@ from .. import rheology as rh
 from ..errors import InputError, check_bool, check_choice, check_int, check_real
 from ..results.base import FieldResult
 from ..rheology import Material, get_material
-from .result import evaluate_at, write_vtu
+from .result import evaluate_at, vertex_attribute, write_vtu
 
 __all__ = ["SILO_MESSAGES", "Silo", "SiloResult", "beverloo_fit", "silo_geometry", "solve_silo"]
 
@@ -564,17 +564,7 @@ class SiloResult(FieldResult):
                 "regularisation": self.regularisation, "ndof": int(forms.space.ndof)}
 
     def __getattr__(self, name):
-        if name.startswith("_") or name in ("case", "mesh", "forms"):
-            raise AttributeError(name)
-        if name in ("x", "y"):
-            return np.array(self.mesh.ngmesh.Coordinates()[:, "xy".index(name)])
-        if name == "vertex":
-            return np.arange(self.mesh.nv)
-        if name in SILO_FIELDS:
-            probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
-            probe.Interpolate(self.coefficient(name))
-            return np.array(probe.vec.FV().NumPy())
-        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+        return vertex_attribute(self, name, ("case", "mesh", "forms"), ("x", "y"), SILO_FIELDS)
 
     def evaluate(self, points, field: str = "speed") -> np.ndarray:
         """A field at points ``(x, y)`` of the half silo, shape ``(n, 2)``."""

@@ -69,7 +69,7 @@ from .. import rheology as rh
 from ..errors import InputError, check_choice, check_int, check_real
 from ..results.base import FieldResult
 from ..rheology import Material, get_material
-from .result import evaluate_at, write_vtu
+from .result import evaluate_at, vertex_attribute, write_vtu
 
 __all__ = [
     "SPLIT_BOTTOM_MESSAGES",
@@ -582,17 +582,7 @@ class SplitBottomResult(FieldResult):
                 "aspect": case.aspect, "regularisation": self.regularisation, "ndof": int(self.forms.space.ndof)}
 
     def __getattr__(self, name):
-        if name.startswith("_") or name in ("case", "mesh", "forms"):
-            raise AttributeError(name)
-        if name in ("r", "z"):
-            return np.array(self.mesh.ngmesh.Coordinates()[:, "rz".index(name)])
-        if name == "vertex":
-            return np.arange(self.mesh.nv)
-        if name in SPLIT_BOTTOM_FIELDS:
-            probe = ngsolve.GridFunction(ngsolve.H1(self.mesh, order=1))
-            probe.Interpolate(self.coefficient(name))
-            return np.array(probe.vec.FV().NumPy())
-        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+        return vertex_attribute(self, name, ("case", "mesh", "forms"), ("r", "z"), SPLIT_BOTTOM_FIELDS)
 
     def evaluate(self, points, field: str = "angular_velocity") -> np.ndarray:
         """A field at points ``(r, z)`` inside the section, shape ``(n, 2)``."""
