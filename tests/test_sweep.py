@@ -397,8 +397,12 @@ def test_ctrl_c_exits_130_keeps_the_chunks_and_the_rerun_skips_them(tmp_path):
     assert proc.returncode == 130, err
     assert "ngflow: interrupted" in err and "finished chunks kept in" in err
     assert not (tmp_path / "s.nc").exists()
-    kept = len([n for n in os.listdir(side) if n.endswith(".npz")])
+    names = os.listdir(side)
+    kept = len([n for n in names if n.startswith("rows-") and n.endswith(".npz")])
     assert 3 <= kept < 600
+    # nothing half-written: no temporary chunk left behind by the interrupt (one was, before the staging held
+    # interrupts between a temporary file's creation and its cleanup's knowing of it)
+    assert not [n for n in names if n.startswith(".tmp-")], names
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert f"{kept} cases taken from the finished chunks of an earlier run, {600 - kept} solved now" in done.stdout

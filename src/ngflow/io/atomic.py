@@ -29,17 +29,20 @@ def current_umask() -> int:
     return mask
 
 
-def _stage(folder: str, name: str, content) -> str:
-    """Write ``content`` (str or bytes) to a new temporary file in ``folder``; return its path."""
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=name)
-    try:
-        data = content.encode("utf-8") if isinstance(content, str) else bytes(content)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o666 & ~current_umask())   # mkstemp makes 0600; outputs get the usual permissions
-    except BaseException:
-        os.unlink(tmp)
-        raise
+def _stage(folder: str, name: str, content, staged: list) -> str:
+    """Write ``content`` (str or bytes) to a new temporary file in ``folder``; return its path.
+
+    The path is appended to ``staged`` with interrupts held, so that it is on that list (and the caller's
+    cleanup removes it) from the moment the file exists: an interrupt between the file's creation and the
+    caller's ``try`` left it behind.
+    """
+    data = content.encode("utf-8") if isinstance(content, str) else bytes(content)
+    with _signals_deferred():
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=name)
+        staged.append(tmp)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.chmod(tmp, 0o666 & ~current_umask())   # mkstemp makes 0600; outputs get the usual permissions
     return tmp
 
 
@@ -55,16 +58,16 @@ def write_atomic(path, text) -> None:
         raise FileNotFoundError(errno.ENOENT, "no such folder for the output file", path)
     if os.path.isdir(path):
         raise IsADirectoryError(errno.EISDIR, "is a folder, not a file", path)
+    staged: list = []
     try:
-        tmp = _stage(folder, os.path.basename(path), text)
+        tmp = _stage(folder, os.path.basename(path), text, staged)
         with _signals_deferred():
-            try:
-                os.replace(tmp, path)
-            except BaseException:
-                _unlink_quietly(tmp)
-                raise
-    except OSError as exc:
-        if exc.filename != path:   # about the temporary file: say which output it was for
+            os.replace(tmp, path)
+            staged.clear()   # renamed: nothing left to remove
+    except BaseException as exc:
+        for tmp in staged:
+            _unlink_quietly(tmp)
+        if isinstance(exc, OSError) and exc.filename != path:   # about the temporary file: name the output
             raise OSError(exc.errno, exc.strerror, path) from None
         raise
 
@@ -82,15 +85,16 @@ def write_files(folder, files: dict) -> list:
         raise InputError(f"out must be a folder; {folder!r} is a file")
     _check_names(files)
     os.makedirs(folder, exist_ok=True)
-    staged = []
+    staged, pending = [], []
     try:
         for name, content in files.items():
-            staged.append((_stage(folder, name, content), os.path.join(folder, name)))
+            staged.append((_stage(folder, name, content, pending), os.path.join(folder, name)))
         with _signals_deferred():
             for tmp, path in staged:
                 os.replace(tmp, path)
+            pending.clear()
     except BaseException:
-        for tmp, _ in staged:
+        for tmp in pending:
             _unlink_quietly(tmp)
         raise
     return [path for _, path in staged]
