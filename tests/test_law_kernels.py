@@ -112,6 +112,8 @@ def test_tracer_refuses_what_it_cannot_print():
     x = graph.add("input", (0,), True)
     with pytest.raises(TypeError, match="truth value"):
         bool(x)       # a law that branched on an array value could not be printed as one loop
+    with pytest.raises(TypeError, match="cannot be compared"):
+        x == 0.0      # nor one that compared one (the default == would quietly compare identities)
     with pytest.raises(TypeError, match="scalar exponent"):
         x ** x
     with pytest.raises(TypeError, match="numbers only"):

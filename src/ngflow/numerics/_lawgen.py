@@ -93,6 +93,11 @@ class Symbol:
         raise TypeError("a traced value has no truth value: the law may branch on the dimension and on "
                         "flags only (see ngflow.numerics._lawgen)")
 
+    def __eq__(self, other):   # (the default would compare identities and let a branch on values pass)
+        raise TypeError("a traced value cannot be compared: the law may branch on the dimension and on flags "
+                        "only (see ngflow.numerics._lawgen)")
+
+    __ne__ = __eq__
     __hash__ = None
 
 
