@@ -779,6 +779,7 @@ py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         Py_buffer *v;
         /* 2-D blocks, C-contiguous: read as flat memory */
         if (b.count + 2 > MAX_BUFFERS) {
+            PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
             goto done;
         }
         v = &b.views[b.count];
