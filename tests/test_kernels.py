@@ -472,3 +472,22 @@ def test_steady_operator_arrays_are_the_separate_kernels(polar):
     np.testing.assert_array_equal(op.phi, 1.0 / sj)
     backwards = SteadyOperator(x[::-1].copy(), polar, (True, False))
     assert not backwards.nodes_increasing and np.all(np.isnan(backwards.wl))
+
+
+def test_the_compiled_drive_iterate_refuses_malformed_calls():
+    import ngflow
+    from ngflow.numerics import _kernels
+    from ngflow.solvers import steady
+
+    case = ngflow.AnnularShear(radius=30.0, wall_speed=0.7)
+    ev = steady._Evaluator(case, steady._cached_operator(30.0, 60.0, 300, (0.01, 0.01), True, (True, True)))
+    n = ev.op.x.size
+    good = (np.empty((6, n)), np.empty((3, n - 2)), np.empty(n))
+    with pytest.raises(TypeError, match="DRIVE_"):
+        _kernels.drive_iterate(list(ev.level), 0.3, None, True, *good)
+    with pytest.raises(ValueError, match="fields must be"):
+        _kernels.drive_iterate(ev.level, 0.3, None, True, np.empty((5, n)), *good[1:])
+    with pytest.raises(ValueError, match="weights must be"):
+        _kernels.drive_iterate(ev.level, 0.3, None, True, good[0], np.empty((3, n)), good[2])
+    with pytest.raises(ValueError, match="length"):
+        _kernels.drive_iterate(ev.level, 0.3, None, True, good[0], good[1], np.empty(n + 1))
