@@ -109,34 +109,13 @@ def input_script(case: DemCase, chunk: int, steps: int, *, restart_in: str | Non
     f_ax, g_ax = "xy"[fa], "xy"[ga]
     L = case.length
     area = L if case.dimension == 2 else L * case.width     # the pressure-controlled wall's length or area
-    dt = case.timestep / sp
     _, sample = chunk_steps(case, case.sample_interval)
-    k_n = case.stiffness_ratio * p
-    k_t = case.tangential_ratio * k_n
     boundary = "p m p" if fa == 0 else "m p p"
-    lines = [f"# ngflow.dem: {case.name} ({case.geometry}), chunk {chunk}, {steps} steps",
-             "units lj", f"dimension {case.dimension}", "atom_style sphere", f"boundary {boundary}",
-             "newton off", "comm_modify vel yes"]
-    if restart_in is None:
-        lines += [f"read_data {data}",
-                  # mass from the diameter (disk area density 4/pi: m = 1 at d = 1; spheres rho_s = 1); the
-                  # moving wall's grains share one mass so that aveforce's equal forces move them as one body
-                  (f"set type * density/disc {DISK_DENSITY:.12g}" if case.dimension == 2
-                   else f"set type * density {SPHERE_DENSITY:.12g}"),
-                  f"set type {MOVING_WALL} mass 1.0"]
-    else:
-        lines += [f"read_restart {restart_in}"]
-    # issued again after read_restart too: with LAMMPS 2025.7 the granular pair style was not in effect after it
-    lines += ["pair_style granular",
-              f"pair_coeff * * {case.contact_model} {k_n:.12g} {case.restitution:.12g} "
-              f"damping coeff_restitution tangential linear_history {k_t:.12g} 1.0 {case.friction:.12g}"]
+    # the moving wall's grains share one mass so that aveforce's equal forces move them as one body
+    lines = _common_head(case, chunk, steps, restart_in, data, MOVING_WALL, boundary)
     n_wall = "count(wall)"
     force = f"{p * area:.12g}"
     lines += [
-        f"timestep {dt:.12g}",
-        "neighbor 0.3 bin",
-        f"neigh_modify delay 0 every 1 check yes exclude type {FIXED_WALL} {FIXED_WALL} "
-        f"exclude type {MOVING_WALL} {MOVING_WALL} exclude type {FIXED_WALL} {MOVING_WALL}",
         f"group flow type {FLOW}", f"group fixed type {FIXED_WALL}", f"group wall type {MOVING_WALL}",
         f"variable push equal -{force}/{n_wall}",
         "fix integrate flow nve/sphere" + (" disc" if case.dimension == 2 else ""),
@@ -181,6 +160,8 @@ def input_script(case: DemCase, chunk: int, steps: int, *, restart_in: str | Non
 
 def _common_head(case: DemCase, chunk: int, steps: int, restart_in, data: str, equal_mass_type: int,
                  boundary: str) -> list:
+    """The lines every script starts with: units, the grains (or the restart), the contact law, the time step
+    and the neighbour lists; the grains of ``equal_mass_type`` (a wall moved as one body) get one mass."""
     p = case.wall_pressure
     k_n = case.stiffness_ratio * p
     k_t = case.tangential_ratio * k_n
@@ -189,11 +170,14 @@ def _common_head(case: DemCase, chunk: int, steps: int, restart_in, data: str, e
              "comm_modify vel yes"]
     if restart_in is None:
         lines += [f"read_data {data}",
+                  # mass from the diameter (disk area density 4/pi: m = 1 at d = 1; spheres rho_s = 1); a wall's
+                  # grains that fixes move as one body share one mass, so that equal forces move them alike
                   (f"set type * density/disc {DISK_DENSITY:.12g}" if case.dimension == 2
                    else f"set type * density {SPHERE_DENSITY:.12g}"),
                   f"set type {equal_mass_type} mass 1.0"]
     else:
         lines += [f"read_restart {restart_in}"]
+    # issued again after read_restart too: with LAMMPS 2025.7 the granular pair style was not in effect after it
     lines += ["pair_style granular",
               f"pair_coeff * * {case.contact_model} {k_n:.12g} {case.restitution:.12g} "
               f"damping coeff_restitution tangential linear_history {k_t:.12g} 1.0 {case.friction:.12g}",
