@@ -149,6 +149,11 @@ def sphere_slab_weights(centre, radius, edges) -> np.ndarray:
     return np.diff(below, axis=1) / (4.0 / 3.0 * math.pi * r ** 3)
 
 
+def grain_volume(radius, dimension: int):
+    """A grain's area (disk, 2D) or volume (sphere, 3D) from its radius."""
+    return math.pi * radius ** 2 if dimension == 2 else 4.0 / 3.0 * math.pi * radius ** 3
+
+
 def disk_strip_weights(centre, radius, edges) -> np.ndarray:
     """Fraction of each disk's area inside each strip ``edges[b] <= g < edges[b + 1]``.
 
@@ -294,8 +299,7 @@ def coarse_grain(frames, flow_axis: int, *, bin_width: float = 1.0, blocks: int 
         sff, sgg = (s["xx"], s["yy"]) if fa == 0 else (s["yy"], s["xx"])
         wm = w * m[:, None]
         sums["M"][i] = wm.sum(0)
-        grain_volume = math.pi * r ** 2 if dimension == 2 else 4.0 / 3.0 * math.pi * r ** 3
-        sums["V"][i] = (w * grain_volume[:, None]).sum(0)
+        sums["V"][i] = (w * grain_volume(r, dimension)[:, None]).sum(0)
         sums["Mf"][i] = wm.T @ vf
         sums["Mg"][i] = wm.T @ vg
         sums["Kff"][i] = wm.T @ (vf * vf)

@@ -42,7 +42,7 @@ import os
 import numpy as np
 
 from ..errors import InputError
-from .coarse import Profiles, at_wall, disk_strip_weights, frame_source, sphere_slab_weights
+from .coarse import Profiles, at_wall, disk_strip_weights, frame_source, grain_volume, sphere_slab_weights
 
 __all__ = ["coarse_grain_polar", "POLAR_FIELDS", "POLAR_FIELDS_3D", "polar_units", "write_annular_datasets"]
 
@@ -158,8 +158,7 @@ def coarse_grain_polar(frames, *, bin_width: float = 1.0, blocks: int = 5, press
         srt = co * si * (syy - sxx) + (co * co - si * si) * sxy
         wm = w * m[:, None]
         sums["M"][i] = wm.sum(0)
-        grain_volume = 4.0 / 3.0 * math.pi * rad ** 3 if three else math.pi * rad ** 2
-        sums["V"][i] = (w * grain_volume[:, None]).sum(0)
+        sums["V"][i] = (w * grain_volume(rad, 3 if three else 2)[:, None]).sum(0)
         sums["Mt"][i] = wm.T @ vt
         sums["Mr"][i] = wm.T @ vr
         sums["Ktt"][i] = wm.T @ (vt * vt)
