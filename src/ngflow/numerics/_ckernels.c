@@ -133,6 +133,18 @@ check_nodes(Py_ssize_t n)
     return 0;
 }
 
+/* 1 if every entry of a[0..n) is finite: x - x is NaN exactly for NaN and infinite x, so the sum of the
+ * differences is 0 for finite data only (one branch-free pass the compiler vectorises) */
+static int
+all_finite(const double *a, Py_ssize_t n)
+{
+    double acc = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        acc += a[i] - a[i];
+    }
+    return acc == 0.0;
+}
+
 /* ------------------------------------------------------------------------------------------------------ */
 /* tridiagonal solves                                                                                     */
 
@@ -866,12 +878,7 @@ py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
         status = iterate_core(&a);
         if (status == 0) {
-            finite = isfinite(a.speed);
-            double acc = 0.0;
-            for (Py_ssize_t i = 0; i < n; i++) {
-                acc += u[i] - u[i];
-            }
-            finite = finite && acc == 0.0;
+            finite = isfinite(a.speed) && all_finite(u, n);
         }
         Py_END_ALLOW_THREADS
     }
@@ -1565,10 +1572,10 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
     return NAN;
 }
 
-/* The nodes of one piece: z[0] (its start, known) to z[count] (its end: known when fixed_end, else
- * solved), targets t0 + step c. Returns 0, -1 if a node did not converge, -2 without memory. */
+/* The nodes of one piece: z[0] (its start) and z[count] = z_end (its end: a graded point, or 1) are known,
+ * the targets between are t0 + step c. Returns 0, -1 if a node did not converge, -2 without memory. */
 static int
-mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double step, double z_end, int fixed_end,
+mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double step, double z_end,
            double tol, double floor_, long *bisections)
 {
     const double level = fmax(tol * step, floor_);
@@ -1580,7 +1587,7 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
             c = count;
         }
         double t = t0 + step * (double)c;
-        if (c == count && fixed_end) {
+        if (c == count) {
             z[c] = z_end;
         }
         else {
@@ -1732,7 +1739,7 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         int last = j + 2 == n_marks;
         double z_end = last ? 1.0 : map.centres[j];   /* inner marks exist only for a graded map */
         double step = (marks[j + 1] - marks[j]) / (double)count;
-        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, 1, tol, floor_, &bisections);
+        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, tol, floor_, &bisections);
         if (status < 0) {
             failed = status;
         }
@@ -1855,11 +1862,7 @@ py_first_nonfinite(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     long found = -1;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t j = 0; j < nargs && found < 0; j++) {
-        double acc = 0.0;   /* x - x is NaN exactly for NaN and infinite x */
-        for (Py_ssize_t i = 0; i < sizes[j]; i++) {
-            acc += data[j][i] - data[j][i];
-        }
-        if (acc != 0.0) {
+        if (!all_finite(data[j], sizes[j])) {
             found = (long)j;
         }
     }
