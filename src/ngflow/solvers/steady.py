@@ -26,6 +26,7 @@ geometry's kinematics, summed from the fixed wall.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
@@ -204,13 +205,11 @@ class _Evaluator:
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
         m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
-        if 0.0 < m_max < math.inf:
+        # (np.errstate costs more than these two lines: entered only where m_max makes them inf or NaN)
+        quiet = 0.0 < m_max < math.inf
+        with contextlib.nullcontext() if quiet else np.errstate(divide="ignore", invalid="ignore"):
             self.shape_rel = self.shape / m_max
             self.shape_dev = (self.shape - m_max) / m_max
-        else:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                self.shape_rel = self.shape / m_max
-                self.shape_dev = (self.shape - m_max) / m_max
         self.blended = 0
         self.level = self._level()
 
