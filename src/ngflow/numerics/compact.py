@@ -19,7 +19,6 @@ import numpy as np
 from ..cases.base import FluidityBC
 from ..errors import ConvergenceError, InputError
 from . import _kernels
-from .quadrature import derivative_diagonals, integral_weights
 
 __all__ = ["SteadyOperator", "solve_fluidity"]
 
