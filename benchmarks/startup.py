@@ -189,8 +189,7 @@ def numpy_solve(self, s, derivative, eps=None):
     u, speed, dspeed = numpy_iterate(*args)
     if not (math.isfinite(speed) and np.all(np.isfinite(u))):
         return None
-    self.last_local = (s, gl)
-    self.last_rows = (s, eps, k, gl, dgl, (wl, wd, wu))
+    self.last_rows = (s, eps, np.array([k, dk, gl, dgl, mu, excess]), (wl, wd, wu))
     return u, speed, (dspeed if derivative else None)
 
 

@@ -444,7 +444,7 @@ def test_drive_iterate_is_the_pipeline_of_its_parts():
                                            op.dl0, op.d0, op.du0, bc, ev.cu, s, True)
     np.testing.assert_array_equal(u, u2)
     assert (speed, dspeed) == (speed2, dspeed2)
-    np.testing.assert_array_equal(ev.last_rows[2], k)
+    np.testing.assert_array_equal(ev.last_rows[2][0], k)
 
 
 @pytest.mark.parametrize("polar", [False, True])

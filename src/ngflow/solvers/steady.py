@@ -267,11 +267,10 @@ class _Evaluator:
                                                                       weights, u)
         if not finite:
             return None
-        k, _, gl, dgl, _, _ = fields
         w = tuple(weights) if self.blended else (self.op.wl, self.op.wd, self.op.wu)
-        self.last_local = (s, gl)
-        # kept for the self-check of the accepted iterate, which needs the same coefficients and weights
-        self.last_rows = (s, eps, k, gl, dgl, w)
+        # kept for the accepted iterate's result and self-check: its fields (k, dk, g_loc, dg_loc/dmu, mu,
+        # mu - mu_s) and weights, which they would otherwise compute again
+        self.last_rows = (s, eps, fields, w)
         return u, speed, (dspeed if derivative else None)
 
 
@@ -479,12 +478,14 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
 
 def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, speed) -> SteadyResult:
     op = ev.op
-    mu, excess = ev.stress(s, eps)
     p = ev.pressure
     mat = ev.material
     g = op.phi * u
-    last_s, gl = getattr(ev, "last_local", (None, None))
-    if last_s != s:
+    last = getattr(ev, "last_rows", None)
+    if last is not None and last[0] == s and last[1] == eps:
+        _, _, gl, _, mu, excess = last[2]      # the accepted iterate's own
+    else:                                      # (a static case: no iterate)
+        mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
     gdot = mu * g
     inertial = rh.inertial_number(gdot, p, mat)
@@ -576,7 +577,8 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     x = op.x
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
-        k, gl, dgl, (wl, wd, wu) = last[2:]
+        k, _, gl, dgl, _, _ = last[2]
+        wl, wd, wu = last[3]
     else:
         _, k, _, gl, dgl = ev.fields(s, eps)
         wl, wd, wu, _ = op.weights(k)
