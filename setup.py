@@ -19,7 +19,7 @@ setup(
             "ngflow.numerics._ckernels",
             sources=["src/ngflow/numerics/_ckernels.c"],
             # the material law's loops, generated from ngflow/rheology/laws.py by ngflow.numerics._lawgen
-            depends=["src/ngflow/numerics/_law_generated.h"],
+            depends=["src/ngflow/numerics/_law_generated.h", "src/ngflow/numerics/_mesh.h"],
             extra_compile_args=_ARGS,
         )
     ]
