@@ -713,165 +713,178 @@ enum {
     DRIVE_LAW_INDEX = 0, DRIVE_LAW_PARAMS, DRIVE_EXPONENT, DRIVE_BASE, DRIVE_MU_S, DRIVE_SHAPE, DRIVE_SHAPE_DEV,
     DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE, DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0,
     DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP, DRIVE_GUARD, DRIVE_LIMIT, DRIVE_BC, DRIVE_ENDS, DRIVE_CU,
+    DRIVE_LOCAL_INDEX, DRIVE_LOCAL_WEIGHTS,
     DRIVE_SIZE
 };
 /* kinds of a Dirichlet end in the DRIVE_ENDS vector (kind_a, value_a, kind_b, value_b) */
 enum { END_OTHER = 0, END_LOCAL = 1, END_VALUE = 2 };
 
-/* drive_iterate(static, s, eps or None, derivative, fields, weights, u) -> (V, dV/dS, blended rows, finite)
- *
- * One drive iterate at drive stress s in one call: the friction and its excess (stress_core), the law's
- * coefficients (its generated loops, the power |mu - mu_s|^(2 alpha) by NumPy in between: the GIL is held
- * for that one call), the weights (blend_core), the Dirichlet ends' values and their S-derivatives, and
- * iterate_core: u'' = Q u - G and, with derivative, the sensitivity solve. ``fields`` (6 x n) receives
- * k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s; ``weights`` (3 x (n - 2)) the blended weights when rows were
- * blended; ``u`` the solution. ``finite`` is false if V or any u is not finite. */
-static PyObject *
-py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+/* One level read from its DRIVE_* tuple: the buffers stay held (in the caller's Buffers) for the call. */
+typedef struct {
+    Py_ssize_t n;
+    const LawKernel *kernel, *local;
+    const double *par, *shape, *dev, *rel, *pressure, *sj, *lv;
+    const double *wl, *wd, *wu, *dl0, *d0, *du0, *hm, *hp;
+    const double *bc_template, *ends, *cu, *local_weights;
+    double mu_s, guard, limit;
+    double *base;
+    PyObject *base_obj, *exponent;
+} Level;
+
+/* What one drive iterate gave. */
+typedef struct {
+    double speed, dspeed;
+    Py_ssize_t blended;
+    int finite;
+} IterateOut;
+
+static int
+level_read(Buffers *b, PyObject *st, Level *L)
 {
-    if (check_nargs("drive_iterate", nargs, 7) < 0) {
-        return NULL;
-    }
-    PyObject *st = args[0];
     if (!PyTuple_Check(st) || PyTuple_GET_SIZE(st) != DRIVE_SIZE) {
-        PyErr_SetString(PyExc_TypeError, "drive_iterate: the static data must be a tuple in the DRIVE_* layout");
-        return NULL;
+        PyErr_SetString(PyExc_TypeError, "the drive's static data must be a tuple in the DRIVE_* layout");
+        return -1;
     }
-    Buffers b = {.count = 0};
-    PyObject *result = NULL, *powered = NULL;
-    Py_buffer pw_view = {0};
-    int have_pw = 0;
-    const LawKernel *kernel;
-    if (law_index(PyTuple_GET_ITEM(st, DRIVE_LAW_INDEX), &kernel) < 0) {
-        return NULL;
+#define ITEM(i) PyTuple_GET_ITEM(st, i)
+    if (law_index(ITEM(DRIVE_LAW_INDEX), &L->kernel) < 0 || law_index(ITEM(DRIVE_LOCAL_INDEX), &L->local) < 0) {
+        return -1;
     }
-    if (kernel->n_stages != 2 || kernel->n_powers[0] != 1 || kernel->n_inputs != 3 || kernel->n_outputs != 4) {
-        PyErr_SetString(PyExc_ValueError, "drive_iterate needs the law kernel 'nonlocal' (one array power)");
-        return NULL;
+    const LawKernel *k = L->kernel, *l = L->local;
+    if (k->n_stages != 2 || k->n_powers[0] != 1 || k->n_inputs != 3 || k->n_outputs != 4) {
+        PyErr_SetString(PyExc_ValueError, "a drive level needs the law kernel 'nonlocal' (one array power)");
+        return -1;
     }
-    double s = PyFloat_AsDouble(args[1]);
-    int use_eps = args[2] != Py_None;
-    double eps = use_eps ? PyFloat_AsDouble(args[2]) : 0.0;
-    int derivative = PyObject_IsTrue(args[3]);
-    double mu_s = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_MU_S));
-    double guard = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_GUARD));
-    double limit = PyFloat_AsDouble(PyTuple_GET_ITEM(st, DRIVE_LIMIT));
-    if (derivative < 0 || PyErr_Occurred()) {
-        return NULL;
+    if (l->n_stages != 1 || l->n_inputs != 3 || l->n_outputs != 3) {
+        PyErr_SetString(PyExc_ValueError, "a drive level needs the law kernel 'local' as its local law");
+        return -1;
     }
-    Py_ssize_t n = -1, m2;
-    const double *shape = vector(&b, PyTuple_GET_ITEM(st, DRIVE_SHAPE), &n, 0, "shape");
-    if (shape == NULL || check_nodes(n) < 0) {
-        goto done;
+    L->mu_s = PyFloat_AsDouble(ITEM(DRIVE_MU_S));
+    L->guard = PyFloat_AsDouble(ITEM(DRIVE_GUARD));
+    L->limit = PyFloat_AsDouble(ITEM(DRIVE_LIMIT));
+    if (PyErr_Occurred()) {
+        return -1;
     }
-    m2 = n - 2;
-    const double *par = input(&b, PyTuple_GET_ITEM(st, DRIVE_LAW_PARAMS), LAW_NPARAMS, "law params");
-    PyObject *base_obj = PyTuple_GET_ITEM(st, DRIVE_BASE);
-    double *base = par == NULL ? NULL : output(&b, base_obj, n, "base");
-    const double *full[5];
-    static const int full_at[] = {DRIVE_SHAPE_DEV, DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE};
-    for (int i = 0; base != NULL && i < 5; i++) {
-        if ((full[i] = input(&b, PyTuple_GET_ITEM(st, full_at[i]), n, "a level array")) == NULL) {
-            goto done;
+    L->n = -1;
+    if ((L->shape = vector(b, ITEM(DRIVE_SHAPE), &L->n, 0, "shape")) == NULL || check_nodes(L->n) < 0) {
+        return -1;
+    }
+    const Py_ssize_t n = L->n, m2 = n - 2;
+    L->base_obj = ITEM(DRIVE_BASE);
+    L->exponent = ITEM(DRIVE_EXPONENT);
+    if ((L->par = input(b, ITEM(DRIVE_LAW_PARAMS), LAW_NPARAMS, "law params")) == NULL ||
+        (L->base = output(b, L->base_obj, n, "base")) == NULL) {
+        return -1;
+    }
+    const double **full[] = {&L->dev, &L->rel, &L->pressure, &L->sj, &L->lv, &L->cu, &L->local_weights};
+    static const int full_at[] = {DRIVE_SHAPE_DEV, DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE,
+                                  DRIVE_CU, DRIVE_LOCAL_WEIGHTS};
+    for (int i = 0; i < 7; i++) {
+        if ((*full[i] = input(b, ITEM(full_at[i]), n, "a level array")) == NULL) {
+            return -1;
         }
     }
-    const double *inner[8];
+    const double **inner[] = {&L->wl, &L->wd, &L->wu, &L->dl0, &L->d0, &L->du0, &L->hm, &L->hp};
     static const int inner_at[] = {DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0, DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP};
-    for (int i = 0; base != NULL && i < 8; i++) {
-        if ((inner[i] = input(&b, PyTuple_GET_ITEM(st, inner_at[i]), m2, "a level weight")) == NULL) {
-            goto done;
+    for (int i = 0; i < 8; i++) {
+        if ((*inner[i] = input(b, ITEM(inner_at[i]), m2, "a level weight")) == NULL) {
+            return -1;
         }
     }
-    const double *bc_template = base == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_BC), BC_SIZE, "bc");
-    const double *ends = bc_template == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_ENDS), 4, "ends");
-    const double *cu = ends == NULL ? NULL : input(&b, PyTuple_GET_ITEM(st, DRIVE_CU), n, "cu");
-    double *fields = NULL, *weights = NULL, *u = NULL;
-    if (cu != NULL) {
-        Py_ssize_t nf = 6 * n, nw = 3 * m2;
-        Py_buffer *v;
-        /* 2-D blocks, C-contiguous: read as flat memory */
-        if (b.count + 2 > MAX_BUFFERS) {
-            PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
-            goto done;
-        }
-        v = &b.views[b.count];
-        if (PyObject_GetBuffer(args[4], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
-            goto done;
-        }
-        b.count++;
-        if (v->len != nf * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
-            PyErr_SetString(PyExc_ValueError, "fields must be a writable float64 block of 6 x n");
-            goto done;
-        }
-        fields = v->buf;
-        v = &b.views[b.count];
-        if (PyObject_GetBuffer(args[5], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
-            goto done;
-        }
-        b.count++;
-        if (v->len != nw * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
-            PyErr_SetString(PyExc_ValueError, "weights must be a writable float64 block of 3 x (n - 2)");
-            goto done;
-        }
-        weights = v->buf;
-        u = output(&b, args[6], n, "u");
+    if ((L->bc_template = input(b, ITEM(DRIVE_BC), BC_SIZE, "bc")) == NULL ||
+        (L->ends = input(b, ITEM(DRIVE_ENDS), 4, "ends")) == NULL) {
+        return -1;
     }
-    if (u == NULL) {
-        goto done;
+#undef ITEM
+    return 0;
+}
+
+/* A writable C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory. */
+static double *
+block(Buffers *b, PyObject *obj, Py_ssize_t count, const char *what)
+{
+    if (b->count >= MAX_BUFFERS) {
+        PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
+        return NULL;
     }
+    Py_buffer *v = &b->views[b->count];
+    if (PyObject_GetBuffer(obj, v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+        return NULL;
+    }
+    b->count++;
+    if (v->len != count * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+        PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", what, count);
+        return NULL;
+    }
+    return v->buf;
+}
+
+/* One drive iterate at drive stress s: the friction and its excess (stress_core), the law's coefficients
+ * (its generated loops, the power |mu - mu_s|^(2 alpha) by NumPy in between: the GIL is held for that one
+ * call), the weights (blend_core), the Dirichlet ends' values and their S-derivatives, and iterate_core:
+ * u'' = Q u - G and, with derivative, the sensitivity solve. ``fields`` (6 x n) receives k, dk, g_loc,
+ * dg_loc/dmu, mu, mu - mu_s; ``weights`` (3 x (n - 2)) the blended weights when rows were blended; ``u``
+ * the solution. ``finite`` is false if V or any u is not finite. Returns 0, or -1 with a Python error. */
+static int
+level_iterate(const Level *L, double s, double eps, int use_eps, int derivative, double *fields,
+              double *weights, double *u, IterateOut *out)
+{
+    const Py_ssize_t n = L->n, m2 = n - 2;
     double *k = fields, *dk = fields + n, *gl = fields + 2 * n, *dgl = fields + 3 * n;
     double *mu = fields + 4 * n, *excess = fields + 5 * n;
-    const double *pressure = full[2], *sj = full[3], *lv = full[4];
-    const LawKernel *kk = kernel;
+    const LawKernel *kk = L->kernel;
     {
-        const double *in0[3] = {mu, pressure, excess};
-        double *out0[1] = {base};
+        const double *in0[3] = {mu, L->pressure, excess};
+        double *out0[1] = {L->base};
         Py_BEGIN_ALLOW_THREADS
-        stress_core(n, s, eps, use_eps, mu_s, shape, full[0], full[1], mu, excess);
-        kk->stage[0](n, par, in0, out0);
+        stress_core(n, s, eps, use_eps, L->mu_s, L->shape, L->dev, L->rel, mu, excess);
+        kk->stage[0](n, L->par, in0, out0);
         Py_END_ALLOW_THREADS
     }
     /* the law's ``ndarray ** float``, by NumPy (bit for bit the Python law's evaluation) */
-    powered = PyNumber_Power(base_obj, PyTuple_GET_ITEM(st, DRIVE_EXPONENT), Py_None);
+    PyObject *powered = PyNumber_Power(L->base_obj, L->exponent, Py_None);
     if (powered == NULL) {
-        goto done;
+        return -1;
     }
-    if (PyObject_GetBuffer(powered, &pw_view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
-        goto done;
+    Py_buffer pw;
+    if (PyObject_GetBuffer(powered, &pw, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        Py_DECREF(powered);
+        return -1;
     }
-    have_pw = 1;
-    if (pw_view.len != n * (Py_ssize_t)sizeof(double) || !is_float64_format(pw_view.format)) {
+    if (pw.len != n * (Py_ssize_t)sizeof(double) || !is_float64_format(pw.format)) {
+        PyBuffer_Release(&pw);
+        Py_DECREF(powered);
         PyErr_SetString(PyExc_TypeError, "the law's power did not give a float64 vector");
-        goto done;
+        return -1;
     }
     double bc[BC_SIZE];
-    memcpy(bc, bc_template, sizeof(bc));
-    Iterate a = {.n = n, .k = k, .dk = dk, .gl = gl, .dgl = dgl, .shape = shape, .sqrt_j = sj,
-                 .liouville = lv, .dl0 = inner[3], .d0 = inner[4], .du0 = inner[5], .bc = bc, .cu = cu,
+    memcpy(bc, L->bc_template, sizeof(bc));
+    const double *sj = L->sj;
+    Iterate a = {.n = n, .k = k, .dk = dk, .gl = gl, .dgl = dgl, .shape = L->shape, .sqrt_j = sj,
+                 .liouville = L->lv, .dl0 = L->dl0, .d0 = L->d0, .du0 = L->du0, .bc = bc, .cu = L->cu,
                  .s = s, .derivative = derivative, .u = u};
     Py_ssize_t blended = 0;
     int status = 0, finite = 1;
     {
-        const double *in1[4] = {mu, pressure, excess, pw_view.buf};
+        const double *in1[4] = {mu, L->pressure, excess, pw.buf};
         double *out1[4] = {k, dk, gl, dgl};
         Py_BEGIN_ALLOW_THREADS
-        kk->stage[1](n, par, in1, out1);
-        blended = blend_core(n, k, lv, inner[0], inner[1], inner[2], inner[6], inner[7], guard, limit,
+        kk->stage[1](n, L->par, in1, out1);
+        blended = blend_core(n, k, L->lv, L->wl, L->wd, L->wu, L->hm, L->hp, L->guard, L->limit,
                              weights, weights + m2, weights + 2 * m2);
-        a.wl = blended ? weights : inner[0];
-        a.wd = blended ? weights + m2 : inner[1];
-        a.wu = blended ? weights + 2 * m2 : inner[2];
+        a.wl = blended ? weights : L->wl;
+        a.wd = blended ? weights + m2 : L->wd;
+        a.wu = blended ? weights + 2 * m2 : L->wu;
         /* the Dirichlet ends' values u = sqrt(J) g and du/dS: g_loc (local) or a given value */
         for (int e = 0; e < 2; e++) {
             Py_ssize_t i = e == 0 ? 0 : n - 1;
-            int kind = (int)ends[2 * e];
+            int kind = (int)L->ends[2 * e];
             double value = 0.0, dvalue = 0.0;
             if (kind == END_LOCAL) {
                 value = sj[i] * gl[i];
-                dvalue = sj[i] * dgl[i] * shape[i];
+                dvalue = sj[i] * dgl[i] * L->shape[i];
             }
             else if (kind == END_VALUE) {
-                value = sj[i] * ends[2 * e + 1];
+                value = sj[i] * L->ends[2 * e + 1];
             }
             bc[e == 0 ? BC_VALUE_A : BC_VALUE_B] = value;
             bc[e == 0 ? BC_DVALUE_A : BC_DVALUE_B] = dvalue;
@@ -882,19 +895,230 @@ py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
         Py_END_ALLOW_THREADS
     }
+    PyBuffer_Release(&pw);
+    Py_DECREF(powered);
     if (status < 0) {
         PyErr_NoMemory();
+        return -1;
+    }
+    out->speed = a.speed;
+    out->dspeed = a.dspeed;
+    out->blended = blended;
+    out->finite = finite;
+    return 0;
+}
+
+/* drive_iterate(static, s, eps or None, derivative, fields, weights, u) -> (V, dV/dS, blended rows, finite):
+ * one level_iterate */
+static PyObject *
+py_drive_iterate(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("drive_iterate", nargs, 7) < 0) {
+        return NULL;
+    }
+    double s = PyFloat_AsDouble(args[1]);
+    int use_eps = args[2] != Py_None;
+    double eps = use_eps ? PyFloat_AsDouble(args[2]) : 0.0;
+    int derivative = PyObject_IsTrue(args[3]);
+    if (derivative < 0 || PyErr_Occurred()) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Level L;
+    double *fields, *weights, *u;
+    IterateOut out;
+    if (level_read(&b, args[0], &L) < 0 || (fields = block(&b, args[4], 6 * L.n, "fields")) == NULL ||
+        (weights = block(&b, args[5], 3 * (L.n - 2), "weights")) == NULL ||
+        (u = output(&b, args[6], L.n, "u")) == NULL ||
+        level_iterate(&L, s, eps, use_eps, derivative, fields, weights, u, &out) < 0) {
         goto done;
     }
-    result = Py_BuildValue("(ddnO)", a.speed, a.dspeed, blended, finite ? Py_True : Py_False);
+    result = Py_BuildValue("(ddnO)", out.speed, out.dspeed, out.blended, out.finite ? Py_True : Py_False);
 done:
-    if (have_pw) {
-        PyBuffer_Release(&pw_view);
-    }
-    Py_XDECREF(powered);
     release_all(&b);
     return result;
 }
+
+/* drive_newton(static, s_y, log_target, t, rtol, maxiter, fields, weights, u)
+ *     -> (t, iterations, status, residual, slope, slot, V, s, eps, blended rows)
+ *
+ * Newton's method on t = log(S/S_y - 1) for log V(S) = log_target, each iterate a level_iterate, kept
+ * inside a bracket once one is known; the whole loop in one call. ``fields`` (2 x 6 x n), ``weights``
+ * (2 x 3 x (n - 2)) and ``u`` (2 x n) hold two iterates: the best one so far (the last finite iterate above
+ * yield) in block ``slot`` and the current one in the other, so the returned best keeps its own fields.
+ * Status: 0 converged (residual |V/target - 1| <= rtol), 2 iteration limit, 3 an iterate was not finite,
+ * 4 the step stalled; ``slot`` is -1 when no iterate is an answer (then V, s, eps are NaN). Steps: the
+ * Newton step in t from dlogV/dt (the sensitivity solve), clipped to 8 and bisected into the bracket; a
+ * point numerically below yield (V not positive) moves up by 2 or halfway to the bracket's top. Close to
+ * the root (0.5 f^2 < rtol, f = log V - log_target; the next residual is then observed <= 0.2 r^2) the
+ * next iterate skips the sensitivity solve and, should it miss, a chord step with the last slope follows. */
+static PyObject *
+py_drive_newton(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("drive_newton", nargs, 9) < 0) {
+        return NULL;
+    }
+    double s_y = PyFloat_AsDouble(args[1]), log_target = PyFloat_AsDouble(args[2]);
+    double t = PyFloat_AsDouble(args[3]), rtol = PyFloat_AsDouble(args[4]);
+    long maxiter = PyLong_AsLong(args[5]);
+    if (PyErr_Occurred()) {
+        return NULL;
+    }
+    if (maxiter < 1) {
+        PyErr_SetString(PyExc_ValueError, "drive_newton: maxiter must be >= 1");
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Level L;
+    double *fields, *weights, *u;
+    if (level_read(&b, args[0], &L) < 0 || (fields = block(&b, args[6], 12 * L.n, "fields")) == NULL ||
+        (weights = block(&b, args[7], 6 * (L.n - 2), "weights")) == NULL ||
+        (u = block(&b, args[8], 2 * L.n, "u")) == NULL) {
+        goto done;
+    }
+    const Py_ssize_t n = L.n;
+    const double target = exp(log_target);
+    double lo = -INFINITY, hi = INFINITY, slope = NAN;
+    int want_slope = 1, cur = 0, status = 2;
+    long it;
+    /* the best iterate: t, block, residual, slope, V, s, eps, blended */
+    int best = -1;
+    double best_t = NAN, best_res = INFINITY, best_slope = NAN, best_v = NAN, best_s = NAN, best_eps = NAN;
+    Py_ssize_t best_blended = 0;
+    for (it = 1; it <= maxiter; it++) {
+        double eps = exp(t), s = s_y * (1.0 + eps);
+        IterateOut o;
+        if (level_iterate(&L, s, eps, 1, want_slope, fields + cur * 6 * n, weights + cur * 3 * (n - 2),
+                          u + cur * n, &o) < 0) {
+            goto done;
+        }
+        if (!o.finite) {
+            status = 3;
+            best = -1;
+            best_t = t;
+            best_res = INFINITY;
+            best_slope = best_v = best_s = best_eps = NAN;
+            break;
+        }
+        if (!(o.speed > 0.0 && isfinite(o.speed))) {   /* numerically below yield: move up */
+            lo = fmax(lo, t);
+            t = hi == INFINITY ? t + 2.0 : 0.5 * (t + hi);
+            want_slope = 1;
+            continue;
+        }
+        double f = log(o.speed) - log_target;
+        if (want_slope) {
+            slope = o.dspeed * s_y * eps / o.speed;
+        }
+        double residual = fabs(o.speed / target - 1.0);
+        best = cur;
+        best_t = t;
+        best_res = residual;
+        best_slope = slope;
+        best_v = o.speed;
+        best_s = s;
+        best_eps = eps;
+        best_blended = o.blended;
+        cur = 1 - cur;
+        if (residual <= rtol) {
+            status = 0;
+            break;
+        }
+        if (f < 0.0) {
+            lo = fmax(lo, t);
+        }
+        else {
+            hi = fmin(hi, t);
+        }
+        double step = (slope > 0.0 && isfinite(slope)) ? -f / slope : (f < 0.0 ? 2.0 : -2.0);
+        int had_slope = want_slope;
+        want_slope = !(had_slope && 0.5 * f * f < rtol);
+        double t_new = t + fmax(-8.0, fmin(8.0, step));
+        if (!(lo < t_new && t_new < hi)) {
+            t_new = (isfinite(lo) && isfinite(hi)) ? 0.5 * (lo + hi) : t + (f < 0.0 ? 8.0 : -8.0);
+            want_slope = 1;
+        }
+        if (fabs(t_new - t) < 1e-15 * fmax(1.0, fabs(t))) {
+            status = 4;
+            break;
+        }
+        t = t_new;
+    }
+    if (it > maxiter) {
+        it = maxiter;
+        if (best < 0) {
+            best_t = t;
+        }
+    }
+    result = Py_BuildValue("(dliddidddn)", best_t, it, status, best_res, best_slope, best, best_v, best_s,
+                           best_eps, best_blended);
+done:
+    release_all(&b);
+    return result;
+}
+
+/* drive_local_guess(static, s_y, log_target) -> t: the starting t = log(S/S_y - 1) from the local law
+ * (g = g_loc, V_loc = S sum(local_weights g_loc)), which costs quadratures, not solves: Newton on
+ * log V_loc from t = log 0.3 to 1e-2 (the nonlocal speed differs from the local one by the creep anyway),
+ * at most 12 steps clipped to 8, moving up by 2 where V_loc is not positive. */
+static PyObject *
+py_drive_local_guess(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("drive_local_guess", nargs, 3) < 0) {
+        return NULL;
+    }
+    double s_y = PyFloat_AsDouble(args[1]), log_target = PyFloat_AsDouble(args[2]);
+    if (PyErr_Occurred()) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Level L;
+    if (level_read(&b, args[0], &L) < 0) {
+        goto done;
+    }
+    const Py_ssize_t n = L.n;
+    double *work = malloc(5 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double t = log(0.3);
+    Py_BEGIN_ALLOW_THREADS
+    double *mu = work, *excess = work + n, *g = work + 2 * n, *dg = work + 3 * n, *dp = work + 4 * n;
+    const double *restrict lw = L.local_weights, *restrict shape = L.shape;
+    for (int step = 0; step < 12; step++) {
+        double eps = exp(t), s = s_y * (1.0 + eps);
+        const double *in[3] = {mu, L.pressure, excess};
+        double *out[3] = {g, dg, dp};
+        stress_core(n, s, eps, 1, L.mu_s, shape, L.dev, L.rel, mu, excess);
+        L.local->stage[0](n, L.par, in, out);
+        double base = 0.0, dbase = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            base += lw[i] * g[i];
+            dbase += lw[i] * (dg[i] * shape[i]);
+        }
+        double speed = s * base, dspeed = base + s * dbase;
+        if (!(speed > 0.0)) {
+            t += 2.0;
+            continue;
+        }
+        double f = log(speed) - log_target, slope = dspeed * s_y * eps / speed;
+        if (fabs(f) < 1e-2 || !(slope > 0.0)) {
+            break;
+        }
+        t -= fmax(-8.0, fmin(8.0, f / slope));
+    }
+    Py_END_ALLOW_THREADS
+    free(work);
+    result = PyFloat_FromDouble(t);
+done:
+    release_all(&b);
+    return result;
+}
+
 
 typedef struct {
     Py_ssize_t n;
@@ -1567,6 +1791,12 @@ static PyMethodDef methods[] = {
     {"drive_iterate", (PyCFunction)(void (*)(void))py_drive_iterate, METH_FASTCALL,
      "drive_iterate(static, s, eps, derivative, fields, weights, u) -> (V, dV/dS, blended, finite)\n\n"
      "One whole drive iterate; see ngflow.solvers.steady."},
+    {"drive_newton", (PyCFunction)(void (*)(void))py_drive_newton, METH_FASTCALL,
+     "drive_newton(static, s_y, log_target, t, rtol, maxiter, fields, weights, u)\n"
+     "    -> (t, iterations, status, residual, slope, slot, V, s, eps, blended)\n\n"
+     "Newton's method for the drive stress on one level, every iterate in C; see ngflow.solvers.steady."},
+    {"drive_local_guess", (PyCFunction)(void (*)(void))py_drive_local_guess, METH_FASTCALL,
+     "drive_local_guess(static, s_y, log_target) -> t\n\nThe local law's starting t = log(S/S_y - 1)."},
     {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
      "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
     {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
@@ -1609,7 +1839,8 @@ exec_module(PyObject *m)
         {"DRIVE_WL", DRIVE_WL}, {"DRIVE_WD", DRIVE_WD}, {"DRIVE_WU", DRIVE_WU}, {"DRIVE_DL0", DRIVE_DL0},
         {"DRIVE_D0", DRIVE_D0}, {"DRIVE_DU0", DRIVE_DU0}, {"DRIVE_HM", DRIVE_HM}, {"DRIVE_HP", DRIVE_HP},
         {"DRIVE_GUARD", DRIVE_GUARD}, {"DRIVE_LIMIT", DRIVE_LIMIT}, {"DRIVE_BC", DRIVE_BC},
-        {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_CU", DRIVE_CU}, {"DRIVE_SIZE", DRIVE_SIZE},
+        {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_CU", DRIVE_CU},
+        {"DRIVE_LOCAL_INDEX", DRIVE_LOCAL_INDEX}, {"DRIVE_LOCAL_WEIGHTS", DRIVE_LOCAL_WEIGHTS}, {"DRIVE_SIZE", DRIVE_SIZE},
         {"END_OTHER", END_OTHER}, {"END_LOCAL", END_LOCAL}, {"END_VALUE", END_VALUE},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {

@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -143,6 +143,19 @@ def drive_iterate(level, s, eps, derivative, fields, weights, u):
     (6 x n) receives ``k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s``, ``weights`` (3 x (n - 2)) the blended
     weights when rows were blended, ``u`` the solution."""
     return _c.drive_iterate(level, s, eps, derivative, fields, weights, u)
+
+
+def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):
+    """Newton's method for the drive stress on one level, every iterate a :func:`drive_iterate`, in one
+    compiled call. ``fields`` (2 x 6 x n), ``weights`` (2 x 3 x (n - 2)) and ``u`` (2 x n) hold two iterates.
+    Returns ``(t, iterations, status, residual, dlogV/dt, slot, V, s, eps, blended rows)``: the best iterate
+    is in block ``slot`` (-1: none); status 0 converged, 2 iteration limit, 3 not finite, 4 stalled."""
+    return _c.drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u)
+
+
+def drive_local_guess(level, s_y, log_target) -> float:
+    """The local law's starting ``t = log(S/S_y - 1)`` for :func:`drive_newton` (quadratures, no solve)."""
+    return _c.drive_local_guess(level, s_y, log_target)
 
 
 def first_nonfinite(*arrays) -> int:

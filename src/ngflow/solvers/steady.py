@@ -163,7 +163,7 @@ def _drive_free(case: FlowCase) -> bool:
 #: The fields of :meth:`_Evaluator._level`, in its order, which must be the C's DRIVE_* order.
 _LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "SHAPE_DEV", "SHAPE_REL", "PRESSURE",
           "SQRT_J", "LIOUVILLE", "WL", "WD", "WU", "DL0", "D0", "DU0", "HM", "HP", "GUARD", "LIMIT", "BC", "ENDS",
-          "CU")
+          "CU", "LOCAL_INDEX", "LOCAL_WEIGHTS")
 if [_kernels.DRIVE["DRIVE_" + name] for name in _LEVEL] != list(range(_kernels.DRIVE["DRIVE_SIZE"])):
     raise ImportError("ngflow.solvers.steady and the compiled kernels disagree on the drive iterate's layout: "
                       "reinstall the package (pip install -e .)")
@@ -224,13 +224,6 @@ class _Evaluator:
         k, dk, gl, dgl = self.law(mu, self.pressure, excess)   # rheology.nonlocal_coefficients
         return mu, k, dk, gl, dgl
 
-    def local_speed(self, s: float, eps: float):
-        """Drive speed of the local law (g = g_loc) and its S-derivative: quadrature only, no solve."""
-        mu, excess = self.stress(s, eps)
-        gl, dgl, _ = self.local_law(mu, self.pressure, excess)   # rheology.local_fluidity_derivatives
-        base = float(self.local_weights @ gl)
-        return s * base, base + s * float(self.local_weights @ (dgl * self.shape))
-
     def _bc_values(self, gl, dgl):
         """The Dirichlet ends' ``u = sqrt(J) g`` and ``du/dS`` from the case's conditions: the self-check's
         own derivation of what the compiled drive iterate imposed there."""
@@ -253,7 +246,7 @@ class _Evaluator:
         return (self.law.index, self.law.params, self.law.exponents[0], np.empty(op.x.size), self.material.mu_s,
                 self.shape, self.shape_dev, self.shape_rel, self.pressure, op.sqrtJ, op.liouville, op.wl, op.wd,
                 op.wu, op.dl0, op.d0, op.du0, op.hm, op.hp, op.guard, M_MATRIX_LIMIT, op.bc_template,
-                np.array(ends, dtype=float), self.cu)
+                np.array(ends, dtype=float), self.cu, self.local_law.index, self.local_weights)
 
     def solve(self, s: float, derivative: bool, eps: float | None = None):
         """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite.
@@ -267,11 +260,15 @@ class _Evaluator:
                                                                       weights, u)
         if not finite:
             return None
-        w = tuple(weights) if self.blended else (self.op.wl, self.op.wd, self.op.wu)
-        # kept for the accepted iterate's result and self-check: its fields (k, dk, g_loc, dg_loc/dmu, mu,
-        # mu - mu_s) and weights, which they would otherwise compute again
-        self.last_rows = (s, eps, fields, w)
+        self.accept(s, eps, fields, weights, self.blended)
         return u, speed, (dspeed if derivative else None)
+
+    def accept(self, s, eps, fields, weights, blended):
+        """Keep an iterate's fields (k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s) and weights for its result and
+        self-check, which would otherwise compute them again."""
+        self.blended = blended
+        w = tuple(weights) if blended else (self.op.wl, self.op.wd, self.op.wu)
+        self.last_rows = (s, eps, fields, w)
 
 
 def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, maxiter: int = MAXITER,
@@ -409,71 +406,26 @@ def _local_law_guess(ev: _Evaluator, s_y: float, log_target: float) -> float:
     """Starting t = log(S/S_y - 1) from the local law (g = g_loc), which costs quadratures, not solves.
 
     Newton on log V_loc to 1e-2 (the nonlocal speed differs from the local one by the creep anyway), a few
-    steps; it saves about one nonlocal solve per drive on average.
-    """
-    t = math.log(0.3)
-    for _ in range(12):
-        eps = math.exp(t)
-        s = s_y * (1.0 + eps)
-        speed, dspeed = ev.local_speed(s, eps)
-        if not speed > 0.0:
-            t += 2.0
-            continue
-        f = math.log(speed) - log_target
-        slope = dspeed * s_y * eps / speed
-        if abs(f) < 1e-2 or not slope > 0.0:
-            break
-        t -= max(-8.0, min(8.0, f / slope))
-    return t
+    steps; it saves about one nonlocal solve per drive on average. One compiled call
+    (``_kernels.drive_local_guess``)."""
+    return _kernels.drive_local_guess(ev.level, s_y, log_target)
 
 
 def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float, maxiter: int):
-    """Newton on t = log(S/S_y - 1) for log V = log target, kept inside a bracket once one is known.
+    """Newton on t = log(S/S_y - 1) for log V = log target, kept inside a bracket once one is known: the
+    whole loop in one compiled call (``_kernels.drive_newton``, which documents the steps).
 
-    Returns ``(t, solution, iterations, status, residual, dlogV/dt)``.
+    Returns ``(t, solution, iterations, status, residual, dlogV/dt)``; the solution ``(u, V, None)`` is that
+    of the best iterate, or None when no iterate is an answer.
     """
-    lo, hi = -math.inf, math.inf
-    best = None
-    slope = math.nan
-    want_slope = True
-    for it in range(1, maxiter + 1):
-        eps = math.exp(t)
-        s = s_y * (1.0 + eps)
-        out = ev.solve(s, derivative=want_slope, eps=eps)
-        if out is None:
-            return t, None, it, 3, math.inf, math.nan
-        u, speed, dspeed = out
-        if not (speed > 0.0 and math.isfinite(speed)):
-            # numerically below yield: move up
-            lo = max(lo, t)
-            t = t + 2.0 if hi == math.inf else 0.5 * (t + hi)
-            want_slope = True
-            continue
-        f = math.log(speed) - log_target
-        if dspeed is not None:
-            slope = dspeed * s_y * eps / speed
-        residual = abs(speed / math.exp(log_target) - 1.0)
-        best = (t, out, residual, slope)
-        if residual <= rtol:
-            return t, out, it, 0, residual, slope
-        if f < 0.0:
-            lo = max(lo, t)
-        else:
-            hi = min(hi, t)
-        step = -f / slope if slope > 0.0 and math.isfinite(slope) else (2.0 if f < 0 else -2.0)
-        # close to the root the Newton step lands within rtol (observed r_next <= 0.2 r**2 on the paper's
-        # cases): the next solve needs no slope; if it misses, a chord step with this slope follows
-        want_slope = not (dspeed is not None and 0.5 * f * f < rtol)
-        t_new = t + max(-8.0, min(8.0, step))
-        if not (lo < t_new < hi):
-            t_new = 0.5 * (lo + hi) if math.isfinite(lo) and math.isfinite(hi) else t + (8.0 if f < 0 else -8.0)
-            want_slope = True
-        if abs(t_new - t) < 1e-15 * max(1.0, abs(t)):
-            return best[0], best[1], it, 4, best[2], best[3]
-        t = t_new
-    if best is None:
-        return t, None, maxiter, 2, math.inf, math.nan
-    return best[0], best[1], maxiter, 2, best[2], best[3]
+    n = ev.op.x.size
+    fields, weights, u = _empty((2, 6, n)), _empty((2, 3, n - 2)), _empty((2, n))
+    t, it, status, residual, slope, slot, speed, s, eps, blended = _kernels.drive_newton(
+        ev.level, s_y, log_target, t, rtol, maxiter, fields, weights, u)
+    if slot < 0:
+        return t, None, it, status, residual, slope
+    ev.accept(s, eps, fields[slot], weights[slot], blended)
+    return t, (u[slot], speed, None), it, status, residual, slope
 
 
 def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, speed) -> SteadyResult:
