@@ -133,16 +133,18 @@ check_nodes(Py_ssize_t n)
     return 0;
 }
 
-/* 1 if every entry of a[0..n) is finite: x - x is NaN exactly for NaN and infinite x, so the sum of the
- * differences is 0 for finite data only (one branch-free pass the compiler vectorises) */
+/* 1 if every entry of a[0..n) is finite: x * 0 is NaN exactly for NaN and the infinities. Written as a
+ * select that the compiler vectorises (a floating-point sum of x - x, whose order it may not change, ran
+ * one add at a time; integer flags from the comparisons did not vectorise either). */
 static int
 all_finite(const double *a, Py_ssize_t n)
 {
-    double acc = 0.0;
+    double flag = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        acc += a[i] - a[i];
+        double v = a[i] * 0.0;
+        flag = v != v ? 1.0 : flag;
     }
-    return acc == 0.0;
+    return flag == 0.0;
 }
 
 /* ------------------------------------------------------------------------------------------------------ */
