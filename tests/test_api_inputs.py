@@ -60,6 +60,32 @@ def test_negative_friction_between_probe_points_is_refused_on_the_solver_nodes()
         ngflow.solve(case)
 
 
+@pytest.mark.parametrize("bad, message", [
+    ("pressure", "pressure must be positive on its whole interval"),
+    ("nan", "stress field is not finite on its interval"),
+    ("inf", "stress field is not finite on its interval")])
+def test_a_bad_field_between_probe_points_is_refused_on_the_solver_nodes(bad, message):
+    """The solver checks the field on its own nodes (one compiled pass): a pressure that dips to zero, or
+    a friction that is NaN or infinite, only next to the wall, where the clustered mesh has nodes."""
+    x0 = 10.0 / 256 * 1.5
+
+    def near(x):
+        return np.abs(np.asarray(x, dtype=float) - x0) < 0.01
+
+    def mu(x):
+        out = np.full(np.shape(x), 0.3)
+        if bad != "pressure":
+            out[near(x)] = np.nan if bad == "nan" else np.inf
+        return out
+
+    def pressure(x):
+        return np.where(near(x), 0.0, 1.0) if bad == "pressure" else np.ones(np.shape(x))
+
+    case = ngflow.StressField(a=0, b=10, mu=mu, pressure_field=pressure)
+    with pytest.raises(ngflow.InputError, match=message):
+        ngflow.solve(case)
+
+
 def test_constant_stress_field_pickles():
     case = ngflow.StressField(a=0, b=10, mu=0.3, pressure_field=2.0)
     again = pickle.loads(pickle.dumps(case))

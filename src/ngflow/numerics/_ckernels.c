@@ -910,6 +910,67 @@ level_iterate(const Level *L, double s, double eps, int use_eps, int derivative,
     return 0;
 }
 
+/* level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int
+ *
+ * A level's S-independent arrays in one pass, after checking the case's stress field on the level's nodes:
+ * cu = speed_weights phi shape (V = S cu . u), local_weights = speed_weights shape (V_loc = S local_weights .
+ * g_loc), shape_rel = shape / m_max and shape_dev = (shape - m_max) / m_max (mu / mu(S_y) and its distance
+ * from 1). Returns 0; 1 if shape or pressure is not finite somewhere, 2 if the pressure is not positive
+ * everywhere, 3 if the shape is negative somewhere (the outputs are then not to be used). */
+static int
+level_arrays_core(Py_ssize_t n, const double *restrict sh, const double *restrict pr, const double *restrict w,
+                  const double *restrict ph, double m_max, double *restrict cu, double *restrict lw,
+                  double *restrict rel, double *restrict dev)
+{
+    double not_positive = 0.0, negative = 0.0;   /* flags as selects, so that the loop vectorises */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        cu[i] = w[i] * ph[i] * sh[i];
+        lw[i] = w[i] * sh[i];
+        rel[i] = sh[i] / m_max;
+        dev[i] = (sh[i] - m_max) / m_max;
+        not_positive = pr[i] > 0.0 ? not_positive : 1.0;
+        negative = sh[i] < 0.0 ? 1.0 : negative;
+    }
+    if (!(all_finite(sh, n) && all_finite(pr, n))) {
+        return 1;
+    }
+    return not_positive != 0.0 ? 2 : (negative != 0.0 ? 3 : 0);
+}
+
+static PyObject *
+py_level_arrays(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("level_arrays", nargs, 9) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *shape = vector(&b, args[0], &n, 0, "shape");
+    const double *pressure = shape == NULL ? NULL : input(&b, args[1], n, "pressure");
+    const double *sw = pressure == NULL ? NULL : input(&b, args[2], n, "speed_weights");
+    const double *phi = sw == NULL ? NULL : input(&b, args[3], n, "phi");
+    double m_max = PyFloat_AsDouble(args[4]);
+    if (phi == NULL || PyErr_Occurred()) {
+        goto done;
+    }
+    double *out[4];
+    static const char *names[] = {"cu", "local_weights", "shape_rel", "shape_dev"};
+    for (int j = 0; j < 4; j++) {
+        if ((out[j] = output(&b, args[5 + j], n, names[j])) == NULL) {
+            goto done;
+        }
+    }
+    int status;
+    Py_BEGIN_ALLOW_THREADS
+    status = level_arrays_core(n, shape, pressure, sw, phi, m_max, out[0], out[1], out[2], out[3]);
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromLong(status);
+done:
+    release_all(&b);
+    return result;
+}
+
 /* drive_iterate(static, s, eps or None, derivative, fields, weights, u) -> (V, dV/dS, blended rows, finite):
  * one level_iterate */
 static PyObject *
@@ -1793,6 +1854,9 @@ static PyMethodDef methods[] = {
     {"drive_iterate", (PyCFunction)(void (*)(void))py_drive_iterate, METH_FASTCALL,
      "drive_iterate(static, s, eps, derivative, fields, weights, u) -> (V, dV/dS, blended, finite)\n\n"
      "One whole drive iterate; see ngflow.solvers.steady."},
+    {"level_arrays", (PyCFunction)(void (*)(void))py_level_arrays, METH_FASTCALL,
+     "level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int\n\n"
+     "A drive level's S-independent arrays, after checking the stress field (0: valid)."},
     {"drive_newton", (PyCFunction)(void (*)(void))py_drive_newton, METH_FASTCALL,
      "drive_newton(static, s_y, log_target, t, rtol, maxiter, fields, weights, u)\n"
      "    -> (t, iterations, status, residual, slope, slot, V, s, eps, blended)\n\n"

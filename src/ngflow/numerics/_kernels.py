@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -143,6 +143,14 @@ def drive_iterate(level, s, eps, derivative, fields, weights, u):
     (6 x n) receives ``k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s``, ``weights`` (3 x (n - 2)) the blended
     weights when rows were blended, ``u`` the solution."""
     return _c.drive_iterate(level, s, eps, derivative, fields, weights, u)
+
+
+def level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int:
+    """A drive level's S-independent arrays (``cu = speed_weights phi shape``, ``local_weights = speed_weights
+    shape``, ``shape_rel = shape / m_max``, ``shape_dev = (shape - m_max) / m_max``) written into the outputs,
+    after checking the stress field: 0 valid, 1 not finite, 2 pressure not positive, 3 shape negative."""
+    arrays = [_vector(a) for a in (shape, pressure, speed_weights, phi)]
+    return _c.level_arrays(*arrays, float(m_max), cu, local_weights, shape_rel, shape_dev)
 
 
 def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):

@@ -289,8 +289,7 @@ class _Problem:
         self.weight = PressureWeight(case, self.exponent)
         kin = case.kinematics
         self.kin = kin
-        i_drive = 0 if case.drive_end == "a" else -1
-        self.speed_weights = abs(float(kin.factor(x[[i_drive]])[0])) * self.op.quad * kin.weight(x)
+        self.speed_weights = kin.speed_weights(x, self.op.quad, case.drive_end)
         self.rows = None
 
     def mu(self, s):

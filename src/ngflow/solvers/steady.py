@@ -26,7 +26,6 @@ geometry's kinematics, summed from the fixed wall.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import logging
 import math
@@ -185,31 +184,27 @@ class _Evaluator:
         x = op.x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
         self.pressure = np.asarray(case.pressure(x), dtype=float)
-        if not math.isfinite(float(self.shape.sum()) + float(self.pressure.sum())):
-            raise InputError("the case's stress field is not finite on its interval")
-        if not self.pressure.min() > 0.0:
-            raise InputError("the case's pressure must be positive on its whole interval")
-        # checked on the solver's own nodes: a field can dip below zero between a case's probe points
-        if self.shape.min() < 0.0:
-            i = int(np.argmin(self.shape))
-            raise InputError(f"mu must be >= 0 on the whole interval; it is {self.shape[i]:.3g} (per unit drive "
-                             f"stress) at x = {x[i]:.6g}")
         kin = case.kinematics
         if kin.fixed_end == case.drive_end:
             raise InputError("the driving end and the fixed end of the kinematics must differ")
-        i_drive = 0 if case.drive_end == "a" else -1
         # V = factor(x_drive) * int weight * gamma_dot over the whole interval
-        self.speed_weights = abs(float(kin.factor(x[[i_drive]])[0])) * self.op.quad * kin.weight(x)
-        self.cu = self.speed_weights * self.op.phi * self.shape   # V = S * cu @ u
-        self.local_weights = self.speed_weights * self.shape      # V_loc = S * local_weights @ g_loc
+        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end)
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
         m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
-        # (np.errstate costs more than these two lines: entered only where m_max makes them inf or NaN)
-        quiet = 0.0 < m_max < math.inf
-        with contextlib.nullcontext() if quiet else np.errstate(divide="ignore", invalid="ignore"):
-            self.shape_rel = self.shape / m_max
-            self.shape_dev = (self.shape - m_max) / m_max
+        # V = S cu @ u, V_loc = S local_weights @ g_loc, the shape ratios: one compiled pass that also checks
+        # the stress field on the solver's own nodes (a field can dip below zero between a case's probes)
+        n = x.size
+        self.cu, self.local_weights, self.shape_rel, self.shape_dev = blocks = _empty((4, n))
+        problem = _kernels.level_arrays(self.shape, self.pressure, self.speed_weights, op.phi, m_max, *blocks)
+        if problem == 1:
+            raise InputError("the case's stress field is not finite on its interval")
+        if problem == 2:
+            raise InputError("the case's pressure must be positive on its whole interval")
+        if problem == 3:
+            i = int(np.argmin(self.shape))
+            raise InputError(f"mu must be >= 0 on the whole interval; it is {self.shape[i]:.3g} (per unit drive "
+                             f"stress) at x = {x[i]:.6g}")
         self.blended = 0
         self.level = self._level()
 
