@@ -11,7 +11,10 @@ from setuptools import Extension, setup
 # Contracting a*b + c into one FMA changes rounding where the target has FMA (aarch64, or x86 built with
 # -march): keep IEEE operation-by-operation results, the same on every machine.
 # -fno-math-errno lets sqrt be vectorised (it only stops setting errno, which nothing reads; results unchanged).
-_ARGS = [] if sys.platform == "win32" else ["-ffp-contract=off", "-fno-math-errno"]
+# -fno-trapping-math lets loops with comparisons and selects (the law's H(mu - mu_s), NumPy's maximum) be
+# vectorised: it only allows floating-point exception flags to differ, which nothing reads (NumPy clears
+# them before its own loops); every operation still rounds as written.
+_ARGS = [] if sys.platform == "win32" else ["-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math"]
 
 setup(
     ext_modules=[

@@ -450,6 +450,23 @@ reassemble(void *ctx)
     return 0;
 }
 
+/* The sensitivity source fs = Q_S u - G_S at every node, and the interior rows' right-hand sides
+ * r[i] = wl fs[i-1] + wd fs[i] + wu fs[i+1] (restrict parameters, so that both loops vectorise) */
+static void
+sensitivity_rows(Py_ssize_t n, const double *restrict k, const double *restrict dk, const double *restrict gl,
+                 const double *restrict dgl, const double *restrict shape, const double *restrict sj,
+                 const double *restrict u, const double *restrict wl, const double *restrict wd,
+                 const double *restrict wu, double *restrict fs, double *restrict r)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        fs[i] = FS(i);
+    }
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        Py_ssize_t j = i - 1;
+        r[i] = wl[j] * fs[i - 1] + wd[j] * fs[i] + wu[j] * fs[i + 1];
+    }
+}
+
 /* Returns 0, or -1 if scratch memory could not be had. Runs without the GIL. */
 static int
 iterate_core(Iterate *a)
@@ -459,7 +476,7 @@ iterate_core(Iterate *a)
     const double *restrict k = a->k, *restrict dk = a->dk, *restrict gl = a->gl, *restrict dgl = a->dgl;
     const double *restrict shape = a->shape, *restrict sj = a->sqrt_j;
     double *u = a->u;
-    double *work = malloc(4 * (size_t)n * sizeof(double));
+    double *work = malloc((a->derivative ? 5 : 4) * (size_t)n * sizeof(double));
     if (work == NULL) {
         return -1;
     }
@@ -476,27 +493,23 @@ iterate_core(Iterate *a)
         return 0;
     }
 
-    /* sensitivity: A u_S = W (Q_S u - G_S), the same weights and eliminations as the rows */
-    double fm = FS(0), f0 = FS(1), fp;
-    for (Py_ssize_t i = 1; i < m; i++) {
-        Py_ssize_t j = i - 1;
-        fp = FS(i + 1);
-        r[i] = wl[j] * fm + wd[j] * f0 + wu[j] * fp;
-        fm = f0;
-        f0 = fp;
-    }
+    /* sensitivity: A u_S = W (Q_S u - G_S), the same weights and eliminations as the rows; the source
+     * Q_S u - G_S at every node first (in a fifth scratch block: dl, d, du hold the factors now), then
+     * the rows */
+    double *fs = work + 4 * n;
+    sensitivity_rows(n, k, dk, gl, dgl, shape, sj, u, wl, wd, wu, fs, r);
     if (bc[BC_DIRICHLET_A] > 0.5) {
         r[0] = bc[BC_DVALUE_A];
     }
     else {
-        r[0] = (bc[BC_NEUMANN_A] * FS(0) + bc[BC_NEUMANN_A + 1] * FS(1) + bc[BC_NEUMANN_A + 2] * FS(2)
+        r[0] = (bc[BC_NEUMANN_A] * fs[0] + bc[BC_NEUMANN_A + 1] * fs[1] + bc[BC_NEUMANN_A + 2] * fs[2]
                 - lam[0] * r[1]);
     }
     if (bc[BC_DIRICHLET_B] > 0.5) {
         r[m] = bc[BC_DVALUE_B];
     }
     else {
-        r[m] = (bc[BC_NEUMANN_B] * FS(m) + bc[BC_NEUMANN_B + 1] * FS(m - 1) + bc[BC_NEUMANN_B + 2] * FS(m - 2)
+        r[m] = (bc[BC_NEUMANN_B] * fs[m] + bc[BC_NEUMANN_B + 1] * fs[m - 1] + bc[BC_NEUMANN_B + 2] * fs[m - 2]
                 - lam[1] * r[m - 1]);
     }
     dot = resolve(n, dl, d, du, r, r, a->cu);
@@ -597,11 +610,13 @@ blend_core(Py_ssize_t n, const double *restrict k, const double *restrict lv, co
            const double *restrict hp, double guard, double limit, double *restrict bl, double *restrict bd,
            double *restrict bu)
 {
-    double kmax = k[0];
-    for (Py_ssize_t i = 1; i < n; i++) {
-        kmax = (k[i] > kmax || k[i] != k[i]) ? k[i] : kmax;   /* NumPy's max: NaN propagates */
+    /* max(k) guard <= limit, tested node by node (the same test: multiplying by guard >= 0 is monotone
+     * under rounding, and a NaN fails it either way) with a flag as a select, so that the loop vectorises */
+    double exceeds = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        exceeds = k[i] * guard <= limit ? exceeds : 1.0;
     }
-    if (kmax * guard <= limit) {
+    if (exceeds == 0.0) {
         return 0;
     }
     Py_ssize_t count = 0;
@@ -609,7 +624,7 @@ blend_core(Py_ssize_t n, const double *restrict k, const double *restrict lv, co
         double lo = wl[j] * (k[j] - lv[j]) * hm[j], up = wu[j] * (k[j + 2] - lv[j + 2]) * hp[j];
         double load = law_maximum(lo, up);
         double theta = limit / law_maximum(load, 1e-300);
-        theta = (1.0 < theta || theta != theta) ? (theta != theta ? theta : 1.0) : theta;   /* np.minimum */
+        theta = ((1.0 < theta) | (theta != theta)) ? (theta != theta ? theta : 1.0) : theta;   /* np.minimum */
         double second = 0.5 * (hp[j] + hm[j]);
         bl[j] = theta * wl[j];
         bd[j] = theta * wd[j] + (1.0 - theta) * second;
@@ -1248,14 +1263,13 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* mesh-dependent weights                                                                                 */
 
-/* The compact scheme's interior weights on nodes x into w[0..5] = wl, wd, wu, dl0, d0, du0 (length n - 2);
- * returns the M-matrix test's scale max(wu h+, wl h-). */
-static double
-compact_core(Py_ssize_t n, const double *x, double *const *w)
+/* The compact scheme's interior weights on nodes x (length n - 2). The arrays are restrict parameters:
+ * GCC does not vectorise through restrict pointers loaded from an array of them. */
+static void
+compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double *restrict wd, double *restrict wu,
+             double *restrict dl0, double *restrict d0, double *restrict du0)
 {
-    double guard = 0.0;
-    double *wl = w[0], *wd = w[1], *wu = w[2], *dl0 = w[3], *d0 = w[4], *du0 = w[5];
-    for (Py_ssize_t j = 0; j < n - 2; j++) {
+    for (Py_ssize_t j = 0; j < n - 2; j++) {   /* no reduction in this loop, so that it vectorises */
         double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
         wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
         wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
@@ -1263,7 +1277,19 @@ compact_core(Py_ssize_t n, const double *x, double *const *w)
         dl0[j] = 1.0 / hm;
         du0[j] = 1.0 / hp;
         d0[j] = -(dl0[j] + du0[j]);
-        double up = wu[j] * hp, low = wl[j] * hm;
+    }
+}
+
+/* The compact scheme's interior weights on nodes x into w[0..5] = wl, wd, wu, dl0, d0, du0 (length n - 2);
+ * returns the M-matrix test's scale max(wu h+, wl h-). */
+static double
+compact_core(Py_ssize_t n, const double *restrict x, double *const *w)
+{
+    double *wl = w[0], *wu = w[2];
+    compact_loop(n, x, w[0], w[1], w[2], w[3], w[4], w[5]);
+    double guard = 0.0;
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        double up = wu[j] * (x[j + 2] - x[j + 1]), low = wl[j] * (x[j + 1] - x[j]);
         if (up > guard) {
             guard = up;
         }
@@ -1329,7 +1355,8 @@ derivative_args(Buffers *b, PyObject *const *args, Py_ssize_t n, Derivative *D)
 
 /* The three-point first-derivative weights on nodes x (see derivative_diagonals) */
 static void
-diagonals_core(Py_ssize_t n, const double *x, double *wm, double *w0, double *wp, double *ends, double *ends_r)
+diagonals_core(Py_ssize_t n, const double *restrict x, double *restrict wm, double *restrict w0,
+               double *restrict wp, double *ends, double *ends_r)
 {
     wm[0] = w0[0] = wp[0] = 0.0;
     wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
@@ -1471,27 +1498,42 @@ done:
 
 /* The weights w with w @ f = the fourth-order integral of f over x (see integral_weights); 0 without memory */
 static int
-integral_core(Py_ssize_t n, const double *x, const Derivative *Dp, double *w)
+integral_core(Py_ssize_t n, const double *restrict x, const Derivative *Dp, double *restrict w)
 {
     const Derivative D = *Dp;
-    double *e = calloc((size_t)n, sizeof(double));
+    const double *restrict wm = D.wm, *restrict w0 = D.w0, *restrict wp = D.wp;
+    double *restrict e = malloc((size_t)n * sizeof(double));
     if (e == NULL) {
         return 0;
     }
-    /* trapezoid weights, and the end correction -sum_j e_j f'_j with e_j = (h_{j-1}**2 - h_j**2)/12 */
-    memset(w, 0, (size_t)n * sizeof(double));
-    for (Py_ssize_t i = 0; i < n - 1; i++) {
-        double h = x[i + 1] - x[i];
-        w[i] += 0.5 * h;
-        w[i + 1] += 0.5 * h;
-        e[i + 1] += h * h / 12.0;
-        e[i] -= h * h / 12.0;
+    /* trapezoid weights w_i = (h_{i-1} + h_i)/2, and the end correction -sum_j e_j f'_j with
+     * e_j = (h_{j-1}**2 - h_j**2)/12; each node's terms gathered in the order in which a scatter over the
+     * cells would add them (0 + left cell, then right cell), so the sums round the same, and vectorise */
+    w[0] = 0.0 + 0.5 * (x[1] - x[0]);
+    e[0] = 0.0 - (x[1] - x[0]) * (x[1] - x[0]) / 12.0;
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        double hl = x[i] - x[i - 1], hr = x[i + 1] - x[i];
+        w[i] = (0.0 + 0.5 * hl) + 0.5 * hr;
+        e[i] = (0.0 + hl * hl / 12.0) - hr * hr / 12.0;
     }
-    for (Py_ssize_t i = 1; i < n - 1; i++) {   /* transpose of the derivative operator applied to e */
-        w[i - 1] -= e[i] * D.wm[i];
-        w[i] -= e[i] * D.w0[i];
-        w[i + 1] -= e[i] * D.wp[i];
+    double hn = x[n - 1] - x[n - 2];
+    w[n - 1] = 0.0 + 0.5 * hn;
+    e[n - 1] = 0.0 + hn * hn / 12.0;
+    /* the transpose of the derivative operator applied to e: node i receives -e[i-1] wp[i-1] (from row
+     * i - 1), then -e[i] w0[i], then -e[i+1] wm[i+1], for rows 1 .. n - 2 */
+    double w_first = w[0] - e[1] * wm[1], w_last = w[n - 1] - e[n - 2] * wp[n - 2];
+    if (n > 3) {
+        w[1] = (w[1] - e[1] * w0[1]) - e[2] * wm[2];
+        w[n - 2] = (w[n - 2] - e[n - 3] * wp[n - 3]) - e[n - 2] * w0[n - 2];
     }
+    else {   /* n == 3: the one interior node is both */
+        w[1] = w[1] - e[1] * w0[1];
+    }
+    for (Py_ssize_t i = 2; i < n - 2; i++) {
+        w[i] = ((w[i] - e[i - 1] * wp[i - 1]) - e[i] * w0[i]) - e[i + 1] * wm[i + 1];
+    }
+    w[0] = w_first;
+    w[n - 1] = w_last;
     for (int j = 0; j < 3; j++) {
         w[j] -= e[0] * D.ends[j];
         w[n - 1 - j] -= e[n - 1] * D.ends_r[j];
@@ -1537,6 +1579,45 @@ done:
  * (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends`` (2 x 3) the
  * one-sided derivative weights at each end. J = x (polar) or 1. ``increasing``: the nodes are finite and
  * strictly increasing (else nothing else is meaningful). */
+/* 1 if x[0..n) is finite and strictly increasing (flags as selects, so that the loop vectorises) */
+static int
+nodes_increasing(Py_ssize_t n, const double *restrict x)
+{
+    double bad = isfinite(x[0]) ? 0.0 : 1.0;
+    for (Py_ssize_t i = 1; i < n; i++) {
+        bad = x[i] > x[i - 1] ? bad : 1.0;
+    }
+    return bad == 0.0 && all_finite(x, n);
+}
+
+/* the cells either side of each interior node, and sqrt(J), the Liouville term c, beta = J'/(2J) and
+ * phi = 1/sqrt(J) of the metric J = x (polar) or 1 */
+static void
+operator_metric(Py_ssize_t n, const double *restrict x, int polar, double *restrict hm, double *restrict hp,
+                double *restrict sj, double *restrict lv, double *restrict beta, double *restrict phi)
+{
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        hm[j] = x[j + 1] - x[j];
+        hp[j] = x[j + 2] - x[j + 1];
+    }
+    if (polar) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            sj[i] = sqrt(x[i]);
+            lv[i] = 0.25 / (x[i] * x[i]);
+            beta[i] = 0.5 / x[i];
+            phi[i] = 1.0 / sj[i];
+        }
+    }
+    else {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            sj[i] = 1.0;
+            lv[i] = 0.0;
+            beta[i] = 0.0;
+            phi[i] = 1.0;
+        }
+    }
+}
+
 static PyObject *
 py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1569,26 +1650,13 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     double guard = 0.0;
     int increasing = 1, ok = 1;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i = 0; i < n; i++) {
-        increasing = increasing && isfinite(x[i]) && (i == 0 || x[i] > x[i - 1]);
-    }
+    increasing = nodes_increasing(n, x);
     if (increasing) {
         double *full = blocks[0], *inner = blocks[1], *ends = blocks[2];
         const Py_ssize_t m = n - 2;
         double *w[6] = {inner, inner + m, inner + 2 * m, inner + 3 * m, inner + 4 * m, inner + 5 * m};
-        double *hm = inner + 6 * m, *hp = inner + 7 * m;
         guard = compact_core(n, x, w);
-        for (Py_ssize_t j = 0; j < m; j++) {
-            hm[j] = x[j + 1] - x[j];
-            hp[j] = x[j + 2] - x[j + 1];
-        }
-        double *sj = full, *lv = full + n, *beta = full + 2 * n, *phi = full + 3 * n;
-        for (Py_ssize_t i = 0; i < n; i++) {
-            sj[i] = polar ? sqrt(x[i]) : 1.0;
-            lv[i] = polar ? 0.25 / (x[i] * x[i]) : 0.0;
-            beta[i] = polar ? 0.5 / x[i] : 0.0;
-            phi[i] = 1.0 / sj[i];
-        }
+        operator_metric(n, x, polar, inner + 6 * m, inner + 7 * m, full, full + n, full + 2 * n, full + 3 * n);
         double *wm = full + 4 * n, *w0 = full + 5 * n, *wp = full + 6 * n, *quad = full + 7 * n;
         diagonals_core(n, x, wm, w0, wp, ends, ends + 3);
         Derivative D = {wm, w0, wp, ends, ends + 3};

@@ -4,7 +4,9 @@
 static inline double
 law_maximum(double a, double b)
 {
-    return (a > b || a != a) ? a : b;   /* NumPy's maximum: a NaN argument is returned, b when equal */
+    /* NumPy's maximum: a NaN argument is returned, b when equal; | (not ||) leaves no branch, so that
+     * the loops vectorise */
+    return ((a > b) | (a != a)) ? a : b;
 }
 
 typedef void (*law_stage_fn)(Py_ssize_t, const double *, const double *const *, double *const *);
