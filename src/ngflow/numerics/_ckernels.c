@@ -1680,11 +1680,101 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* self-check                                                                                             */
 
+/* The profile's sign and shape checks in one pass (flags as selects, so that the loop vectorises): the
+ * fluidity g >= 0, and w = v / factor (the angular or plain speed) zero at the fixed wall and
+ * non-increasing from the driven end to it (NaN fails). */
+static int
+profile_core(Py_ssize_t n, const double *restrict g, const double *restrict v, const double *restrict factor,
+             int fixed_at_b)
+{
+    double negative = 0.0, rises = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        negative = g[i] < 0.0 ? 1.0 : negative;
+    }
+    for (Py_ssize_t i = 0; i + 1 < n; i++) {
+        double here = v[i] / factor[i], next = v[i + 1] / factor[i + 1];
+        int falls = fixed_at_b ? next <= here : here <= next;
+        rises = falls ? rises : 1.0;
+    }
+    Py_ssize_t fixed = fixed_at_b ? n - 1 : 0;
+    if (negative != 0.0) {
+        return 1;
+    }
+    if (v[fixed] / factor[fixed] != 0.0) {
+        return 2;
+    }
+    return rises != 0.0 ? 3 : 0;
+}
+
+/* profile_check(g, v, factor, fixed_at_b) -> 0 valid, 1 g < 0 somewhere, 2 the fixed wall's speed is not
+ * zero, 3 the speed is not monotone between its wall values */
+static PyObject *
+py_profile_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("profile_check", nargs, 4) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *g = vector(&b, args[0], &n, 0, "g");
+    const double *v = g == NULL || check_nodes(n) < 0 ? NULL : input(&b, args[1], n, "v");
+    const double *factor = v == NULL ? NULL : input(&b, args[2], n, "factor");
+    int fixed_at_b = PyObject_IsTrue(args[3]);
+    if (factor == NULL || fixed_at_b < 0) {
+        goto done;
+    }
+    int status;
+    Py_BEGIN_ALLOW_THREADS
+    status = profile_core(n, g, v, factor, fixed_at_b);
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromLong(status);
+done:
+    release_all(&b);
+    return result;
+}
+
 /* Largest relative residual of the interior rows of u'' = Q u - G at a given u, each row in difference form
  *     dl0 (u[i-1] - u[i]) + du0 (u[i+1] - u[i]) = wl f[i-1] + wd f[i] + wu f[i+1],  f = Q u - G,
  * with Q = k - c and G = k gl sqrt_j, against its own rounding scale (the sum of its terms' magnitudes,
  * plus floor). The rows are formed here from the coefficients, not taken from the assembled system, so
  * the check sees the equations themselves. NaN anywhere gives NaN. */
+/* The largest relative row residual (see py_row_residual; NaN if any is NaN); ``work`` holds 3 n doubles:
+ * f = Q u - G and its rounding scale at every node, then each row's residual, in loops that vectorise
+ * (the same operations, in the same order, as one loop carrying f from row to row) */
+static double
+row_residual_core(Py_ssize_t n, const double *restrict k, const double *restrict gl, const double *restrict sj,
+                  const double *restrict c, const double *restrict u, const double *restrict wl,
+                  const double *restrict wd, const double *restrict wu, const double *restrict dl0,
+                  const double *restrict du0, double floor_, double *restrict work)
+{
+    double *restrict f = work, *restrict fa = work + n, *restrict rel = work + 2 * n;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double qu = (k[i] - c[i]) * u[i], big = k[i] * gl[i] * sj[i];
+        f[i] = qu - big;
+        fa[i] = fabs(qu) + fabs(big);
+    }
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        Py_ssize_t j = i - 1;
+        double lhs = dl0[j] * (u[i - 1] - u[i]) + du0[j] * (u[i + 1] - u[i]);
+        double res = fabs(lhs - (wl[j] * f[i - 1] + wd[j] * f[i] + wu[j] * f[i + 1]));
+        double scale = (dl0[j] * fabs(u[i - 1]) + du0[j] * fabs(u[i + 1]) + (dl0[j] + du0[j]) * fabs(u[i])
+                        + fabs(wl[j]) * fa[i - 1] + fabs(wd[j]) * fa[i] + fabs(wu[j]) * fa[i + 1]);
+        rel[i] = res / (scale + floor_);
+    }
+    double worst = 0.0;
+    int bad = 0;
+    for (Py_ssize_t i = 1; i < n - 1; i++) {
+        if (isnan(rel[i])) {
+            bad = 1;
+        }
+        else if (rel[i] > worst) {
+            worst = rel[i];
+        }
+    }
+    return bad ? NAN : worst;
+}
+
 static PyObject *
 py_row_residual(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1716,33 +1806,17 @@ py_row_residual(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     }
     const double *gl = full[0], *sj = full[1], *c = full[2], *u = full[3];
     const double *wl = inner[0], *wd = inner[1], *wu = inner[2], *dl0 = inner[3], *du0 = inner[4];
-    double worst = 0.0;
-    int bad = 0;
-    Py_BEGIN_ALLOW_THREADS
-    double qu, big, fm, f0, fp, am, a0, ap;
-    qu = (k[0] - c[0]) * u[0]; big = k[0] * gl[0] * sj[0];
-    fm = qu - big; am = fabs(qu) + fabs(big);
-    qu = (k[1] - c[1]) * u[1]; big = k[1] * gl[1] * sj[1];
-    f0 = qu - big; a0 = fabs(qu) + fabs(big);
-    for (Py_ssize_t i = 1; i < n - 1; i++) {
-        Py_ssize_t j = i - 1;
-        qu = (k[i + 1] - c[i + 1]) * u[i + 1]; big = k[i + 1] * gl[i + 1] * sj[i + 1];
-        fp = qu - big; ap = fabs(qu) + fabs(big);
-        double lhs = dl0[j] * (u[i - 1] - u[i]) + du0[j] * (u[i + 1] - u[i]);
-        double res = fabs(lhs - (wl[j] * fm + wd[j] * f0 + wu[j] * fp));
-        double scale = (dl0[j] * fabs(u[i - 1]) + du0[j] * fabs(u[i + 1]) + (dl0[j] + du0[j]) * fabs(u[i])
-                        + fabs(wl[j]) * am + fabs(wd[j]) * a0 + fabs(wu[j]) * ap);
-        double r = res / (scale + floor_);
-        if (isnan(r)) {
-            bad = 1;
-        }
-        else if (r > worst) {
-            worst = r;
-        }
-        fm = f0; f0 = fp; am = a0; a0 = ap;
+    double *work = malloc(3 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
     }
+    double worst;
+    Py_BEGIN_ALLOW_THREADS
+    worst = row_residual_core(n, k, gl, sj, c, u, wl, wd, wu, dl0, du0, floor_, work);
     Py_END_ALLOW_THREADS
-    result = PyFloat_FromDouble(bad ? NAN : worst);
+    free(work);
+    result = PyFloat_FromDouble(worst);
 done:
     release_all(&b);
     return result;
@@ -1937,6 +2011,8 @@ static PyMethodDef methods[] = {
      "mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> bisections (-1: not converged, -3: not "
      "increasing)\n\n"
      "The clustered mesh's nodes; see ngflow.numerics.mesh."},
+    {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
+     "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
      "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},
     {"law_info", (PyCFunction)(void (*)(void))py_law_info, METH_FASTCALL,

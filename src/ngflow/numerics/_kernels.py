@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "profile_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -108,8 +108,11 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
     wu f[i+1]`` with ``f = (k - c) u - k gl sqrt_j``, measured against the sum of its terms' magnitudes plus
     ``floor``; the steady solver's self-check. Arrays of length n (k, gl, sqrt_j, liouville, u) and n - 2.
     """
-    arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
-    return _c.row_residual(*arrays, float(floor))
+    try:
+        return _c.row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, float(floor))
+    except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+        arrays = [_vector(a) for a in (k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0)]
+        return _c.row_residual(*arrays, float(floor))
 
 
 def steady_operator(x, polar, full, inner, ends):
@@ -164,6 +167,13 @@ def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):
 def drive_local_guess(level, s_y, log_target) -> float:
     """The local law's starting ``t = log(S/S_y - 1)`` for :func:`drive_newton` (quadratures, no solve)."""
     return _c.drive_local_guess(level, s_y, log_target)
+
+
+def profile_check(g, v, factor, fixed_at_b: bool) -> int:
+    """The steady self-check's sign and shape tests in one pass: 0 valid, 1 ``g < 0`` somewhere, 2 the
+    speed ``v / factor`` is not zero at the fixed wall (end b if ``fixed_at_b``, else a), 3 it is not
+    non-increasing from the driven end to the fixed one (NaN fails)."""
+    return _c.profile_check(_vector(g), _vector(v), _vector(factor), bool(fixed_at_b))
 
 
 def first_nonfinite(*arrays) -> int:

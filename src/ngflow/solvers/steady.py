@@ -488,21 +488,20 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     if bad >= 0:
         return f"the {'fluidity' if bad == 0 else names[bad - 1].replace('_', ' ')} is not finite"
     g = fields["fluidity"]
-    if g.min() < 0.0:
+    kin = case.kinematics
+    # g >= 0; the speed v / factor zero at the fixed wall and non-increasing towards it, where it is 0 (so
+    # also >= 0 everywhere; NaN fails): one compiled pass, reported in this order around the row test
+    shape = _kernels.profile_check(g, fields["velocity"], kin.factor(x), kin.fixed_end == "b")
+    if shape == 1:
         return f"the fluidity is negative (min {g.min():.3g})"
     worst = _row_residual(ev, s, eps, u)
     if not worst <= _ROW_RESIDUAL_LIMIT:
         return f"the discrete equations are not satisfied (largest relative row residual {worst:.3g})"
-    kin = case.kinematics
-    w = fields["velocity"] / kin.factor(x)
-    i_fixed = -1 if kin.fixed_end == "b" else 0
-    i_drive = 0 if case.drive_end == "a" else -1
-    if w[i_fixed] != 0.0:
+    if shape == 2:
         return "the velocity at the fixed wall is not zero"
-    # non-increasing towards the fixed wall, where it is 0: so also >= 0 everywhere (NaN fails the test)
-    falls = np.less_equal(w[1:], w[:-1]) if kin.fixed_end == "b" else np.less_equal(w[:-1], w[1:])
-    if not falls.all():
+    if shape == 3:
         return "the velocity is not monotone between its wall values"
+    i_drive = 0 if case.drive_end == "a" else -1
     v_drive = float(fields["velocity"][i_drive])
     if abs(v_drive - speed) > _PROFILE_SPEED_LIMIT * abs(speed):
         return f"the profile's drive speed {v_drive:.12g} differs from the solved one {speed:.12g}"
@@ -533,7 +532,7 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     # subnormal numbers, O(1) relatively: measure them against that floor, not against themselves
     worst = _kernels.row_residual(k, gl, op.sqrtJ, op.liouville, u, wl, wd, wu, op.dl0, op.du0,
                                   _SUBNORMAL_FLOOR)
-    rows = [worst]
+    rows = [float(worst)]
     values = ev._bc_values(gl, dgl)[0]
     if not all(bc.is_dirichlet for bc in ev.bcs):   # u'' and its rounding scale at a zero-flux end's nodes
         pick = np.array([0, 1, 2, -3, -2, -1])
@@ -545,8 +544,8 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     for j, (bc, i, near, nxt, weights) in enumerate(((ev.bcs[0], 0, 1, 2, op.neu_left),
                                                      (ev.bcs[1], -1, -2, -3, op.neu_right))):
         if bc.is_dirichlet:
-            err = abs(u[i] - values[j])
-            rows.append(err / (abs(values[j]) + _SUBNORMAL_FLOOR))
+            value = float(values[j])
+            rows.append(abs(float(u[i]) - value) / (abs(value) + _SUBNORMAL_FLOOR))
             continue
         h = abs(x[near] - x[i])
         sign = -1.0 if i == 0 else 1.0   # zero flux: u' = beta u, read from each end inwards
@@ -555,5 +554,5 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
         r = abs(lhs - (wa * f[i] + wb * f[near] + wc * f[nxt]))
         sc = (abs(u[near]) + abs(u[i]) + abs(h * op.beta[i] * u[i]) + abs(wa) * fa[i] + abs(wb) * fa[near]
               + abs(wc) * fa[nxt])
-        rows.append(r / (sc + _SUBNORMAL_FLOOR))
-    return float(np.max(np.array(rows, dtype=float)))   # NaN anywhere stays NaN
+        rows.append(float(r / (sc + _SUBNORMAL_FLOOR)))
+    return math.nan if any(r != r for r in rows) else max(rows)   # NaN anywhere stays NaN
