@@ -1269,13 +1269,19 @@ static void
 compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double *restrict wd, double *restrict wu,
              double *restrict dl0, double *restrict d0, double *restrict du0)
 {
+    /* 1/h of each cell once: dl0 of a row is du0 of the row before */
+    dl0[0] = 1.0 / (x[1] - x[0]);
+    for (Py_ssize_t j = 0; j < n - 2; j++) {
+        du0[j] = 1.0 / (x[j + 2] - x[j + 1]);
+    }
+    for (Py_ssize_t j = 1; j < n - 2; j++) {
+        dl0[j] = du0[j - 1];
+    }
     for (Py_ssize_t j = 0; j < n - 2; j++) {   /* no reduction in this loop, so that it vectorises */
         double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
         wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
         wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
         wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j];
-        dl0[j] = 1.0 / hm;
-        du0[j] = 1.0 / hp;
         d0[j] = -(dl0[j] + du0[j]);
     }
 }
@@ -1502,23 +1508,27 @@ integral_core(Py_ssize_t n, const double *restrict x, const Derivative *Dp, doub
 {
     const Derivative D = *Dp;
     const double *restrict wm = D.wm, *restrict w0 = D.w0, *restrict wp = D.wp;
-    double *restrict e = malloc((size_t)n * sizeof(double));
+    double *restrict e = malloc(2 * (size_t)n * sizeof(double));
     if (e == NULL) {
         return 0;
+    }
+    double *restrict q = e + n;   /* h**2 / 12 of each cell, one division a cell */
+    for (Py_ssize_t i = 0; i < n - 1; i++) {
+        double h = x[i + 1] - x[i];
+        q[i] = h * h / 12.0;
     }
     /* trapezoid weights w_i = (h_{i-1} + h_i)/2, and the end correction -sum_j e_j f'_j with
      * e_j = (h_{j-1}**2 - h_j**2)/12; each node's terms gathered in the order in which a scatter over the
      * cells would add them (0 + left cell, then right cell), so the sums round the same, and vectorise */
     w[0] = 0.0 + 0.5 * (x[1] - x[0]);
-    e[0] = 0.0 - (x[1] - x[0]) * (x[1] - x[0]) / 12.0;
+    e[0] = 0.0 - q[0];
     for (Py_ssize_t i = 1; i < n - 1; i++) {
         double hl = x[i] - x[i - 1], hr = x[i + 1] - x[i];
         w[i] = (0.0 + 0.5 * hl) + 0.5 * hr;
-        e[i] = (0.0 + hl * hl / 12.0) - hr * hr / 12.0;
+        e[i] = (0.0 + q[i - 1]) - q[i];
     }
-    double hn = x[n - 1] - x[n - 2];
-    w[n - 1] = 0.0 + 0.5 * hn;
-    e[n - 1] = 0.0 + hn * hn / 12.0;
+    w[n - 1] = 0.0 + 0.5 * (x[n - 1] - x[n - 2]);
+    e[n - 1] = 0.0 + q[n - 2];
     /* the transpose of the derivative operator applied to e: node i receives -e[i-1] wp[i-1] (from row
      * i - 1), then -e[i] w0[i], then -e[i+1] wm[i+1], for rows 1 .. n - 2 */
     double w_first = w[0] - e[1] * wm[1], w_last = w[n - 1] - e[n - 2] * wp[n - 2];
