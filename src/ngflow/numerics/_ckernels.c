@@ -1439,6 +1439,21 @@ done:
 }
 
 /* cumulative_integral(x, f, wm, w0, wp, ends, ends_r, from_end, positive, out) */
+/* The fourth-order integral of f over each cell [x_i, x_{i+1}] (trapezoid minus the end correction
+ * h^2/12 (f'_{i+1} - f'_i)); with ``positive``, a cell the correction would make negative (only where the
+ * mesh under-resolves f) keeps the trapezoid. One loop with no carried value, so that it vectorises. */
+static void
+cell_integrals(Py_ssize_t n, const double *restrict x, const double *restrict f, const double *restrict df,
+               int positive, double *restrict cells)
+{
+    for (Py_ssize_t i = 0; i < n - 1; i++) {
+        double h = x[i + 1] - x[i];
+        double trapezoid = 0.5 * h * (f[i] + f[i + 1]);
+        double cell = trapezoid - h * h / 12.0 * (df[i + 1] - df[i]);
+        cells[i] = (positive && cell < 0.0) ? trapezoid : cell;
+    }
+}
+
 static PyObject *
 py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1459,36 +1474,25 @@ py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs
     }
     int ok;
     Py_BEGIN_ALLOW_THREADS
-    double *df = malloc((size_t)n * sizeof(double));
+    double *df = malloc(2 * (size_t)n * sizeof(double));
     ok = df != NULL;
     if (ok) {
         derivative_core(n, &D, f, df);
-        /* the cell integrals are formed in the order of summation, so cell i is final when it is added */
-#define CELL(i, cell)                                                          \
-        do {                                                                   \
-            double h = x[(i) + 1] - x[(i)];                                    \
-            double trapezoid = 0.5 * h * (f[(i)] + f[(i) + 1]);               \
-            cell = trapezoid - h * h / 12.0 * (df[(i) + 1] - df[(i)]);         \
-            if (positive && cell < 0.0) {                                      \
-                cell = trapezoid;                                              \
-            }                                                                  \
-        } while (0)
-        double cell;
+        double *cells = df + n;
+        cell_integrals(n, x, f, df, positive, cells);
+        /* summed from the fixed end (each partial sum rounded as it is formed) */
         if (from_end) {
             out[n - 1] = 0.0;
             for (Py_ssize_t i = n - 2; i >= 0; i--) {
-                CELL(i, cell);
-                out[i] = out[i + 1] + cell;
+                out[i] = out[i + 1] + cells[i];
             }
         }
         else {
             out[0] = 0.0;
             for (Py_ssize_t i = 1; i < n; i++) {
-                CELL(i - 1, cell);
-                out[i] = out[i - 1] + cell;
+                out[i] = out[i - 1] + cells[i - 1];
             }
         }
-#undef CELL
         free(df);
     }
     Py_END_ALLOW_THREADS
