@@ -470,6 +470,21 @@ def test_steady_operator_arrays_are_the_separate_kernels(polar):
     np.testing.assert_array_equal(op.liouville, 0.25 / (x * x) if polar else np.zeros_like(x))
     np.testing.assert_array_equal(op.beta, 0.5 / x if polar else np.zeros_like(x))
     np.testing.assert_array_equal(op.phi, 1.0 / sj)
+    # the zero-flux closures (exact to degree 4) and the boundary template, against their formulas
+    for weights, h1, h2 in ((op.neu_left, x[1] - x[0], x[2] - x[1]), (op.neu_right, x[-1] - x[-2], x[-2] - x[-3])):
+        h1, h2 = float(h1), float(h2)
+        c = -h1 ** 4 / (12.0 * (h1 + h2) * h2)
+        b = h1 * h1 / 6.0 + h1 ** 3 / (12.0 * h2)
+        assert weights == (0.5 * h1 * h1 - b - c, b, c)
+        z = np.array([0.0, h1, h1 + h2])     # u = z**4 at the end: u_1 - u_0 - h1 u'_0 = sum w u''
+        assert h1 ** 4 == pytest.approx(sum(w * 12.0 * zi ** 2 for w, zi in zip(weights, z)), rel=1e-13)
+    bc = op.bc_template
+    assert (bc[_kernels.BC_DIRICHLET_A], bc[_kernels.BC_DIRICHLET_B]) == (1.0, 0.0)
+    assert tuple(bc[_kernels.BC_NEUMANN_A:_kernels.BC_NEUMANN_A + 3]) == op.neu_left
+    assert tuple(bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3]) == op.neu_right
+    assert (bc[_kernels.BC_H_A], bc[_kernels.BC_H_B]) == (x[1] - x[0], x[-1] - x[-2])
+    assert (bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B]) == (op.beta[0], op.beta[-1])
+    assert bc[_kernels.BC_VALUE_A] == bc[_kernels.BC_DVALUE_B] == 0.0
     backwards = SteadyOperator(x[::-1].copy(), polar, (True, False))
     assert not backwards.nodes_increasing and np.all(np.isnan(backwards.wl))
 

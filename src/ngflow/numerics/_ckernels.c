@@ -1587,12 +1587,6 @@ done:
     return result;
 }
 
-/* steady_operator(x, polar, full, inner, ends) -> (guard, increasing): every mesh array of the steady
- * operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville term c, beta = J'/(2J),
- * phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights; ``inner``
- * (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends`` (2 x 3) the
- * one-sided derivative weights at each end. J = x (polar) or 1. ``increasing``: the nodes are finite and
- * strictly increasing (else nothing else is meaningful). */
 /* 1 if x[0..n) is finite and strictly increasing (flags as selects, so that the loop vectorises) */
 static int
 nodes_increasing(Py_ssize_t n, const double *restrict x)
@@ -1632,10 +1626,30 @@ operator_metric(Py_ssize_t n, const double *restrict x, int polar, double *restr
     }
 }
 
+/* Weights (A, B, C) with u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact to degree 4 (a zero-flux
+ * end's compact closure), with cells h1 then h2 inwards; pow as Python's float ** int evaluates it. */
+static void
+neumann_weights(double h1, double h2, double *w)
+{
+    double t = h1 + h2;
+    double c = -pow(h1, 4.0) / (12.0 * t * h2);
+    double b = h1 * h1 / 6.0 + pow(h1, 3.0) / (12.0 * h2);
+    w[0] = 0.5 * h1 * h1 - b - c;
+    w[1] = b;
+    w[2] = c;
+}
+
+/* steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing): every mesh array of the steady
+ * operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville term c, beta = J'/(2J),
+ * phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights; ``inner``
+ * (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends`` (2 x 3) the
+ * one-sided derivative weights at each end; ``bc`` (BC_SIZE) the drive iterate's boundary data template
+ * (Dirichlet flags, zero-flux closure weights, end cells and beta; values zero). J = x (polar) or 1. ``increasing``: the nodes are finite and
+ * strictly increasing (else nothing else is meaningful). */
 static PyObject *
 py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("steady_operator", nargs, 5) < 0) {
+    if (check_nargs("steady_operator", nargs, 8) < 0) {
         return NULL;
     }
     Buffers b = {.count = 0};
@@ -1643,15 +1657,16 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     Py_ssize_t n = -1;
     const double *x = vector(&b, args[0], &n, 0, "x");
     int polar = PyObject_IsTrue(args[1]);
-    if (x == NULL || polar < 0 || check_nodes(n) < 0) {
+    int dirichlet_a = PyObject_IsTrue(args[2]), dirichlet_b = PyObject_IsTrue(args[3]);
+    if (x == NULL || polar < 0 || dirichlet_a < 0 || dirichlet_b < 0 || check_nodes(n) < 0) {
         goto done;
     }
-    double *blocks[3];
-    Py_ssize_t sizes[3] = {8 * n, 8 * (n - 2), 6};
-    static const char *names[] = {"full", "inner", "ends"};
-    for (int j = 0; j < 3; j++) {
+    double *blocks[4];
+    Py_ssize_t sizes[4] = {8 * n, 8 * (n - 2), 6, BC_SIZE};
+    static const char *names[] = {"full", "inner", "ends", "bc"};
+    for (int j = 0; j < 4; j++) {
         Py_buffer *v = &b.views[b.count];
-        if (PyObject_GetBuffer(args[2 + j], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+        if (PyObject_GetBuffer(args[4 + j], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
             goto done;
         }
         b.count++;
@@ -1675,6 +1690,18 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         diagonals_core(n, x, wm, w0, wp, ends, ends + 3);
         Derivative D = {wm, w0, wp, ends, ends + 3};
         ok = integral_core(n, x, &D, quad);
+        /* the boundary data template of the drive iterate (BC_* layout; the values are the iterate's) */
+        double *bc = blocks[3];
+        double h0 = x[1] - x[0], h1 = x[2] - x[1], hl = x[n - 1] - x[n - 2], hl2 = x[n - 2] - x[n - 3];
+        memset(bc, 0, BC_SIZE * sizeof(double));
+        bc[BC_DIRICHLET_A] = dirichlet_a;
+        bc[BC_DIRICHLET_B] = dirichlet_b;
+        neumann_weights(h0, h1, bc + BC_NEUMANN_A);
+        neumann_weights(hl, hl2, bc + BC_NEUMANN_B);
+        bc[BC_H_A] = h0;
+        bc[BC_H_B] = hl;
+        bc[BC_BETA_A] = full[2 * n];          /* beta at the ends */
+        bc[BC_BETA_B] = full[3 * n - 1];
     }
     Py_END_ALLOW_THREADS
     if (!ok) {
@@ -2000,7 +2027,7 @@ static PyMethodDef methods[] = {
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
     {"steady_operator", (PyCFunction)(void (*)(void))py_steady_operator, METH_FASTCALL,
-     "steady_operator(x, polar, full, inner, ends) -> (guard, increasing)\n\nThe steady operator's mesh "
+     "steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)\n\nThe steady operator's mesh "
      "arrays in one call; see ngflow.numerics.compact.SteadyOperator."},
     {"blend_weights", (PyCFunction)(void (*)(void))py_blend_weights, METH_FASTCALL,
      "blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> blended rows\n\n"

@@ -115,10 +115,11 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
         return _c.row_residual(*arrays, float(floor))
 
 
-def steady_operator(x, polar, full, inner, ends):
-    """Every mesh array of the steady operator into the blocks ``full`` (8 x n), ``inner`` (8 x (n - 2)) and
-    ``ends`` (2 x 3); returns ``(guard, increasing)``. See :class:`ngflow.numerics.compact.SteadyOperator`."""
-    return _c.steady_operator(x, polar, full, inner, ends)
+def steady_operator(x, polar, dirichlet, full, inner, ends, bc):
+    """Every mesh array of the steady operator into the blocks ``full`` (8 x n), ``inner`` (8 x (n - 2)),
+    ``ends`` (2 x 3) and ``bc`` (``BC_SIZE``, the boundary data template; ``dirichlet`` the ends' kinds);
+    returns ``(guard, increasing)``. See :class:`ngflow.numerics.compact.SteadyOperator`."""
+    return _c.steady_operator(x, polar, dirichlet[0], dirichlet[1], full, inner, ends, bc)
 
 
 def blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> int:

@@ -20,19 +20,12 @@ from ..cases.base import FluidityBC
 from ..errors import ConvergenceError, InputError
 from . import _kernels
 
+_empty = np.empty
+
 __all__ = ["SteadyOperator", "solve_fluidity"]
 
 #: Blend toward second order where a_+ Q h_+ (the size of an off-diagonal correction) exceeds this.
 M_MATRIX_LIMIT = 0.5
-
-
-def _neumann_weights(h1: float, h2: float):
-    """Weights (A, B, C) with u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact to degree 4."""
-    t = h1 + h2
-    c = -h1 ** 4 / (12.0 * t * h2)
-    b = h1 * h1 / 6.0 + h1 ** 3 / (12.0 * h2)
-    a = 0.5 * h1 * h1 - b - c
-    return a, b, c
 
 
 @dataclass
@@ -48,13 +41,14 @@ class SteadyOperator:
         n = x.size
         if n < 3:
             raise ValueError(f"the operator needs at least 3 nodes, got {n}")
-        # every mesh array in one compiled call (rows of three blocks)
-        full, inner, ends = np.empty((8, n)), np.empty((8, n - 2)), np.empty((2, 3))
-        self.guard, increasing = _kernels.steady_operator(x, self.polar, full, inner, ends)
+        # every mesh array in one compiled call (rows of three blocks, and the boundary data template)
+        full, inner, ends = _empty((8, n)), _empty((8, n - 2)), _empty((2, 3))
+        bc = _empty(_kernels.BC_SIZE)
+        self.guard, increasing = _kernels.steady_operator(x, self.polar, self.dirichlet, full, inner, ends, bc)
         # checked once per operator (cached with its mesh), read by every solve's self-check; without it the
         # blocks are meaningless, so NaN (a solve on them fails as not finite)
         self.nodes_increasing = bool(increasing)
-        for block in (full, inner, ends):
+        for block in (full, inner, ends, bc):
             if not increasing:
                 block.fill(np.nan)
             block.flags.writeable = False   # cached and shared: the rows below are read-only views
@@ -65,18 +59,10 @@ class SteadyOperator:
         # fourth-order derivative and quadrature (numerics.quadrature)
         self.deriv = (full[4], full[5], full[6], ends[0], ends[1])
         self.quad = full[7]
-        h0, h1 = float(x[1] - x[0]), float(x[2] - x[1])
-        hl, hl2 = float(x[-1] - x[-2]), float(x[-2] - x[-3])
-        self.neu_left = _neumann_weights(h0, h1)
-        self.neu_right = _neumann_weights(hl, hl2)
-        h = (h0, hl)
-        bc = np.zeros(_kernels.BC_SIZE)
-        bc[_kernels.BC_DIRICHLET_A], bc[_kernels.BC_DIRICHLET_B] = self.dirichlet
-        bc[_kernels.BC_NEUMANN_A:_kernels.BC_NEUMANN_A + 3] = self.neu_left
-        bc[_kernels.BC_NEUMANN_B:_kernels.BC_NEUMANN_B + 3] = self.neu_right
-        bc[_kernels.BC_H_A], bc[_kernels.BC_H_B] = h
-        bc[_kernels.BC_BETA_A], bc[_kernels.BC_BETA_B] = self.beta[0], self.beta[-1]
-        bc.flags.writeable = False
+        # the zero-flux closures' weights (A, B, C): u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact
+        # to degree 4, from each end inwards; in the template of the drive iterate's boundary data
+        a, b = _kernels.BC_NEUMANN_A, _kernels.BC_NEUMANN_B
+        self.neu_left, self.neu_right = tuple(bc[a:a + 3].tolist()), tuple(bc[b:b + 3].tolist())
         self.bc_template = bc
         if isinstance(self.x, np.ndarray):
             self.x.flags.writeable = False
