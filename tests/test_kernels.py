@@ -506,3 +506,20 @@ def test_the_compiled_drive_iterate_refuses_malformed_calls():
         _kernels.drive_iterate(ev.level, 0.3, None, True, good[0], np.empty((3, n)), good[2])
     with pytest.raises(ValueError, match="length"):
         _kernels.drive_iterate(ev.level, 0.3, None, True, good[0], good[1], np.empty(n + 1))
+
+
+@pytest.mark.parametrize("from_end", [False, True])
+def test_steady_profile_is_its_formulas(from_end):
+    """g = phi u, gdot = mu g and v = factor * cumulative_integral(weight gdot, positive) in one call, bit for
+    bit the separate NumPy operations and the quadrature kernel (a negative integrand exercises the
+    trapezoid fallback of positive cells)."""
+    rng = np.random.default_rng(11)
+    n = 301
+    x = 2.0 + np.cumsum(rng.uniform(0.01, 0.2, n))
+    u, phi, mu, weight, factor = (rng.normal(size=n) for _ in range(5))
+    diag = derivative_diagonals(x)
+    g, gdot, v = K.steady_profile(x, u, phi, mu, weight, factor, diag, from_end)
+    np.testing.assert_array_equal(g, phi * u)
+    np.testing.assert_array_equal(gdot, mu * (phi * u))
+    ref = factor * cumulative_integral(x, weight * gdot, diag, from_end=from_end, positive=True)
+    np.testing.assert_array_equal(v, ref)

@@ -1454,6 +1454,90 @@ cell_integrals(Py_ssize_t n, const double *restrict x, const double *restrict f,
     }
 }
 
+/* The running sum of the cell integrals from one end (0 there; each partial sum rounded as it is formed) */
+static void
+running_sum(Py_ssize_t n, const double *cells, int from_end, double *out)
+{
+    if (from_end) {
+        out[n - 1] = 0.0;
+        for (Py_ssize_t i = n - 2; i >= 0; i--) {
+            out[i] = out[i + 1] + cells[i];
+        }
+    }
+    else {
+        out[0] = 0.0;
+        for (Py_ssize_t i = 1; i < n; i++) {
+            out[i] = out[i - 1] + cells[i - 1];
+        }
+    }
+}
+
+static void
+profile_fields(Py_ssize_t n, const double *restrict u, const double *restrict phi, const double *restrict mu,
+               const double *restrict weight, double *restrict g, double *restrict gdot, double *restrict f)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        g[i] = phi[i] * u[i];
+        gdot[i] = mu[i] * g[i];
+        f[i] = weight[i] * gdot[i];
+    }
+}
+
+/* steady_profile(x, u, phi, mu, weight, factor, wm, w0, wp, ends, ends_r, from_end, g, gdot, v) -> None
+ *
+ * The steady solution's profiles: g = phi u, gdot = mu g and v = factor F, with F the cumulative integral
+ * (cumulative_integral with ``positive``) of weight gdot from the fixed end (``from_end``: end b). */
+static PyObject *
+py_steady_profile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("steady_profile", nargs, 15) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    if (x == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    const double *in[5];
+    static const char *names[] = {"u", "phi", "mu", "weight", "factor"};
+    for (int j = 0; j < 5; j++) {
+        if ((in[j] = input(&b, args[1 + j], n, names[j])) == NULL) {
+            goto done;
+        }
+    }
+    Derivative D;
+    int from_end;
+    double *g, *gdot, *v;
+    if (derivative_args(&b, args + 6, n, &D) < 0 || (from_end = PyObject_IsTrue(args[11])) < 0 ||
+        (g = output(&b, args[12], n, "g")) == NULL || (gdot = output(&b, args[13], n, "gdot")) == NULL ||
+        (v = output(&b, args[14], n, "v")) == NULL) {
+        goto done;
+    }
+    double *work = malloc(3 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    double *f = work, *df = work + n, *cells = work + 2 * n;
+    const double *factor = in[4];
+    profile_fields(n, in[0], in[1], in[2], in[3], g, gdot, f);
+    derivative_core(n, &D, f, df);
+    cell_integrals(n, x, f, df, 1, cells);
+    running_sum(n, cells, from_end, df);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        v[i] = factor[i] * df[i];
+    }
+    Py_END_ALLOW_THREADS
+    free(work);
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
 static PyObject *
 py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1480,19 +1564,7 @@ py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs
         derivative_core(n, &D, f, df);
         double *cells = df + n;
         cell_integrals(n, x, f, df, positive, cells);
-        /* summed from the fixed end (each partial sum rounded as it is formed) */
-        if (from_end) {
-            out[n - 1] = 0.0;
-            for (Py_ssize_t i = n - 2; i >= 0; i--) {
-                out[i] = out[i + 1] + cells[i];
-            }
-        }
-        else {
-            out[0] = 0.0;
-            for (Py_ssize_t i = 1; i < n; i++) {
-                out[i] = out[i - 1] + cells[i - 1];
-            }
-        }
+        running_sum(n, cells, from_end, out);
         free(df);
     }
     Py_END_ALLOW_THREADS
@@ -2052,6 +2124,9 @@ static PyMethodDef methods[] = {
      "mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> bisections (-1: not converged, -3: not "
      "increasing)\n\n"
      "The clustered mesh's nodes; see ngflow.numerics.mesh."},
+    {"steady_profile", (PyCFunction)(void (*)(void))py_steady_profile, METH_FASTCALL,
+     "steady_profile(x, u, phi, mu, weight, factor, wm, w0, wp, ends, ends_r, from_end, g, gdot, v) -> None\n\n"
+     "The steady solution's fluidity, shear rate and velocity profiles in one call."},
     {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
      "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,

@@ -33,7 +33,7 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "profile_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile", "profile_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
@@ -168,6 +168,17 @@ def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):
 def drive_local_guess(level, s_y, log_target) -> float:
     """The local law's starting ``t = log(S/S_y - 1)`` for :func:`drive_newton` (quadratures, no solve)."""
     return _c.drive_local_guess(level, s_y, log_target)
+
+
+def steady_profile(x, u, phi, mu, weight, factor, deriv, from_end: bool):
+    """``(g, gdot, v)`` of a steady solution ``u``: ``g = phi u``, ``gdot = mu g`` and ``v = factor F``, with
+    ``F`` the fourth-order cumulative integral of ``weight gdot`` from end b (``from_end``) or a, cells the
+    end correction would make negative kept at the trapezoid (``numerics.quadrature.cumulative_integral``
+    with ``positive``); ``deriv`` the derivative diagonals ``(wm, w0, wp, ends, ends_r)``."""
+    out = _empty((3, len(u)))
+    arrays = [_vector(a) for a in (x, u, phi, mu, weight, factor, *deriv)]
+    _c.steady_profile(*arrays, bool(from_end), *out)
+    return out[0], out[1], out[2]
 
 
 def profile_check(g, v, factor, fixed_at_b: bool) -> int:

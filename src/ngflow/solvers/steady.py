@@ -40,7 +40,6 @@ from ..results import SteadyResult
 from ..numerics import _kernels
 from ..numerics.compact import M_MATRIX_LIMIT, SteadyOperator, solve_fluidity
 from ..numerics.mesh import clustered_mesh
-from ..numerics.quadrature import cumulative_integral
 
 __all__ = ["solve_steady", "solve_fluidity", "SteadyOperator", "DEFAULT_POINTS", "MAX_POINTS",
            "WALL_SPACING_RANGE"]
@@ -427,19 +426,18 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     op = ev.op
     p = ev.pressure
     mat = ev.material
-    g = op.phi * u
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
         _, _, gl, _, mu, excess = last[2]      # the accepted iterate's own
     else:                                      # (a static case: no iterate)
         mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
-    gdot = mu * g
-    inertial = rh.inertial_number(gdot, p, mat)
     kin = case.kinematics
-    integrand = kin.weight(x) * gdot
-    # integrate from the fixed wall, so that slow creep keeps its relative precision
-    v = kin.factor(x) * cumulative_integral(x, integrand, op.deriv, from_end=kin.fixed_end == "b", positive=True)
+    # g = phi u, gdot = mu g, v = factor * the integral of weight * gdot from the fixed wall (so that slow
+    # creep keeps its relative precision; numerics.quadrature.cumulative_integral): one compiled call
+    g, gdot, v = _kernels.steady_profile(x, u, op.phi, mu, kin.weight(x), kin.factor(x), op.deriv,
+                                         kin.fixed_end == "b")
+    inertial = rh.inertial_number(gdot, p, mat)
     fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
                   inertial_number=inertial, velocity=v)
     problem = _self_check(case, ev, s, eps, u, fields, speed, status)
