@@ -18,7 +18,7 @@ enum {
 };
 
 typedef struct {
-    double slope, da, db, lb, di, eps, roots, offset;
+    double slope, da, db, lb, di, eps, roots, offset, inv_roots;
     int has_a, has_b, graded;
     const double *centres;
     Py_ssize_t m;
@@ -29,101 +29,67 @@ mesh_map_init(MeshMap *map, const double *p, const double *centres, Py_ssize_t m
 {
     map->slope = p[MESH_SLOPE]; map->da = p[MESH_DA]; map->db = p[MESH_DB]; map->lb = p[MESH_LB];
     map->di = p[MESH_DI]; map->eps = p[MESH_EPS]; map->roots = p[MESH_ROOTS]; map->offset = p[MESH_OFFSET];
+    map->inv_roots = 1.0 / map->roots;
     map->has_a = map->da > 0.0; map->has_b = map->db > 0.0; map->graded = map->eps >= 0.0;
     map->centres = centres; map->m = m;
 }
 
-/* the interior points' term of phi and its first two derivatives at s = z - z_k. Graded: density
- * 1/sqrt((|s| + e)(|s| + di)), integral 2 sign(s) log((sqrt(|s| + e) + sqrt(|s| + di)) / (sqrt e + sqrt di));
- * smooth: density 1/sqrt(di^2 + s^2), integral asinh(s / di) (the integrals are in mesh_phi). The second
- * derivative at s = 0 is the right-hand one (the inversion predicts rightwards). */
+/* phi(z), with phi'(z) and phi''(z) in *d1 and *d2, in one pass that shares each term's roots and
+ * reciprocals among the three. The interior points' terms at s = z - z_k: graded, density
+ * 1/sqrt((|s| + e)(|s| + di)) = 1/(A B) (A = sqrt(|s| + e), B = sqrt(|s| + di)), integral
+ * 2 sign(s) log((A + B) / (sqrt e + sqrt di)); smooth, density 1/sqrt(di^2 + s^2), integral asinh(s / di).
+ * The logarithms are taken together, as the log of one quotient (walls' ratio (1 + z/da) / (1 + (1-z)/db) =
+ * (da + z) db / ((db + 1 - z) da), the graded points' squared ratios): one log per evaluation instead of one
+ * per term, with an absolute error of a few ulp of the quotient's log, far below the inversion's level
+ * (16 eps phi(1)). At s = 0 (a graded point, always the end of a piece) phi'' is one-sided: the left-hand
+ * one if ``left`` (the end of the piece before the point), else the right-hand one. */
 static inline double
-mesh_dbump(const MeshMap *map, double s)
+mesh_eval(const MeshMap *map, double z, int left, double *d1, double *d2)
 {
-    if (map->graded) {
-        double a = fabs(s);
-        return 1.0 / sqrt((a + map->eps) * (a + map->di));
-    }
-    return 1.0 / sqrt(map->di * map->di + s * s);
-}
-
-static inline double
-mesh_d2bump(const MeshMap *map, double s)
-{
-    if (map->graded) {
-        double a = fabs(s), u = a + map->eps, w = a + map->di, q = u * w;
-        double v = 0.5 * (u + w) / (q * sqrt(q));
-        return s < 0.0 ? v : -v;
-    }
-    double q = map->di * map->di + s * s;
-    return -s / (q * sqrt(q));
-}
-
-/* phi(z). Its logarithms are taken together, as the log of one product (walls' ratio, the graded points'
- * squared ratios): one log per evaluation instead of one per term, with an absolute error of a few ulp of
- * the product's log, far below the inversion's level (16 eps phi(1)). */
-static double
-mesh_phi(const MeshMap *map, double z)
-{
-    double out = map->slope * z + map->offset, ratio = 1.0;
+    double out = map->slope * z + map->offset, num = 1.0, den = 1.0, d = map->slope, dd = 0.0;
     int logged = 0;
-    if (map->has_a && map->has_b) {
-        ratio = (1.0 + z / map->da) / (1.0 + (1.0 - z) / map->db);   /* log1p(z/da) - log1p((1-z)/db) */
-        out += map->lb;
+    if (map->has_a) {
+        double p = map->da + z, ip = 1.0 / p;
+        num = p;
+        den = map->da;
+        d += ip;
+        dd -= ip * ip;
         logged = 1;
     }
-    else if (map->has_a) {
-        out += log1p(z / map->da);
-    }
-    else if (map->has_b) {
-        out += map->lb - log1p((1.0 - z) / map->db);
+    if (map->has_b) {
+        double q = map->db + (1.0 - z), iq = 1.0 / q;
+        num *= map->db;
+        den *= q;
+        d += iq;
+        dd += iq * iq;
+        out += map->lb;
+        logged = 1;
     }
     for (Py_ssize_t k = 0; k < map->m; k++) {
         double s = z - map->centres[k];
         if (map->graded) {
-            double a = fabs(s), r = (sqrt(a + map->eps) + sqrt(a + map->di)) / map->roots, r2 = r * r;
-            ratio = s > 0.0 ? ratio * r2 : (s < 0.0 ? ratio / r2 : ratio);   /* 2 sign(s) log r */
+            double a = fabs(s), u = a + map->eps, w = a + map->di, A = sqrt(u), B = sqrt(w);
+            double r = (A + B) * map->inv_roots, r2 = r * r, ib = 1.0 / (A * B), v = 0.5 * (u + w) * (ib * ib * ib);
+            if (s > 0.0) {
+                num *= r2;
+            }
+            else if (s < 0.0) {
+                den *= r2;
+            }
+            d += ib;
+            dd += (s < 0.0 || (s == 0.0 && left)) ? v : -v;
             logged = 1;
         }
         else {
+            double q = map->di * map->di + s * s, ib = 1.0 / sqrt(q);
             out += asinh(s / map->di);
+            d += ib;
+            dd -= s * (ib * ib * ib);
         }
     }
-    return logged ? out + log(ratio) : out;
-}
-
-static double
-mesh_dphi(const MeshMap *map, double z)
-{
-    double out = map->slope;
-    if (map->has_a) {
-        out += 1.0 / (map->da + z);
-    }
-    if (map->has_b) {
-        out += 1.0 / (map->db + 1.0 - z);
-    }
-    for (Py_ssize_t k = 0; k < map->m; k++) {
-        out += mesh_dbump(map, z - map->centres[k]);
-    }
-    return out;
-}
-
-static double
-mesh_d2phi(const MeshMap *map, double z)
-{
-    double out = 0.0;
-    if (map->has_a) {
-        double q = map->da + z;
-        out -= 1.0 / (q * q);
-    }
-    if (map->has_b) {
-        double q = map->db + 1.0 - z;
-        out += 1.0 / (q * q);
-    }
-    for (Py_ssize_t k = 0; k < map->m; k++) {
-        out += mesh_d2bump(map, z - map->centres[k]);
-    }
-    return out;
+    *d1 = d;
+    *d2 = dd;
+    return logged ? out + log(num / den) : out;
 }
 
 /* An upper bound of |phi''| on [z0, z1] (either order): the sum over phi's terms of each term's largest
@@ -132,7 +98,7 @@ mesh_d2phi(const MeshMap *map, double z)
 static double
 mesh_d2bound(const MeshMap *map, double z0, double z1)
 {
-    double lo = fmin(z0, z1), hi = fmax(z0, z1), bound = 0.0;
+    double lo = z0 < z1 ? z0 : z1, hi = z0 < z1 ? z1 : z0, bound = 0.0;
     if (map->has_a) {
         double q = map->da + lo;
         bound += 1.0 / (q * q);
@@ -142,9 +108,9 @@ mesh_d2bound(const MeshMap *map, double z0, double z1)
         bound += 1.0 / (q * q);
     }
     for (Py_ssize_t k = 0; k < map->m; k++) {
-        double s0 = lo - map->centres[k], s1 = hi - map->centres[k];
-        double near = (s0 <= 0.0 && s1 >= 0.0) ? 0.0 : fmin(fabs(s0), fabs(s1));
-        double far = fmax(fabs(s0), fabs(s1));
+        double s0 = fabs(lo - map->centres[k]), s1 = fabs(hi - map->centres[k]);
+        double near = (lo <= map->centres[k] && hi >= map->centres[k]) ? 0.0 : (s0 < s1 ? s0 : s1);
+        double far = s0 < s1 ? s1 : s0;
         if (map->graded) {
             double u = near + map->eps, w = near + map->di, q = u * w;
             bound += 0.5 * (u + w) / (q * sqrt(q));
@@ -197,8 +163,8 @@ py_mesh_phi(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     }
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < n; i++) {
-        f[i] = mesh_phi(&map, z[i]);
-        d[i] = mesh_dphi(&map, z[i]);
+        double d2;
+        f[i] = mesh_eval(&map, z[i], 0, d + i, &d2);
     }
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
@@ -208,11 +174,12 @@ done:
 }
 
 #define MESH_MAXITER 200
-/* every MESH_STRIDE-th node of a piece is solved first, in order; the nodes between start from the cubic
- * Hermite interpolant of z(t) through them and are refined independently of each other (which the
- * processor overlaps: a map evaluation's latency no longer chains from node to node) */
-#define MESH_STRIDE 8
-#define MESH_PASSES 3
+/* The anchors (every S-th node of a piece, solved first, in order) are about MESH_SPAN apart in t, S at most
+ * MESH_STRIDE_MAX cells: the map's terms vary on a scale of 1 in t (z ~ exp(t) off a wall), over which the
+ * quintic Hermite interpolant of z(t) between anchors is then good to ~1e-8 of that scale, so that one
+ * evaluation and one Newton step, certified by the bound of |phi''|, place nearly every node between. */
+#define MESH_SPAN 0.36
+#define MESH_STRIDE_MAX 64
 
 /* Is phi(z) - t = f resolved: below the level, or a Newton correction below two ulp of z? */
 static inline int
@@ -222,15 +189,20 @@ mesh_resolved(double f, double z, double d, double level)
 }
 
 /* phi(z) = t by Newton's method kept inside [lo, hi] (phi(lo) <= t <= phi(hi)), bisecting whenever a step
- * would leave it; from z. Returns z, or NAN if MESH_MAXITER steps did not resolve it. */
+ * would leave it; from z. A step whose residual the bound of |phi''| between its ends puts below a quarter
+ * of the level ends it without another evaluation. Returns z, or NAN if MESH_MAXITER steps did not resolve
+ * it; *d1, *d2 get phi' and phi'' of the last evaluation (within that step of the root). */
 static double
-mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections)
+mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections,
+                double *d1, double *d2)
 {
     if (!(z > lo && z < hi)) {
         z = 0.5 * (lo + hi);
     }
     for (int it = 0; it < MESH_MAXITER; it++) {
-        double f = mesh_phi(map, z) - t, d = mesh_dphi(map, z);
+        double d, dd, f = mesh_eval(map, z, 0, &d, &dd) - t;
+        *d1 = d;
+        *d2 = dd;
         if (mesh_resolved(f, z, d, level)) {
             return z;
         }
@@ -243,8 +215,12 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
         if (hi - lo <= 2.0 * DBL_EPSILON * fmax(fabs(hi), 1e-300)) {
             return z;   /* the bracket has closed to adjacent doubles */
         }
-        double next = z - f / d;
+        double step_z = f / d, next = z - step_z;
         if (next > lo && next < hi) {
+            /* phi(next) - t = phi''(xi) step^2 / 2 for some xi between z and next */
+            if (0.5 * mesh_d2bound(map, z, next) * step_z * step_z <= 0.25 * level) {
+                return next;
+            }
             z = next;
         }
         else {
@@ -255,103 +231,94 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
     return NAN;
 }
 
+/* z(t0 + h tau) of the quintic Hermite interpolant of z(t) on [t0, t0 + h] through z0, z1 with slopes
+ * 1/d1 and second derivatives -d2/d1^3 (z(t) the inverse of phi); tau > 1 extrapolates. */
+static inline double
+mesh_hermite(double z0, double d10, double d20, double z1, double d11, double d21, double h, double tau)
+{
+    double t2 = tau * tau, t3 = t2 * tau;
+    double h5 = t3 * (10.0 + tau * (-15.0 + 6.0 * tau));                   /* value at 1 (at 0: 1 - h5) */
+    double h1 = tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau));               /* slope at 0 */
+    double h4 = t3 * (-4.0 + tau * (7.0 - 3.0 * tau));                     /* slope at 1 */
+    double h2 = 0.5 * t2 * (1.0 + tau * (-3.0 + tau * (3.0 - tau)));       /* second derivative at 0 */
+    double h3 = 0.5 * t3 * (1.0 + tau * (-2.0 + tau));                     /* second derivative at 1 */
+    double s0 = h / d10, s1 = h / d11;
+    double c0 = -d20 * s0 * s0 / d10, c1 = -d21 * s1 * s1 / d11;          /* h^2 z'' */
+    return z0 + (z1 - z0) * h5 + (s0 * h1 + s1 * h4) + (c0 * h2 + c1 * h3);
+}
+
 /* The nodes of one piece: z[0] (its start) and z[count] = z_end (its end: a graded point, or 1) are known,
- * the targets between are t0 + step c. Returns 0, -1 if a node did not converge, -2 without memory. */
+ * the targets between are t0 + step c. ``work`` holds 2 (count / 2 + 2) doubles. Returns 0, or -1 if a node
+ * did not converge. */
 static int
 mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double step, double z_end,
-           double tol, double floor_, long *bisections)
+           double tol, double floor_, long *bisections, double *work)
 {
     const double level = fmax(tol * step, floor_);
-    /* 1. the anchors c = 0, S, 2S, ..., count, in order, each from the second-order inverse Taylor step of
-     *    the one before */
-    double za = z[0], ta = t0, d1 = mesh_dphi(map, za), d2 = mesh_d2phi(map, za);
-    for (Py_ssize_t c = MESH_STRIDE < count ? MESH_STRIDE : count;; c += MESH_STRIDE) {
-        if (c > count) {
-            c = count;
-        }
-        double t = t0 + step * (double)c;
+    Py_ssize_t stride = (Py_ssize_t)(MESH_SPAN / step);
+    stride = stride < 2 ? 2 : (stride > MESH_STRIDE_MAX ? MESH_STRIDE_MAX : stride);
+    const Py_ssize_t n_anchor = (count + stride - 1) / stride + 1;   /* anchor j at min(j stride, count) */
+    double *d1 = work, *d2 = work + n_anchor;
+    /* 1. the anchors, in order: each from the quintic Hermite interpolant through the two before it,
+     *    extrapolated (from the second-order inverse Taylor step of the first) */
+    mesh_eval(map, z[0], 0, d1, d2);
+    for (Py_ssize_t j = 1; j < n_anchor; j++) {
+        Py_ssize_t c = j * stride < count ? j * stride : count, prev = (j - 1) * stride;
         if (c == count) {
             z[c] = z_end;
+            mesh_eval(map, z_end, 1, d1 + j, d2 + j);
+            break;
+        }
+        double t = t0 + step * (double)c, start;
+        if (j == 1) {
+            double dt = t - t0, a1 = d1[0];
+            start = z[0] + dt / a1 - 0.5 * d2[0] * dt * dt / (a1 * a1 * a1);
         }
         else {
-            double dt = t - ta;
-            double start = za + dt / d1 - 0.5 * d2 * dt * dt / (d1 * d1 * d1);
-            double zc = mesh_solve_node(map, t, za, z_end, level, start, bisections);
+            Py_ssize_t pp = (j - 2) * stride;
+            start = mesh_hermite(z[pp], d1[j - 2], d2[j - 2], z[prev], d1[j - 1], d2[j - 1],
+                                 step * (double)(prev - pp), (double)(c - pp) / (double)(prev - pp));
+        }
+        double zc = mesh_solve_node(map, t, z[prev], z_end, level, start, bisections, d1 + j, d2 + j);
+        if (zc != zc) {
+            return -1;
+        }
+        z[c] = zc;
+    }
+    /* 2. the nodes between anchors, independently of each other (which the processor overlaps): from the
+     *    quintic Hermite interpolant, one evaluation and one Newton step certified by the bound of |phi''|
+     *    over the anchors' interval; the rare node that this does not place, by the bracketed Newton */
+    for (Py_ssize_t j = 0; j + 1 < n_anchor; j++) {
+        Py_ssize_t a = j * stride, bnd = a + stride < count ? a + stride : count;
+        if (bnd - a < 2) {
+            continue;
+        }
+        double z0 = z[a], z1 = z[bnd], h = step * (double)(bnd - a), inv = 1.0 / (double)(bnd - a);
+        double quarter = 0.25 * level / (0.5 * mesh_d2bound(map, z0, z1));
+        for (Py_ssize_t c = a + 1; c < bnd; c++) {
+            double tau = (double)(c - a) * inv, t = t0 + step * (double)c;
+            double zs = mesh_hermite(z0, d1[j], d2[j], z1, d1[j + 1], d2[j + 1], h, tau);
+            if (!(zs > z0 && zs < z1)) {
+                zs = z0 + (z1 - z0) * tau;
+            }
+            double d, dd, f = mesh_eval(map, zs, 0, &d, &dd) - t;
+            if (mesh_resolved(f, zs, d, level)) {
+                z[c] = zs;
+                continue;
+            }
+            double step_z = f / d, next = zs - step_z;
+            if (next > z0 && next < z1 && step_z * step_z <= quarter) {
+                z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
+                continue;
+            }
+            double zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &d, &dd);
             if (zc != zc) {
                 return -1;
             }
             z[c] = zc;
         }
-        za = z[c];
-        ta = t;
-        d1 = mesh_dphi(map, za);
-        d2 = mesh_d2phi(map, za);
-        if (c == count) {
-            break;
-        }
     }
-    /* 2. the nodes between anchors: Hermite start, then Newton passes over all of them (independent) */
-    for (Py_ssize_t a = 0; a < count; a += MESH_STRIDE) {
-        Py_ssize_t bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
-        double z0 = z[a], z1 = z[bnd], span = step * (double)(bnd - a);
-        double s0 = span / mesh_dphi(map, z0), s1 = span / mesh_dphi(map, z1);
-        for (Py_ssize_t c = a + 1; c < bnd; c++) {
-            double tau = (double)(c - a) / (double)(bnd - a), u = 1.0 - tau;
-            double h = z0 * (1.0 + 2.0 * tau) * u * u + s0 * tau * u * u + z1 * tau * tau * (3.0 - 2.0 * tau)
-                       - s1 * tau * tau * u;
-            z[c] = (h > z0 && h < z1) ? h : z0 + (z1 - z0) * tau;
-        }
-    }
-    unsigned char *open_ = malloc((size_t)count + 1);   /* 1: the node still needs a step */
-    if (open_ == NULL) {
-        return -2;
-    }
-    memset(open_, 1, (size_t)count + 1);
-    int pending = 1;
-    for (int pass = 0; pass < MESH_PASSES && pending; pass++) {
-        pending = 0;
-        for (Py_ssize_t c = 1; c < count; c++) {
-            if (c % MESH_STRIDE == 0 || !open_[c]) {
-                continue;
-            }
-            double zc = z[c], t = t0 + step * (double)c;
-            double f = mesh_phi(map, zc) - t, d = mesh_dphi(map, zc);
-            if (mesh_resolved(f, zc, d, level)) {
-                open_[c] = 0;
-                continue;
-            }
-            Py_ssize_t a = c - c % MESH_STRIDE, bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
-            double step_z = f / d, next = zc - step_z;
-            if (next > z[a] && next < z[bnd]) {
-                z[c] = next;
-                /* after the step phi(next) - t = phi''(xi) step^2 / 2 for some xi between: below a quarter of
-                 * the level by the bound of |phi''| there, it is resolved without another evaluation */
-                if (0.5 * mesh_d2bound(map, zc, next) * step_z * step_z <= 0.25 * level) {
-                    open_[c] = 0;
-                    continue;
-                }
-            }
-            else {
-                z[c] = 0.5 * (z[a] + z[bnd]);
-            }
-            pending = 1;
-        }
-    }
-    /* 3. what the passes left: the bracketed Newton from where they got, inside the anchors */
-    int status = 0;
-    for (Py_ssize_t c = 1; pending && c < count && status == 0; c++) {
-        if (c % MESH_STRIDE == 0 || !open_[c]) {
-            continue;
-        }
-        Py_ssize_t a = c - c % MESH_STRIDE, bnd = a + MESH_STRIDE < count ? a + MESH_STRIDE : count;
-        double zc = mesh_solve_node(map, t0 + step * (double)c, z[a], z[bnd], level, z[c], bisections);
-        if (zc != zc) {
-            status = -1;
-        }
-        z[c] = zc;
-    }
-    free(open_);
-    return status;
+    return 0;
 }
 
 /* mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> number of bisection steps taken; -1 if a
@@ -413,6 +380,11 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     }
     long bisections = 0;
     int failed = 0;
+    double *work = malloc(sizeof(double) * (size_t)(n + 4));   /* every piece's anchors' phi', phi'' */
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
     Py_BEGIN_ALLOW_THREADS
     const double floor_ = 16.0 * DBL_EPSILON * marks[n_marks - 1];
     Py_ssize_t i = 0;
@@ -422,7 +394,7 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         int last = j + 2 == n_marks;
         double z_end = last ? 1.0 : map.centres[j];   /* inner marks exist only for a graded map */
         double step = (marks[j + 1] - marks[j]) / (double)count;
-        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, tol, floor_, &bisections);
+        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, tol, floor_, &bisections, work);
         if (status < 0) {
             failed = status;
         }
@@ -442,10 +414,7 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
     }
     Py_END_ALLOW_THREADS
-    if (failed == -2) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    free(work);
     result = PyLong_FromLong(failed ? (failed == -3 ? -3 : -1) : bisections);
 done:
     release_all(&b);
