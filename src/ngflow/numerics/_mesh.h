@@ -92,6 +92,71 @@ mesh_eval(const MeshMap *map, double z, int left, double *d1, double *d2)
     return logged ? out + log(num / den) : out;
 }
 
+/* phi and phi' at n points at once (n <= MESH_BATCH), the same operations as mesh_eval in the same order (so
+ * the same values), arranged as loops over the points with nothing carried between them: each term's
+ * roots and reciprocals for all points, then the logs, so that the evaluations overlap (and the loops
+ * without a call vectorise). */
+#define MESH_BATCH 64
+static void
+mesh_eval_many(const MeshMap *map, const double *restrict z, Py_ssize_t n, double *restrict phi,
+               double *restrict d1)
+{
+    double num[MESH_BATCH], den[MESH_BATCH];
+    const double slope = map->slope, offset = map->offset, da = map->da, db = map->db, lb = map->lb;
+    const int logged = map->has_a || map->has_b || (map->graded && map->m > 0);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        phi[i] = slope * z[i] + offset;
+        d1[i] = slope;
+        num[i] = 1.0;
+        den[i] = 1.0;
+    }
+    if (map->has_a) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double p = da + z[i];
+            num[i] = p;
+            den[i] = da;
+            d1[i] += 1.0 / p;
+        }
+    }
+    if (map->has_b) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double q = db + (1.0 - z[i]);
+            num[i] *= db;
+            den[i] *= q;
+            d1[i] += 1.0 / q;
+            phi[i] += lb;
+        }
+    }
+    for (Py_ssize_t k = 0; k < map->m; k++) {
+        const double zk = map->centres[k], di = map->di, e = map->eps, inv_roots = map->inv_roots;
+        if (map->graded) {
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double s = z[i] - zk, a = fabs(s), A = sqrt(a + e), B = sqrt(a + di);
+                double r = (A + B) * inv_roots, r2 = r * r;
+                double up = s > 0.0 ? r2 : 1.0, down = s < 0.0 ? r2 : 1.0;
+                num[i] *= up;
+                den[i] *= down;
+                d1[i] += 1.0 / (A * B);
+            }
+        }
+        else {
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double s = z[i] - zk;
+                phi[i] += asinh(s / di);
+                d1[i] += 1.0 / sqrt(di * di + s * s);
+            }
+        }
+    }
+    if (logged) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            num[i] /= den[i];
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            phi[i] += log(num[i]);
+        }
+    }
+}
+
 /* An upper bound of |phi''| on [z0, z1] (either order): the sum over phi's terms of each term's largest
  * |second derivative| there. Each wall term's is monotone in z; a graded point's falls with |z - z_k| on
  * either side; a smooth point's, |s| / (di^2 + s^2)^(3/2), peaks at |s| = di / sqrt(2). */
@@ -162,9 +227,8 @@ py_mesh_phi(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double d2;
-        f[i] = mesh_eval(&map, z[i], 0, d + i, &d2);
+    for (Py_ssize_t i = 0; i < n; i += MESH_BATCH) {
+        mesh_eval_many(&map, z + i, n - i < MESH_BATCH ? n - i : MESH_BATCH, f + i, d + i);
     }
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
@@ -179,7 +243,7 @@ done:
  * quintic Hermite interpolant of z(t) between anchors is then good to ~1e-8 of that scale, so that one
  * evaluation and one Newton step, certified by the bound of |phi''|, place nearly every node between. */
 #define MESH_SPAN 0.36
-#define MESH_STRIDE_MAX 64
+#define MESH_STRIDE_MAX 64   /* <= MESH_BATCH + 1 */
 
 /* Is phi(z) - t = f resolved: below the level, or a Newton correction below two ulp of z? */
 static inline int
@@ -231,10 +295,28 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
     return NAN;
 }
 
-/* z(t0 + h tau) of the quintic Hermite interpolant of z(t) on [t0, t0 + h] through z0, z1 with slopes
- * 1/d1 and second derivatives -d2/d1^3 (z(t) the inverse of phi); tau > 1 extrapolates. */
+/* The quintic Hermite interpolant of z(t) on [t0, t0 + h] through z0, z1 with slopes 1/d1 and second
+ * derivatives -d2/d1^3 (z(t) the inverse of phi), as z0 + (z1 - z0) h5(tau) + the weights below times the
+ * other basis functions at tau = (t - t0)/h; tau > 1 extrapolates. */
+typedef struct {
+    double z0, dz, s0, s1, c0, c1;
+} MeshHermite;
+
+static inline MeshHermite
+mesh_hermite_init(double z0, double d10, double d20, double z1, double d11, double d21, double h)
+{
+    MeshHermite q;
+    q.z0 = z0;
+    q.dz = z1 - z0;
+    q.s0 = h / d10;                          /* h z'(t0) */
+    q.s1 = h / d11;
+    q.c0 = -d20 * q.s0 * q.s0 / d10;         /* h^2 z''(t0) */
+    q.c1 = -d21 * q.s1 * q.s1 / d11;
+    return q;
+}
+
 static inline double
-mesh_hermite(double z0, double d10, double d20, double z1, double d11, double d21, double h, double tau)
+mesh_hermite(const MeshHermite *q, double tau)
 {
     double t2 = tau * tau, t3 = t2 * tau;
     double h5 = t3 * (10.0 + tau * (-15.0 + 6.0 * tau));                   /* value at 1 (at 0: 1 - h5) */
@@ -242,9 +324,7 @@ mesh_hermite(double z0, double d10, double d20, double z1, double d11, double d2
     double h4 = t3 * (-4.0 + tau * (7.0 - 3.0 * tau));                     /* slope at 1 */
     double h2 = 0.5 * t2 * (1.0 + tau * (-3.0 + tau * (3.0 - tau)));       /* second derivative at 0 */
     double h3 = 0.5 * t3 * (1.0 + tau * (-2.0 + tau));                     /* second derivative at 1 */
-    double s0 = h / d10, s1 = h / d11;
-    double c0 = -d20 * s0 * s0 / d10, c1 = -d21 * s1 * s1 / d11;          /* h^2 z'' */
-    return z0 + (z1 - z0) * h5 + (s0 * h1 + s1 * h4) + (c0 * h2 + c1 * h3);
+    return q->z0 + q->dz * h5 + (q->s0 * h1 + q->s1 * h4) + (q->c0 * h2 + q->c1 * h3);
 }
 
 /* The nodes of one piece: z[0] (its start) and z[count] = z_end (its end: a graded point, or 1) are known,
@@ -276,8 +356,9 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
         }
         else {
             Py_ssize_t pp = (j - 2) * stride;
-            start = mesh_hermite(z[pp], d1[j - 2], d2[j - 2], z[prev], d1[j - 1], d2[j - 1],
-                                 step * (double)(prev - pp), (double)(c - pp) / (double)(prev - pp));
+            MeshHermite q = mesh_hermite_init(z[pp], d1[j - 2], d2[j - 2], z[prev], d1[j - 1], d2[j - 1],
+                                              step * (double)(prev - pp));
+            start = mesh_hermite(&q, (double)(c - pp) / (double)(prev - pp));
         }
         double zc = mesh_solve_node(map, t, z[prev], z_end, level, start, bisections, d1 + j, d2 + j);
         if (zc != zc) {
@@ -295,23 +376,28 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
         }
         double z0 = z[a], z1 = z[bnd], h = step * (double)(bnd - a), inv = 1.0 / (double)(bnd - a);
         double quarter = 0.25 * level / (0.5 * mesh_d2bound(map, z0, z1));
-        for (Py_ssize_t c = a + 1; c < bnd; c++) {
-            double tau = (double)(c - a) * inv, t = t0 + step * (double)c;
-            double zs = mesh_hermite(z0, d1[j], d2[j], z1, d1[j + 1], d2[j + 1], h, tau);
-            if (!(zs > z0 && zs < z1)) {
-                zs = z0 + (z1 - z0) * tau;
-            }
-            double d, dd, f = mesh_eval(map, zs, 0, &d, &dd) - t;
-            if (mesh_resolved(f, zs, d, level)) {
-                z[c] = zs;
+        Py_ssize_t k = bnd - a - 1;
+        double zs[MESH_BATCH], f[MESH_BATCH], d[MESH_BATCH];
+        MeshHermite q = mesh_hermite_init(z0, d1[j], d2[j], z1, d1[j + 1], d2[j + 1], h);
+        for (int i = 0; i < (int)k; i++) {   /* int: its conversion to double vectorises */
+            double tau = (double)(i + 1) * inv, zh = mesh_hermite(&q, tau), zl = z0 + (z1 - z0) * tau;
+            double above = zh > z0 ? zh : zl;
+            zs[i] = zh < z1 ? above : zl;   /* the linear interpolant if zh leaves the interval */
+        }
+        mesh_eval_many(map, zs, k, f, d);
+        for (Py_ssize_t i = 0; i < k; i++) {
+            Py_ssize_t c = a + 1 + i;
+            double t = t0 + step * (double)c, fc = f[i] - t;
+            if (mesh_resolved(fc, zs[i], d[i], level)) {
+                z[c] = zs[i];
                 continue;
             }
-            double step_z = f / d, next = zs - step_z;
+            double step_z = fc / d[i], next = zs[i] - step_z;
             if (next > z0 && next < z1 && step_z * step_z <= quarter) {
                 z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
                 continue;
             }
-            double zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &d, &dd);
+            double dc, ddc, zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &dc, &ddc);
             if (zc != zc) {
                 return -1;
             }
