@@ -242,7 +242,7 @@ done:
  * MESH_STRIDE_MAX cells: the map's terms vary on a scale of 1 in t (z ~ exp(t) off a wall), over which the
  * quintic Hermite interpolant of z(t) between anchors is then good to ~1e-8 of that scale, so that one
  * evaluation and one Newton step, certified by the bound of |phi''|, place nearly every node between. */
-#define MESH_SPAN 0.36
+#define MESH_SPAN 0.42
 #define MESH_STRIDE_MAX 64   /* <= MESH_BATCH + 1 */
 
 /* Is phi(z) - t = f resolved: below the level, or a Newton correction below two ulp of z? */
@@ -308,10 +308,11 @@ mesh_hermite_init(double z0, double d10, double d20, double z1, double d11, doub
     MeshHermite q;
     q.z0 = z0;
     q.dz = z1 - z0;
-    q.s0 = h / d10;                          /* h z'(t0) */
-    q.s1 = h / d11;
-    q.c0 = -d20 * q.s0 * q.s0 / d10;         /* h^2 z''(t0) */
-    q.c1 = -d21 * q.s1 * q.s1 / d11;
+    double r0 = 1.0 / d10, r1 = 1.0 / d11;   /* z'(t0), z'(t1) */
+    q.s0 = h * r0;                           /* h z'(t0) */
+    q.s1 = h * r1;
+    q.c0 = -d20 * q.s0 * q.s0 * r0;          /* h^2 z''(t0) */
+    q.c1 = -d21 * q.s1 * q.s1 * r1;
     return q;
 }
 
@@ -493,11 +494,11 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
         x[0] = xa;
         x[n - 1] = xb;
-        for (Py_ssize_t k = 1; k < n && !failed; k++) {
-            if (!(x[k] > x[k - 1])) {
-                failed = -3;
-            }
+        int unordered = 0;   /* no early exit: the loop vectorises */
+        for (Py_ssize_t k = 1; k < n; k++) {
+            unordered |= !(x[k] > x[k - 1]);
         }
+        failed = unordered ? -3 : 0;
     }
     Py_END_ALLOW_THREADS
     free(work);
