@@ -33,6 +33,9 @@ _GRADING_FLOOR = 1e-2
 _GRADING_POINTS = 16000
 #: Each node is the map's inverse to this fraction of its cell in t (or to phi's rounding level).
 _INVERSION_TOL = 1e-13
+#: The parameter vector's layout (``MESH_*`` of the compiled kernels), looked up once.
+_SLOPE, _DA, _DB, _LB, _DI, _EPS, _ROOTS, _OFFSET = (
+    _c.MESH_SLOPE, _c.MESH_DA, _c.MESH_DB, _c.MESH_LB, _c.MESH_DI, _c.MESH_EPS, _c.MESH_ROOTS, _c.MESH_OFFSET)
 
 
 def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SPACING,
@@ -66,7 +69,8 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
         falls in a cell; the smooth clustering leaves an error ~ ``h**(p + 1)`` whose sign depends on that
         position. The map is uniform in pieces between the points (each piece gets a whole number of cells).
     """
-    n = check_int("points", n, low=5)
+    # (the common case, a Python int, checked inline: check_int builds its message up front)
+    n = n if type(n) is int and n >= 5 else check_int("points", n, low=5)
     a, b = float(a), float(b)
     if not b > a:
         raise InputError(f"the interval must have b > a, got [{a}, {b}]")
@@ -88,29 +92,30 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     hi_limit = 1.0 - di if db is not None else 1.0
     centres = [(xk - a) / length for xk in interior if lo_limit < (xk - a) / length < hi_limit]
     centres = sorted(centres)
-    params = np.zeros(_c.MESH_SIZE)
-    params[_c.MESH_DA] = -1.0 if da is None else da
-    params[_c.MESH_DB] = -1.0 if db is None else db
-    params[_c.MESH_LB] = lb
-    params[_c.MESH_DI] = di
-    params[_c.MESH_EPS] = -1.0
+    p = [0.0] * _c.MESH_SIZE   # the MESH_* layout, made an array once
+    p[_DA] = -1.0 if da is None else da
+    p[_DB] = -1.0 if db is None else db
+    p[_LB] = lb
+    p[_DI] = di
+    p[_EPS] = -1.0
     if interior_nodes:
         # density 1/sqrt((|s| + e)(|s| + di)), s = z - zk, e = f di (see _GRADING_FLOOR): ~ 1/sqrt(e di) within e
         # of the point, 1/sqrt(di |s|) out to di (spacing ~ sqrt|s|), 1/|s| beyond (geometric); its integral
         # from 0 is 2 log((sqrt(|s| + e) + sqrt(|s| + di)) / (sqrt(e) + sqrt(di)))
         eps = _GRADING_FLOOR * di * max(1.0, (n / _GRADING_POINTS) ** 2)
-        params[_c.MESH_EPS] = eps
-        params[_c.MESH_ROOTS] = math.sqrt(eps) + math.sqrt(di)
+        p[_EPS] = eps
+        p[_ROOTS] = math.sqrt(eps) + math.sqrt(di)
+    params = np.array(p)
     # smooth clustering: density 1/sqrt(di**2 + (z - zk)**2), integral asinh((z - zk)/di)
     cz = np.array(centres, dtype=float)
     # the map with no uniform part and no offset, at 0 and 1, gives the offset and the sum of the logs
-    ends, _ = _map(params, cz, np.array([0.0, 1.0]))
-    params[_c.MESH_OFFSET] = -ends[0]           # phi(0) = 0: the points' terms at z = 0 cancel
-    logs = float(ends[1] - ends[0])
+    phi0, phi1 = _map(params, cz, np.array([0.0, 1.0]))[0].tolist()
+    params[_OFFSET] = -phi0           # phi(0) = 0: the points' terms at z = 0 cancel
+    logs = phi1 - phi0
     if logs == 0.0 or uniform_fraction == 1.0:
         return a + length * np.linspace(0.0, 1.0, n)
     slope = uniform_fraction / (1.0 - uniform_fraction) * logs   # = 1/ell in units of the length
-    params[_c.MESH_SLOPE] = slope
+    params[_SLOPE] = slope
     total = logs + slope
     # targets uniform in t = phi(z), in pieces between the graded points, each a whole number of cells
     # (largest remainders); one piece otherwise
