@@ -255,7 +255,8 @@ mesh_resolved(double f, double z, double d, double level)
 /* phi(z) = t by Newton's method kept inside [lo, hi] (phi(lo) <= t <= phi(hi)), bisecting whenever a step
  * would leave it; from z. A step whose residual the bound of |phi''| between its ends puts below a quarter
  * of the level ends it without another evaluation. Returns z, or NAN if MESH_MAXITER steps did not resolve
- * it; *d1, *d2 get phi' and phi'' of the last evaluation (within that step of the root). */
+ * it; *d1, *d2 get phi' and phi'' of the last evaluation (within that step of the root; phi' carried to
+ * the returned z if a step was taken after it). */
 static double
 mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections,
                 double *d1, double *d2)
@@ -283,6 +284,8 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
         if (next > lo && next < hi) {
             /* phi(next) - t = phi''(xi) step^2 / 2 for some xi between z and next */
             if (0.5 * mesh_d2bound(map, z, next) * step_z * step_z <= 0.25 * level) {
+                *d1 = d - dd * step_z;   /* phi' carried to next (to first order: the anchors' slopes feed
+                                          * the extrapolation to the next anchor, which amplifies them) */
                 return next;
             }
             z = next;
@@ -340,8 +343,8 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     stride = stride < 2 ? 2 : (stride > MESH_STRIDE_MAX ? MESH_STRIDE_MAX : stride);
     const Py_ssize_t n_anchor = (count + stride - 1) / stride + 1;   /* anchor j at min(j stride, count) */
     double *d1 = work, *d2 = work + n_anchor;
-    /* 1. the anchors, in order: each from the quintic Hermite interpolant through the two before it,
-     *    extrapolated (from the second-order inverse Taylor step of the first) */
+    /* 1. the anchors, in order: each from the polynomial through z, z', z'' at the three before it,
+     *    extrapolated (or the quintic Hermite through two, or the second-order inverse Taylor step) */
     mesh_eval(map, z[0], 0, d1, d2);
     for (Py_ssize_t j = 1; j < n_anchor; j++) {
         Py_ssize_t c = j * stride < count ? j * stride : count, prev = (j - 1) * stride;
@@ -350,12 +353,25 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
             mesh_eval(map, z_end, 1, d1 + j, d2 + j);
             break;
         }
-        double t = t0 + step * (double)c, start;
+        double t = t0 + step * (double)c, start = NAN;
+        if (j >= 3) {
+            /* the degree-8 polynomial through z, h z', h^2 z'' at the three anchors before (h = their
+             * spacing in t, that of this one too), at the next: weights exact (z2 + sums of differences,
+             * so that they do not amplify the rounding of z); error ~1e-7 h of z' off a wall, where the
+             * quintic through two anchors leaves ~1e-4 h and a second evaluation */
+            double h = step * (double)stride, z0 = z[c - 3 * stride], z1 = z[c - 2 * stride], z2 = z[prev];
+            double r0 = 1.0 / d1[j - 3], r1 = 1.0 / d1[j - 2], r2 = 1.0 / d1[j - 1];
+            double s0 = h * r0, s1 = h * r1, s2 = h * r2;
+            double c0 = -d2[j - 3] * s0 * s0 * r0, c1 = -d2[j - 2] * s1 * s1 * r1, c2 = -d2[j - 1] * s2 * s2 * r2;
+            start = z2 + (122.5 * (z0 - z2) - 351.0 * (z1 - z2)) + (43.5 * s0 - 54.0 * s1 - 94.5 * s2)
+                    + (4.5 * c0 - 54.0 * c1 + 13.5 * c2);
+        }
         if (j == 1) {
             double dt = t - t0, a1 = d1[0];
             start = z[0] + dt / a1 - 0.5 * d2[0] * dt * dt / (a1 * a1 * a1);
         }
-        else {
+        else if (!(start > z[prev] && start < z_end)) {   /* (near a graded point, where z(t) is not smooth
+                                                          * on the anchors' scale) */
             Py_ssize_t pp = (j - 2) * stride;
             MeshHermite q = mesh_hermite_init(z[pp], d1[j - 2], d2[j - 2], z[prev], d1[j - 1], d2[j - 1],
                                               step * (double)(prev - pp));
