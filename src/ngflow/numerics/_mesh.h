@@ -319,16 +319,30 @@ mesh_hermite_init(double z0, double d10, double d20, double z1, double d11, doub
     return q;
 }
 
+/* the quintic Hermite basis at tau: the weights of z1 - z0, h z'(t0), h z'(t1), h^2 z''(t0), h^2 z''(t1) */
+static inline void
+mesh_hermite_basis(double tau, double *w5, double *w1, double *w4, double *w2, double *w3)
+{
+    double t2 = tau * tau, t3 = t2 * tau;
+    *w5 = t3 * (10.0 + tau * (-15.0 + 6.0 * tau));                   /* value at 1 (at 0: 1 - w5) */
+    *w1 = tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau));               /* slope at 0 */
+    *w4 = t3 * (-4.0 + tau * (7.0 - 3.0 * tau));                     /* slope at 1 */
+    *w2 = 0.5 * t2 * (1.0 + tau * (-3.0 + tau * (3.0 - tau)));       /* second derivative at 0 */
+    *w3 = 0.5 * t3 * (1.0 + tau * (-2.0 + tau));                     /* second derivative at 1 */
+}
+
+static inline double
+mesh_hermite_sum(const MeshHermite *q, double w5, double w1, double w4, double w2, double w3)
+{
+    return q->z0 + q->dz * w5 + (q->s0 * w1 + q->s1 * w4) + (q->c0 * w2 + q->c1 * w3);
+}
+
 static inline double
 mesh_hermite(const MeshHermite *q, double tau)
 {
-    double t2 = tau * tau, t3 = t2 * tau;
-    double h5 = t3 * (10.0 + tau * (-15.0 + 6.0 * tau));                   /* value at 1 (at 0: 1 - h5) */
-    double h1 = tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau));               /* slope at 0 */
-    double h4 = t3 * (-4.0 + tau * (7.0 - 3.0 * tau));                     /* slope at 1 */
-    double h2 = 0.5 * t2 * (1.0 + tau * (-3.0 + tau * (3.0 - tau)));       /* second derivative at 0 */
-    double h3 = 0.5 * t3 * (1.0 + tau * (-2.0 + tau));                     /* second derivative at 1 */
-    return q->z0 + q->dz * h5 + (q->s0 * h1 + q->s1 * h4) + (q->c0 * h2 + q->c1 * h3);
+    double w5, w1, w4, w2, w3;
+    mesh_hermite_basis(tau, &w5, &w1, &w4, &w2, &w3);
+    return mesh_hermite_sum(q, w5, w1, w4, w2, w3);
 }
 
 /* The nodes of one piece: z[0] (its start) and z[count] = z_end (its end: a graded point, or 1) are known,
@@ -343,6 +357,13 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     stride = stride < 2 ? 2 : (stride > MESH_STRIDE_MAX ? MESH_STRIDE_MAX : stride);
     const Py_ssize_t n_anchor = (count + stride - 1) / stride + 1;   /* anchor j at min(j stride, count) */
     double *d1 = work, *d2 = work + n_anchor;
+    /* the Hermite basis at the nodes of a full interval between anchors (the same tau for every one) */
+    double tau_[MESH_STRIDE_MAX], w5_[MESH_STRIDE_MAX], w1_[MESH_STRIDE_MAX], w4_[MESH_STRIDE_MAX],
+        w2_[MESH_STRIDE_MAX], w3_[MESH_STRIDE_MAX];
+    for (int i = 0; i + 1 < (int)stride; i++) {
+        tau_[i] = (double)(i + 1) / (double)stride;
+        mesh_hermite_basis(tau_[i], w5_ + i, w1_ + i, w4_ + i, w2_ + i, w3_ + i);
+    }
     /* 1. the anchors, in order: each from the polynomial through z, z', z'' at the three before it,
      *    extrapolated (or the quintic Hermite through two, or the second-order inverse Taylor step) */
     mesh_eval(map, z[0], 0, d1, d2);
@@ -396,10 +417,19 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
         Py_ssize_t k = bnd - a - 1;
         double zs[MESH_BATCH], f[MESH_BATCH], d[MESH_BATCH];
         MeshHermite q = mesh_hermite_init(z0, d1[j], d2[j], z1, d1[j + 1], d2[j + 1], h);
-        for (int i = 0; i < (int)k; i++) {   /* int: its conversion to double vectorises */
-            double tau = (double)(i + 1) * inv, zh = mesh_hermite(&q, tau), zl = z0 + (z1 - z0) * tau;
-            double above = zh > z0 ? zh : zl;
-            zs[i] = zh < z1 ? above : zl;   /* the linear interpolant if zh leaves the interval */
+        if (bnd - a == stride) {
+            for (int i = 0; i < (int)k; i++) {
+                double zh = mesh_hermite_sum(&q, w5_[i], w1_[i], w4_[i], w2_[i], w3_[i]);
+                double zl = z0 + (z1 - z0) * tau_[i], above = zh > z0 ? zh : zl;
+                zs[i] = zh < z1 ? above : zl;   /* the linear interpolant if zh leaves the interval */
+            }
+        }
+        else {   /* the last interval of the piece, shorter */
+            for (int i = 0; i < (int)k; i++) {
+                double tau = (double)(i + 1) * inv, zh = mesh_hermite(&q, tau), zl = z0 + (z1 - z0) * tau;
+                double above = zh > z0 ? zh : zl;
+                zs[i] = zh < z1 ? above : zl;
+            }
         }
         mesh_eval_many(map, zs, k, f, d);
         for (Py_ssize_t i = 0; i < k; i++) {
