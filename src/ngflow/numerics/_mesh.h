@@ -240,7 +240,7 @@ done:
 #define MESH_MAXITER 200
 /* The anchors (every S-th node of a piece, solved first, in order) are about MESH_SPAN apart in t, S at most
  * MESH_STRIDE_MAX cells: the map's terms vary on a scale of 1 in t (z ~ exp(t) off a wall), over which the
- * quintic Hermite interpolant of z(t) between anchors is then good to ~1e-8 of that scale, so that one
+ * quintic Hermite interpolant of z(t) between anchors is then good to ~1e-7 of that scale, so that one
  * evaluation and one Newton step, certified by the bound of |phi''|, place nearly every node between. */
 #define MESH_SPAN 0.42
 #define MESH_STRIDE_MAX 64   /* <= MESH_BATCH + 1 */
@@ -435,13 +435,17 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
         for (Py_ssize_t i = 0; i < k; i++) {
             Py_ssize_t c = a + 1 + i;
             double t = t0 + step * (double)c, fc = f[i] - t;
-            if (mesh_resolved(fc, zs[i], d[i], level)) {
+            if (fabs(fc) <= level) {
                 z[c] = zs[i];
                 continue;
             }
             double step_z = fc / d[i], next = zs[i] - step_z;
             if (next > z0 && next < z1 && step_z * step_z <= quarter) {
                 z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
+                continue;
+            }
+            if (mesh_resolved(fc, zs[i], d[i], level)) {   /* the ulp exit, only when the step is not taken */
+                z[c] = zs[i];
                 continue;
             }
             double dc, ddc, zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &dc, &ddc);
@@ -461,13 +465,15 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
  * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
  * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
  * node is z_k itself. Every node is accepted when |phi(z) - t| is below tol times its cell in t (or the
- * rounding level 16 eps phi(1)), or when the Newton correction is below two ulp of z (phi so steep that z
- * cannot resolve that level), or when its bracket has closed to adjacent doubles. Every MESH_STRIDE-th
- * node of a piece (an anchor) is found first, in order, by Newton's method inside [previous anchor, end
- * of the piece] from the second-order inverse Taylor step, bisecting when a step would leave the bracket;
- * the nodes between start from the cubic Hermite interpolant of z(t) through the anchors (slopes
- * 1/phi') and take Newton steps inside their anchors' interval, independently of each other; any left
- * after MESH_PASSES passes get the bracketed Newton of the anchors. */
+ * rounding level 16 eps phi(1)), by its evaluation or by the bound |phi''| step^2 / 2 (below a quarter of
+ * that) of the residual after a Newton step from an evaluated point; or when the Newton correction is below
+ * two ulp of z (phi so steep that z cannot resolve that level), or when its bracket has closed to adjacent
+ * doubles. The anchors of a piece (every S-th node, about MESH_SPAN apart in t) are found first, in order,
+ * by Newton's method inside [previous anchor, end of the piece] from the extrapolated interpolant through
+ * the anchors before, bisecting when a step would leave the bracket; the nodes between start from the
+ * quintic Hermite interpolant of z(t) through the anchors (slopes 1/phi', second derivatives
+ * -phi''/phi'^3), are evaluated together, and take one Newton step inside their anchors' interval,
+ * certified by the bound of |phi''| over it; the few it leaves get the bracketed Newton of the anchors. */
 static PyObject *
 py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
