@@ -78,11 +78,24 @@ CASES = list(itertools.product(
 
 @pytest.mark.parametrize("length,n,spacing,fractions,graded", CASES)
 def test_nodes_are_the_maps_inverse_images(length, n, spacing, fractions, graded):
-    a = 10.0
+    check_inverse(10.0, length, n, spacing, fractions, graded)
+
+
+def test_nodes_where_x_is_near_zero():
+    """An interval through x = 0, a graded point where |x| << length (ulp(x) << length ulp(z)): the nodes
+    there must still be the inverse to the level, not merely to the ulp of z (a start next to the point used
+    to pass the ulp exit at 7x the level)."""
+    fractions = (0.173274706220741, 0.3934385445963628, 0.6880968433497113, 0.8596186718614709,
+                 0.9750124179451247)
+    check_inverse(-50.0, 45.665197195138745, 40000, (None, None), fractions, True, di_len=0.01385991404784598,
+                  uniform=0.6043084561733129)
+
+
+def check_inverse(a, length, n, spacing, fractions, graded, di_len=0.05, uniform=None):
     b = a + length
-    di_len = 0.05
     points = tuple(a + f * length for f in fractions)
-    uniform = 0.5 * min(1.0, math.sqrt(1000.0 / length))
+    if uniform is None:
+        uniform = 0.5 * min(1.0, math.sqrt(1000.0 / length))
     x = clustered_mesh(a, b, n, spacing[0], spacing[1], uniform_fraction=uniform, interior=points,
                        interior_spacing=di_len, interior_nodes=graded)
     assert x.shape == (n,) and x[0] == a and x[-1] == b
