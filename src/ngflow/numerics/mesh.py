@@ -74,17 +74,18 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     a, b = float(a), float(b)
     if not b > a:
         raise InputError(f"the interval must have b > a, got [{a}, {b}]")
-    uniform_fraction = check_real("uniform_fraction", uniform_fraction, low=0.0, high=1.0, high_open=False)
+    if not (type(uniform_fraction) is float and 0.0 < uniform_fraction <= 1.0):   # (a float in range: as is)
+        uniform_fraction = check_real("uniform_fraction", uniform_fraction, low=0.0, high=1.0, high_open=False)
     length = b - a
     if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(length)):
         raise InputError(f"the interval must be finite, got [{a}, {b}]")
     # a clustering length below 1e-12 of the interval is finer than double precision resolves next to an
     # end at |x| ~ length (and 1/delta overflows for tiny ones): refuse it by name
     smallest = _MIN_RELATIVE_SPACING * length
-    da = None if spacing_a is None else check_real("spacing_a", spacing_a, low=smallest, low_open=False) / length
-    db = None if spacing_b is None else check_real("spacing_b", spacing_b, low=smallest, low_open=False) / length
+    da = None if spacing_a is None else _at_least("spacing_a", spacing_a, smallest) / length
+    db = None if spacing_b is None else _at_least("spacing_b", spacing_b, smallest) / length
     lb = math.log1p(1.0 / db) if db is not None else 0.0
-    di = check_real("interior_spacing", interior_spacing, low=smallest, low_open=False) / length
+    di = _at_least("interior_spacing", interior_spacing, smallest) / length
     # an interior point within its clustering length of a clustered end is already refined by that end's
     # clustering; next to an end without one (a symmetry plane, e.g. a chute's yield point 0.05 d off its
     # centre line) it still needs its own
@@ -140,9 +141,17 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     return x
 
 
+def _at_least(name, value, low):
+    """``check_real(name, value, low=low, low_open=False)``; a finite float is checked inline (the common
+    case, in a third of the time)."""
+    if type(value) is float and low <= value < math.inf:
+        return value
+    return check_real(name, value, low=low, low_open=False)
+
+
 def _map(params, centres, z):
-    """``(phi(z), phi'(z))`` of the mesh map (compiled; ``params`` in the ``MESH_*`` layout)."""
-    z = np.ascontiguousarray(z, dtype=float)
+    """``(phi(z), phi'(z))`` of the mesh map (compiled; ``params`` in the ``MESH_*`` layout; ``z`` a
+    contiguous float array)."""
     phi, dphi = np.empty(z.size), np.empty(z.size)
     _c.mesh_phi(params, centres, z, phi, dphi)
     return phi, dphi
