@@ -69,7 +69,8 @@ mesh_eval(const MeshMap *map, double z, int left, double *d1, double *d2)
         double s = z - map->centres[k];
         if (map->graded) {
             double a = fabs(s), u = a + map->eps, w = a + map->di, A = sqrt(u), B = sqrt(w);
-            double r = (A + B) * map->inv_roots, r2 = r * r, ib = 1.0 / (A * B), v = 0.5 * (u + w) * (ib * ib * ib);
+            double r = (A + B) * map->inv_roots, r2 = r * r, ib = 1.0 / (A * B);
+            double v = 0.5 * (u + w) * (ib * ib * ib);
             if (s > 0.0) {
                 num *= r2;
             }
@@ -254,9 +255,9 @@ mesh_resolved(double f, double z, double d, double level)
 
 /* phi(z) = t by Newton's method kept inside [lo, hi] (phi(lo) <= t <= phi(hi)), bisecting whenever a step
  * would leave it; from z. A step whose residual the bound of |phi''| between its ends puts below a quarter
- * of the level ends it without another evaluation. Returns z, or NAN if MESH_MAXITER steps did not resolve
- * it; *d1, *d2 get phi' and phi'' of the last evaluation (within that step of the root; phi' carried to
- * the returned z if a step was taken after it). */
+ * of the level ends it without another evaluation (checked before the ulp and bracket exits). Returns z,
+ * or NAN if MESH_MAXITER steps did not resolve it; *d1, *d2 get phi' and phi'' of the last evaluation
+ * (within that step of the root; phi' carried to the returned z if a step was taken after it). */
 static double
 mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections,
                 double *d1, double *d2)
@@ -268,7 +269,7 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
         double d, dd, f = mesh_eval(map, z, 0, &d, &dd) - t;
         *d1 = d;
         *d2 = dd;
-        if (mesh_resolved(f, z, d, level)) {
+        if (fabs(f) <= level) {
             return z;
         }
         if (f < 0.0) {
@@ -277,17 +278,21 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
         else {
             hi = z;
         }
+        double step_z = f / d, next = z - step_z;
+        /* phi(next) - t = phi''(xi) step^2 / 2 for some xi between z and next */
+        if (next > lo && next < hi && 0.5 * mesh_d2bound(map, z, next) * step_z * step_z <= 0.25 * level) {
+            *d1 = d - dd * step_z;   /* phi' carried to next (to first order: the anchors' slopes feed the
+                                      * extrapolation to the next anchor, which amplifies them) */
+            return next;
+        }
+        /* the exits, after the certified step (which, even below an ulp, lands nearer): */
+        if (mesh_resolved(f, z, d, level)) {
+            return z;   /* the Newton correction is below two ulp of z */
+        }
         if (hi - lo <= 2.0 * DBL_EPSILON * fmax(fabs(hi), 1e-300)) {
             return z;   /* the bracket has closed to adjacent doubles */
         }
-        double step_z = f / d, next = z - step_z;
         if (next > lo && next < hi) {
-            /* phi(next) - t = phi''(xi) step^2 / 2 for some xi between z and next */
-            if (0.5 * mesh_d2bound(map, z, next) * step_z * step_z <= 0.25 * level) {
-                *d1 = d - dd * step_z;   /* phi' carried to next (to first order: the anchors' slopes feed
-                                          * the extrapolation to the next anchor, which amplifies them) */
-                return next;
-            }
             z = next;
         }
         else {
@@ -383,7 +388,8 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
             double h = step * (double)stride, z0 = z[c - 3 * stride], z1 = z[c - 2 * stride], z2 = z[prev];
             double r0 = 1.0 / d1[j - 3], r1 = 1.0 / d1[j - 2], r2 = 1.0 / d1[j - 1];
             double s0 = h * r0, s1 = h * r1, s2 = h * r2;
-            double c0 = -d2[j - 3] * s0 * s0 * r0, c1 = -d2[j - 2] * s1 * s1 * r1, c2 = -d2[j - 1] * s2 * s2 * r2;
+            double c0 = -d2[j - 3] * s0 * s0 * r0, c1 = -d2[j - 2] * s1 * s1 * r1;
+            double c2 = -d2[j - 1] * s2 * s2 * r2;
             start = z2 + (122.5 * (z0 - z2) - 351.0 * (z1 - z2)) + (43.5 * s0 - 54.0 * s1 - 94.5 * s2)
                     + (4.5 * c0 - 54.0 * c1 + 13.5 * c2);
         }
@@ -444,10 +450,8 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
                 z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
                 continue;
             }
-            if (mesh_resolved(fc, zs[i], d[i], level)) {   /* the ulp exit, only when the step is not taken */
-                z[c] = zs[i];
-                continue;
-            }
+            /* not even the ulp exit here: a start within ~3 ulp of z of its root would stop there, where
+             * an evaluation at the step usually lands within the level */
             double dc, ddc, zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &dc, &ddc);
             if (zc != zc) {
                 return -1;

@@ -75,7 +75,8 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     if not b > a:
         raise InputError(f"the interval must have b > a, got [{a}, {b}]")
     if not (type(uniform_fraction) is float and 0.0 < uniform_fraction <= 1.0):   # (a float in range: as is)
-        uniform_fraction = check_real("uniform_fraction", uniform_fraction, low=0.0, high=1.0, high_open=False)
+        uniform_fraction = check_real("uniform_fraction", uniform_fraction, low=0.0, high=1.0,
+                                      high_open=False)
     length = b - a
     if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(length)):
         raise InputError(f"the interval must be finite, got [{a}, {b}]")
