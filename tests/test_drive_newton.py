@@ -121,13 +121,14 @@ def test_compiled_newton_is_the_documented_iteration(case, n):
     assert t0 == pytest.approx(reference_local_guess(ev, s_y, log_target), rel=1e-10, abs=1e-10)
     got = agree(ev, s_y, log_target, t0, 1e-10, 60)
     assert got[3] == 0 and got[4] <= 1e-10
-    # the exits: the iteration limit, a start far below yield (V = 0 there), far above, a tolerance no
-    # iterate can meet (a stall or the limit)
+    # the exits: the iteration limit, a start far below yield (V = 0 there), far above, a tolerance of 0
+    # (a stall or the limit, unless an iterate's speed rounds to the target exactly)
     assert agree(ev, s_y, log_target, t0, 1e-10, 1)[3] in (0, 2)
     below = agree(ev, s_y, log_target, -60.0, 1e-10, 60)
     assert below[3] == 0
     assert agree(ev, s_y, log_target, 12.0, 1e-10, 3)[2] == 3
-    assert agree(ev, s_y, log_target, t0, 0.0, 60)[3] in (2, 4)
+    exact = agree(ev, s_y, log_target, t0, 0.0, 60)   # met only by a speed equal to the target to the bit
+    assert exact[3] in (2, 4) or (exact[3] == 0 and exact[4] == 0.0)
 
 
 def test_compiled_newton_reports_a_non_finite_iterate():
