@@ -1798,22 +1798,21 @@ done:
  * non-increasing from the driven end to it (NaN fails). */
 static int
 profile_core(Py_ssize_t n, const double *restrict g, const double *restrict v, const double *restrict factor,
-             int fixed_at_b)
+             int fixed_at_b, double *restrict w)
 {
     double negative = 0.0, rises = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
         negative = g[i] < 0.0 ? 1.0 : negative;
+        w[i] = v[i] / factor[i];
     }
     for (Py_ssize_t i = 0; i + 1 < n; i++) {
-        double here = v[i] / factor[i], next = v[i + 1] / factor[i + 1];
-        int falls = fixed_at_b ? next <= here : here <= next;
+        int falls = fixed_at_b ? w[i + 1] <= w[i] : w[i] <= w[i + 1];
         rises = falls ? rises : 1.0;
     }
-    Py_ssize_t fixed = fixed_at_b ? n - 1 : 0;
     if (negative != 0.0) {
         return 1;
     }
-    if (v[fixed] / factor[fixed] != 0.0) {
+    if (w[fixed_at_b ? n - 1 : 0] != 0.0) {
         return 2;
     }
     return rises != 0.0 ? 3 : 0;
@@ -1837,10 +1836,16 @@ py_profile_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (factor == NULL || fixed_at_b < 0) {
         goto done;
     }
+    double *w = malloc((size_t)n * sizeof(double));
+    if (w == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
     int status;
     Py_BEGIN_ALLOW_THREADS
-    status = profile_core(n, g, v, factor, fixed_at_b);
+    status = profile_core(n, g, v, factor, fixed_at_b, w);
     Py_END_ALLOW_THREADS
+    free(w);
     result = PyLong_FromLong(status);
 done:
     release_all(&b);

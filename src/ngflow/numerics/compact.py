@@ -53,9 +53,11 @@ class SteadyOperator:
                 block.fill(np.nan)
             block.flags.writeable = False   # cached and shared: the rows below are read-only views
         # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
-        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = inner
+        # (rows by index: unpacking an array iterates it to an IndexError, whose message costs a few us)
+        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = (
+            inner[0], inner[1], inner[2], inner[3], inner[4], inner[5], inner[6], inner[7])
         # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
-        self.sqrtJ, self.liouville, self.beta, self.phi = full[:4]
+        self.sqrtJ, self.liouville, self.beta, self.phi = full[0], full[1], full[2], full[3]
         # fourth-order derivative and quadrature (numerics.quadrature)
         self.deriv = (full[4], full[5], full[6], ends[0], ends[1])
         self.quad = full[7]

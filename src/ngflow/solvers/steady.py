@@ -194,7 +194,8 @@ class _Evaluator:
         # V = S cu @ u, V_loc = S local_weights @ g_loc, the shape ratios: one compiled pass that also checks
         # the stress field on the solver's own nodes (a field can dip below zero between a case's probes)
         n = x.size
-        self.cu, self.local_weights, self.shape_rel, self.shape_dev = blocks = _empty((4, n))
+        blocks = _empty((4, n))   # (rows by index: unpacking an array ends in a costly IndexError)
+        self.cu, self.local_weights, self.shape_rel, self.shape_dev = blocks[0], blocks[1], blocks[2], blocks[3]
         problem = _kernels.level_arrays(self.shape, self.pressure, self.speed_weights, op.phi, m_max, *blocks)
         if problem == 1:
             raise InputError("the case's stress field is not finite on its interval")
@@ -261,7 +262,7 @@ class _Evaluator:
         """Keep an iterate's fields (k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s) and weights for its result and
         self-check, which would otherwise compute them again."""
         self.blended = blended
-        w = tuple(weights) if blended else (self.op.wl, self.op.wd, self.op.wu)
+        w = (weights[0], weights[1], weights[2]) if blended else (self.op.wl, self.op.wd, self.op.wu)
         self.last_rows = (s, eps, fields, w)
 
 
@@ -428,7 +429,8 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     mat = ev.material
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
-        _, _, gl, _, mu, excess = last[2]      # the accepted iterate's own
+        fields = last[2]                       # the accepted iterate's own
+        gl, mu, excess = fields[2], fields[4], fields[5]
     else:                                      # (a static case: no iterate)
         mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
@@ -521,7 +523,8 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     x = op.x
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
-        k, _, gl, dgl, _, _ = last[2]
+        fields = last[2]
+        k, gl, dgl = fields[0], fields[2], fields[3]
         wl, wd, wu = last[3]
     else:
         _, k, _, gl, dgl = ev.fields(s, eps)
