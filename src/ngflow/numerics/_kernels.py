@@ -153,8 +153,11 @@ def level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, 
     """A drive level's S-independent arrays (``cu = speed_weights phi shape``, ``local_weights = speed_weights
     shape``, ``shape_rel = shape / m_max``, ``shape_dev = (shape - m_max) / m_max``) written into the outputs,
     after checking the stress field: 0 valid, 1 not finite, 2 pressure not positive, 3 shape negative."""
-    arrays = [_vector(a) for a in (shape, pressure, speed_weights, phi)]
-    return _c.level_arrays(*arrays, float(m_max), cu, local_weights, shape_rel, shape_dev)
+    try:
+        return _c.level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev)
+    except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+        arrays = [_vector(a) for a in (shape, pressure, speed_weights, phi)]
+        return _c.level_arrays(*arrays, float(m_max), cu, local_weights, shape_rel, shape_dev)
 
 
 def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):
@@ -176,8 +179,11 @@ def steady_profile(x, u, phi, mu, weight, factor, deriv, from_end: bool):
     end correction would make negative kept at the trapezoid (``numerics.quadrature.cumulative_integral``
     with ``positive``); ``deriv`` the derivative diagonals ``(wm, w0, wp, ends, ends_r)``."""
     out = _empty((3, len(u)))
-    arrays = [_vector(a) for a in (x, u, phi, mu, weight, factor, *deriv)]
-    _c.steady_profile(*arrays, bool(from_end), *out)
+    try:
+        _c.steady_profile(x, u, phi, mu, weight, factor, *deriv, from_end, out[0], out[1], out[2])
+    except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+        arrays = [_vector(a) for a in (x, u, phi, mu, weight, factor, *deriv)]
+        _c.steady_profile(*arrays, bool(from_end), out[0], out[1], out[2])
     return out[0], out[1], out[2]
 
 
@@ -185,7 +191,10 @@ def profile_check(g, v, factor, fixed_at_b: bool) -> int:
     """The steady self-check's sign and shape tests in one pass: 0 valid, 1 ``g < 0`` somewhere, 2 the
     speed ``v / factor`` is not zero at the fixed wall (end b if ``fixed_at_b``, else a), 3 it is not
     non-increasing from the driven end to the fixed one (NaN fails)."""
-    return _c.profile_check(_vector(g), _vector(v), _vector(factor), bool(fixed_at_b))
+    try:
+        return _c.profile_check(g, v, factor, fixed_at_b)
+    except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+        return _c.profile_check(_vector(g), _vector(v), _vector(factor), bool(fixed_at_b))
 
 
 def first_nonfinite(*arrays) -> int:
