@@ -16,6 +16,11 @@ annular cases. Goals (issue 12): the driven annular solve at N = 2000 in <= 0.2 
 every figure-2 case, warm and cold. The matched tolerance is the loosest of 1e-4 ... 1e-10 whose error is no
 worse than ngflow's, floored at 1e-9 (solve_bvp reaches ngflow's ~1e-11 on none of the cases): the
 comparison at "matched accuracy" lets solve_bvp be up to 100x less accurate.
+
+The run holds BLAS to one thread (``ngflow._threads.single_threaded_blas``; ``--blas-threads N`` to choose):
+solve_bvp's small LAPACK calls gain nothing from a second thread (21.8 against 22.8 ms on R = 50, V = 2.5),
+and after them OpenBLAS's idle worker spins on the second core for a while, which slowed the solves timed
+next by up to 1.5x (0.45 against 0.31 ms cold) on the 2-core machine.
 """
 
 from __future__ import annotations
@@ -122,7 +127,21 @@ def solve_with_bvp(case, tol):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--blas-threads", type=int, default=None,
+                    help="leave BLAS at N threads instead of one (the default: see the module's docstring)")
     args = ap.parse_args(argv)
+    from ngflow._threads import single_threaded_blas
+
+    with single_threaded_blas() if args.blas_threads is None else _blas_threads(args.blas_threads):
+        run(args)
+
+
+def _blas_threads(n):
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=n, user_api="blas")
+
+
+def run(args):
     repeats = 20 if args.quick else 200
     print(f"{'case':28s} {'cold ms':>8s} {'warm ms':>8s} {'err':>9s} | {'bvp tol':>8s} {'bvp ms':>9s} "
           f"{'bvp err':>9s} {'nodes':>6s} | {'cold x':>7s} {'warm x':>7s} | {'1e-6 ms':>8s} {'1e-6 err':>9s} "
