@@ -1291,19 +1291,28 @@ compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double
 static double
 compact_core(Py_ssize_t n, const double *restrict x, double *const *w)
 {
-    double *wl = w[0], *wu = w[2];
+    const double *wl = w[0], *wu = w[2];
     compact_loop(n, x, w[0], w[1], w[2], w[3], w[4], w[5]);
-    double guard = 0.0;
-    for (Py_ssize_t j = 0; j < n - 2; j++) {
-        double up = wu[j] * (x[j + 2] - x[j + 1]), low = wl[j] * (x[j + 1] - x[j]);
-        if (up > guard) {
-            guard = up;
-        }
-        if (low > guard) {
-            guard = low;
-        }
+    /* the largest of 0 and every wu h+, wl h- (finite: the nodes are increasing), in four independent
+     * running maxima: one chain of compare-and-branch ran at ~7 cycles a row, more than the weights */
+    double g0 = 0.0, g1 = 0.0, g2 = 0.0, g3 = 0.0;
+    Py_ssize_t j = 0;
+    for (; j + 1 < n - 2; j += 2) {
+        double up0 = wu[j] * (x[j + 2] - x[j + 1]), low0 = wl[j] * (x[j + 1] - x[j]);
+        double up1 = wu[j + 1] * (x[j + 3] - x[j + 2]), low1 = wl[j + 1] * (x[j + 2] - x[j + 1]);
+        g0 = up0 > g0 ? up0 : g0;
+        g1 = low0 > g1 ? low0 : g1;
+        g2 = up1 > g2 ? up1 : g2;
+        g3 = low1 > g3 ? low1 : g3;
     }
-    return guard;
+    for (; j < n - 2; j++) {
+        double up = wu[j] * (x[j + 2] - x[j + 1]), low = wl[j] * (x[j + 1] - x[j]);
+        g0 = up > g0 ? up : g0;
+        g1 = low > g1 ? low : g1;
+    }
+    g0 = g1 > g0 ? g1 : g0;
+    g2 = g3 > g2 ? g3 : g2;
+    return g2 > g0 ? g2 : g0;
 }
 
 /* compact_weights(x, wl, wd, wu, dl0, d0, du0) -> guard; the outputs have length n - 2 */
