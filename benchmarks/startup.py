@@ -10,9 +10,11 @@ Prints
 * the first solve in a fresh process with nothing of ngflow cached (a copy of the package without bytecode,
   as right after ``pip install``), import included;
 * the warm driven annular solve ``ngflow.solve(AnnularShear(radius=50, wall_speed=2.5), points=N)`` at
-  N = 2000 and 400 (mesh cached, repeated) with the solver's compiled drive iterate (one C call: friction,
-  the law's generated loops, weights, rows, solves) against the same solve with that iterate done the
-  NumPy way (the law in NumPy, the rows by the NumPy/LAPACK path below); and one drive iterate's rows and
+  N = 2000 and 400 (mesh cached, repeated) with the solver's compiled drive iteration (one C call per
+  level: the Newton loop, each iterate's friction, the law's generated loops, weights, rows and solves, and
+  the local-law start) against the same solve done the NumPy way (the Python reference of that iteration,
+  held to the C bit for bit by tests/test_drive_newton.py, on iterates with the law in NumPy and the rows
+  by the NumPy/LAPACK path below); and one drive iterate's rows and
   one tridiagonal solve on their own, each against the pure NumPy/LAPACK path
   (``scipy.linalg.lapack.dgttrf``/``dgttrs``, i.e. ``dgtsv`` with the factors kept for the sensitivity
   solve) written below for the same rows; ratios > 1 mean the compiled kernels are faster.
@@ -193,42 +195,75 @@ def numpy_solve(self, s, derivative, eps=None):
     return u, speed, (dspeed if derivative else None)
 
 
+def _reference():
+    """The Python reference of the compiled drive iteration, which tests/test_drive_newton.py holds the C
+    to bit for bit (the Newton loop on ``_Evaluator.solve`` and the local-law start), loaded from there."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "tests" / "test_drive_newton.py"
+    spec = importlib.util.spec_from_file_location("_drive_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_REF = _reference()
+#: The solver's pieces the NumPy baseline replaces: its drive iterate, the Newton loop around it and the
+#: local-law start (in C, one call per level) by the Python reference on the NumPy iterate.
+_SWAPS = {"numpy": {"_newton": _REF.reference_newton, "_local_law_guess": _REF.reference_local_guess}}
+
+
+class _Swapped:
+    """The steady solver with the NumPy baseline's pieces swapped in (``name == "numpy"``) or as it is."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def __enter__(self):
+        self.saved = {k: getattr(steady, k) for k in _SWAPS["numpy"]}, steady._Evaluator.solve
+        if self.name == "numpy":
+            for k, v in _SWAPS["numpy"].items():
+                setattr(steady, k, v)
+            steady._Evaluator.solve = numpy_solve
+
+    def __exit__(self, *exc):
+        functions, method = self.saved
+        for k, v in functions.items():
+            setattr(steady, k, v)
+        steady._Evaluator.solve = method
+
+
 def time_solves(points, repeats, block=20):
     """Seconds per warm solve (the fastest block: other jobs on the machine only ever add time) with the
-    compiled drive iterate (one C call: friction, generated law, weights, rows, solves) and with the NumPy
-    one (:func:`numpy_solve`), measured in alternating blocks so that a change of machine load hits both
-    alike; and both results."""
-    compiled = steady._Evaluator.solve
+    compiled drive iteration (one C call per level: the Newton loop and its iterates, each friction,
+    generated law, weights, rows, solves) and with the NumPy one (the Python Newton loop on
+    :func:`numpy_solve`), measured in alternating blocks so that a change of machine load hits both alike;
+    and both results."""
     times = {"C": [], "numpy": []}
     results = {}
-    for method in (compiled, numpy_solve):   # warm: mesh cache, first-call costs
-        steady._Evaluator.solve = method
-        for _ in range(5):
-            ngflow.solve(CASE, points=points)
-    try:
-        for _ in range(max(1, repeats // block)):
-            for name, method in (("C", compiled), ("numpy", numpy_solve)):
-                steady._Evaluator.solve = method
+    for name in times:   # warm: mesh cache, first-call costs
+        with _Swapped(name):
+            for _ in range(5):
+                ngflow.solve(CASE, points=points)
+    for _ in range(max(1, repeats // block)):
+        for name in times:
+            with _Swapped(name):
                 t0 = time.perf_counter()
                 for _ in range(block):
                     results[name] = ngflow.solve(CASE, points=points)
                 times[name].append((time.perf_counter() - t0) / block)
-    finally:
-        steady._Evaluator.solve = compiled
     return {k: min(v) for k, v in times.items()}, results
 
 
 def captured_iterates(points):
     """The arguments of the rows' solves of one warm solve (NumPy path), those on the full mesh."""
     global _CAPTURE
-    compiled = steady._Evaluator.solve
     _CAPTURE = []
-    steady._Evaluator.solve = numpy_solve
     try:
-        ngflow.solve(CASE, points=points)
+        with _Swapped("numpy"):
+            ngflow.solve(CASE, points=points)
         calls = [list(c) for c in _CAPTURE]
     finally:
-        steady._Evaluator.solve = compiled
         _CAPTURE = None
     return [c for c in calls if c[0].size == points]
 
