@@ -45,10 +45,11 @@ TASKS_PER_WORKER = 4
 
 def estimated_solve_seconds(points: int) -> float:
     """A low estimate of one driven steady solve at ``points`` nodes with its own mesh (distinct yield points
-    defeat the mesh cache): 0.6 ms + 0.4 us per node. Low on purpose, so that tasks are at least as long
-    as aimed at; measured CPU time on the 2-core reference machine (C kernels, shared with other jobs):
-    1.7 ms at 2000 nodes, 1.27 ms at 400, 0.94 ms at 100. Only chunk sizes depend on it, never results."""
-    return 6e-4 + 4e-7 * points
+    defeat the mesh cache): 0.15 ms + 0.1 us per node. Low on purpose, so that tasks are at least as long
+    as aimed at; measured CPU time per distinct annular case on the 2-core reference machine (session 5):
+    0.35-0.45 ms at 2000 nodes, 0.25 ms at 400, 0.19 ms at 100 (it was 1.7, 1.27 and 0.94 ms before the
+    drive iteration and the meshes were compiled). Only chunk sizes depend on it, never results."""
+    return 1.5e-4 + 1e-7 * points
 
 
 def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
