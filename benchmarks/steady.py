@@ -1,7 +1,8 @@
 """Benchmark: the steady 1D solver against scipy.integrate.solve_bvp at matched accuracy.
 
-For each case: ngflow's time per solve at N = 2000 nodes (median of repeats; "cold" clears the mesh cache
-before every solve, "warm" reuses it as sweeps and fits do), its relative error in the drive stress S (or
+For each case: ngflow's time per solve at N = 2000 nodes (the median of a block of repeats, the fastest of
+5 blocks; "cold" clears the mesh cache before every solve, "warm" reuses it as sweeps and fits do; solve_bvp
+is timed by its fastest of 5 runs, since other jobs only ever add time), its relative error in the drive stress S (or
 the centre velocity of the chute) against an N = 32000 reference, and the time of solve_bvp (the general
 collocation BVP solver a user would otherwise reach for) on the same equations, with its tolerance tightened
 until its error is no worse than ngflow's (floored at 1e-9). The compared error is that of the excess
@@ -58,16 +59,21 @@ def scalar(res):
     return res.scalars["wall_shear_stress"] - res.case.yield_stress()
 
 
-def time_ngflow(case, repeats, cold):
-    times = []
-    for _ in range(repeats):
-        if cold:
-            steady._cached_operator.cache_clear()
-        t0 = time.perf_counter()
-        res = ngflow.solve(case, points=2000)
-        times.append(time.perf_counter() - t0)
+def time_ngflow(case, repeats, cold, blocks=5):
+    """Seconds per solve: the median of each of ``blocks`` blocks of solves, the fastest block kept (other
+    jobs on the machine only ever add time; solve_bvp is timed the same way, by its fastest run)."""
+    medians = []
+    for _ in range(blocks):
+        times = []
+        for _ in range(max(1, repeats // blocks)):
+            if cold:
+                steady._cached_operator.cache_clear()
+            t0 = time.perf_counter()
+            res = ngflow.solve(case, points=2000)
+            times.append(time.perf_counter() - t0)
+        medians.append(statistics.median(times))
     assert res.success, res.message
-    return statistics.median(times), res
+    return min(medians), res
 
 
 def bvp_problem(case):
@@ -165,12 +171,12 @@ def run(args):
             print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | solve_bvp did not reach {need:.0e}")
             continue
         tol, t_bvp, bvp_err, nodes = found
-        # time solve_bvp again at the chosen tolerance (median of a few)
-        t_bvp = statistics.median(solve_with_bvp(case, tol)[0] for _ in range(3 if args.quick else 5))
+        # time solve_bvp again at the chosen tolerance (the fastest of a few runs, as ngflow's fastest block)
+        t_bvp = min(solve_with_bvp(case, tol)[0] for _ in range(3 if args.quick else 5))
         ratios[label], warm_ratios[label] = t_bvp / cold, t_bvp / warm
         # solve_bvp at tol = 1e-6, whatever its error: the tolerance a user would typically leave it at
         runs6 = [solve_with_bvp(case, 1e-6) for _ in range(3 if args.quick else 5)]
-        t6 = statistics.median(r[0] for r in runs6)
+        t6 = min(r[0] for r in runs6)
         err6 = abs(runs6[0][1] / ref - 1) if runs6[0][2].success else math.inf
         loose[label], warm_loose[label] = t6 / cold, t6 / warm
         print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | {tol:8.0e} {t_bvp * 1e3:9.2f} "
