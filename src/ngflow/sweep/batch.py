@@ -96,6 +96,7 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
                 r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
         if records is not None:
             records.add(k, r)
+            del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
         else:
             results.append(_failed_result(case, r) if isinstance(r, tuple) else r)
     value = records.columns() if records is not None else results
@@ -146,7 +147,9 @@ class _Records:
         self.residual[i] = float(r.residual)
         self.message[i] = str(r.message)
         for name, value in r.scalars.items():
-            col = self.scalars.setdefault(name, np.full(self.m, np.nan))
+            col = self.scalars.get(name)
+            if col is None:   # (not setdefault: its default, an array of m, would be built at every call)
+                col = self.scalars[name] = np.full(self.m, np.nan)
             if value is not None and r.success:     # a failed solve's last iterate is never reported
                 col[i] = float(value)
                 self.applicable.add(name)
@@ -205,6 +208,7 @@ def case_inputs(cases) -> dict:
             column = columns[name] = [None] * n
         column[i] = value
 
+    materials = {}   # a material's columns, read once per distinct material (sweeps share a few)
     for i, case in enumerate(cases):
         if case is None:
             continue
@@ -213,10 +217,12 @@ def case_inputs(cases) -> dict:
             if value is None or isinstance(value, (bool, int, float, str, np.integer, np.floating)):
                 put(name, i, value)
         mat = case.material
-        put("material", i, mat.name)
-        for f in dataclasses.fields(mat):
-            if f.name != "name":
-                put(f"material.{f.name}", i, getattr(mat, f.name))
+        values = materials.get(id(mat))
+        if values is None or values[0] is not mat:
+            values = materials[id(mat)] = (mat, [("material", mat.name)] + [
+                (f"material.{f.name}", getattr(mat, f.name)) for f in dataclasses.fields(mat) if f.name != "name"])
+        for name, value in values[1]:
+            put(name, i, value)
     return {name: _column(values) for name, values in columns.items() if any(v is not None for v in values)}
 
 
