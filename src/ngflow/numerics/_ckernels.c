@@ -1720,13 +1720,14 @@ neumann_weights(double h1, double h2, double *w)
     w[2] = c;
 }
 
-/* steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing): every mesh array of the steady
- * operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville term c, beta = J'/(2J),
- * phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights; ``inner``
- * (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends`` (2 x 3) the
- * one-sided derivative weights at each end; ``bc`` (BC_SIZE) the drive iterate's boundary data template
- * (Dirichlet flags, zero-flux closure weights, end cells and beta; values zero). J = x (polar) or 1. ``increasing``: the nodes are finite and
- * strictly increasing (else nothing else is meaningful). */
+/* steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)
+ *
+ * Every mesh array of the steady operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville
+ * term c, beta = J'/(2J), phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights;
+ * ``inner`` (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends``
+ * (2 x 3) the one-sided derivative weights at each end; ``bc`` (BC_SIZE) the drive iterate's boundary data
+ * template (Dirichlet flags, zero-flux closure weights, end cells and beta; values zero). J = x (polar) or
+ * 1. ``increasing``: the nodes are finite and strictly increasing (else nothing else is meaningful). */
 static PyObject *
 py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -2113,7 +2114,8 @@ static PyMethodDef methods[] = {
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
     {"steady_operator", (PyCFunction)(void (*)(void))py_steady_operator, METH_FASTCALL,
-     "steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)\n\nThe steady operator's mesh "
+     "steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)\n\n"
+     "The steady operator's mesh "
      "arrays in one call; see ngflow.numerics.compact.SteadyOperator."},
     {"blend_weights", (PyCFunction)(void (*)(void))py_blend_weights, METH_FASTCALL,
      "blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> blended rows\n\n"
@@ -2180,7 +2182,8 @@ exec_module(PyObject *m)
         {"DRIVE_D0", DRIVE_D0}, {"DRIVE_DU0", DRIVE_DU0}, {"DRIVE_HM", DRIVE_HM}, {"DRIVE_HP", DRIVE_HP},
         {"DRIVE_GUARD", DRIVE_GUARD}, {"DRIVE_LIMIT", DRIVE_LIMIT}, {"DRIVE_BC", DRIVE_BC},
         {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_CU", DRIVE_CU},
-        {"DRIVE_LOCAL_INDEX", DRIVE_LOCAL_INDEX}, {"DRIVE_LOCAL_WEIGHTS", DRIVE_LOCAL_WEIGHTS}, {"DRIVE_SIZE", DRIVE_SIZE},
+        {"DRIVE_LOCAL_INDEX", DRIVE_LOCAL_INDEX}, {"DRIVE_LOCAL_WEIGHTS", DRIVE_LOCAL_WEIGHTS},
+        {"DRIVE_SIZE", DRIVE_SIZE},
         {"END_OTHER", END_OTHER}, {"END_LOCAL", END_LOCAL}, {"END_VALUE", END_VALUE},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {

@@ -33,7 +33,10 @@ from ._ckernels import (  # noqa: F401
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
 
-__all__ = ["iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile", "profile_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
+__all__ = [
+    "iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile",
+    "profile_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays",
+    "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 

@@ -2,8 +2,6 @@
  * inversion that places the nodes. Included by _ckernels.c (one translation unit: it uses that file's
  * buffer helpers), kept apart so that the mesh can be worked on by itself. */
 
-/* clustered mesh: the map phi and its inversion (ngflow.numerics.mesh holds the definition and checks)   */
-
 /* layout of the map's parameter vector (MESH_* below, exported to Python) */
 enum {
     MESH_SLOPE = 0,     /* uniform part's slope */
