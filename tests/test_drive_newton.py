@@ -146,12 +146,12 @@ def test_compiled_newton_reports_a_non_finite_iterate():
 def test_compiled_newton_refuses_malformed_calls():
     ev = evaluator(CASES[0], 300)
     n = ev.op.x.size
-    good = (np.empty((2, 6, n)), np.empty((2, 3, n - 2)), np.empty((2, n)))
+    good = ((np.empty((6, n)),) * 2, (np.empty((3, n - 2)),) * 2, (np.empty(n),) * 2)
     with pytest.raises(ValueError, match="maxiter"):
         _kernels.drive_newton(ev.level, 0.26, 0.0, -1.0, 1e-10, 0, *good)
     with pytest.raises(ValueError, match="fields must be"):
-        _kernels.drive_newton(ev.level, 0.26, 0.0, -1.0, 1e-10, 5, np.empty((6, n)), *good[1:])
+        _kernels.drive_newton(ev.level, 0.26, 0.0, -1.0, 1e-10, 5, (np.empty((5, n)),) * 2, *good[1:])
     with pytest.raises(ValueError, match="u must be"):
-        _kernels.drive_newton(ev.level, 0.26, 0.0, -1.0, 1e-10, 5, *good[:2], np.empty(n))
+        _kernels.drive_newton(ev.level, 0.26, 0.0, -1.0, 1e-10, 5, *good[:2], (np.empty(n + 1),) * 2)
     with pytest.raises(TypeError, match="DRIVE_"):
         _kernels.drive_local_guess(list(ev.level), 0.26, 0.0)

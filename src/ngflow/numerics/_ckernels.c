@@ -41,7 +41,7 @@ enum {
 /* ------------------------------------------------------------------------------------------------------ */
 /* argument handling                                                                                      */
 
-#define MAX_BUFFERS 24
+#define MAX_BUFFERS 32
 
 /* Buffers acquired by one call, released together whatever the outcome. */
 typedef struct {
@@ -1018,13 +1018,14 @@ done:
     return result;
 }
 
-/* drive_newton(static, s_y, log_target, t, rtol, maxiter, fields, weights, u)
+/* drive_newton(static, s_y, log_target, t, rtol, maxiter, fields0, fields1, weights0, weights1, u0, u1)
  *     -> (t, iterations, status, residual, slope, slot, V, s, eps, blended rows)
  *
  * Newton's method on t = log(S/S_y - 1) for log V(S) = log_target, each iterate a level_iterate, kept
- * inside a bracket once one is known; the whole loop in one call. ``fields`` (2 x 6 x n), ``weights``
- * (2 x 3 x (n - 2)) and ``u`` (2 x n) hold two iterates: the best one so far (the last finite iterate above
- * yield) in block ``slot`` and the current one in the other, so the returned best keeps its own fields.
+ * inside a bracket once one is known; the whole loop in one call. Two sets of blocks, ``fields`` (6 x n),
+ * ``weights`` (3 x (n - 2)) and ``u`` (n) each, hold two iterates: the best one so far (the last finite
+ * iterate above yield) in set ``slot`` and the current one in the other, so the returned best keeps its own
+ * fields (and a result holding views of them holds one iterate's block, not both).
  * Status: 0 converged (residual |V/target - 1| <= rtol), 2 iteration limit, 3 an iterate was not finite,
  * 4 the step stalled; ``slot`` is -1 when no iterate is an answer (then V, s, eps are NaN). Steps: the
  * Newton step in t from dlogV/dt (the sensitivity solve), clipped to 8 and bisected into the bracket; a
@@ -1034,7 +1035,7 @@ done:
 static PyObject *
 py_drive_newton(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("drive_newton", nargs, 9) < 0) {
+    if (check_nargs("drive_newton", nargs, 12) < 0) {
         return NULL;
     }
     double s_y = PyFloat_AsDouble(args[1]), log_target = PyFloat_AsDouble(args[2]);
@@ -1050,13 +1051,17 @@ py_drive_newton(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     Buffers b = {.count = 0};
     PyObject *result = NULL;
     Level L;
-    double *fields, *weights, *u;
-    if (level_read(&b, args[0], &L) < 0 || (fields = block(&b, args[6], 12 * L.n, "fields")) == NULL ||
-        (weights = block(&b, args[7], 6 * (L.n - 2), "weights")) == NULL ||
-        (u = block(&b, args[8], 2 * L.n, "u")) == NULL) {
+    double *fields[2], *weights[2], *u[2];
+    if (level_read(&b, args[0], &L) < 0) {
         goto done;
     }
-    const Py_ssize_t n = L.n;
+    for (int j = 0; j < 2; j++) {
+        if ((fields[j] = block(&b, args[6 + j], 6 * L.n, "fields")) == NULL ||
+            (weights[j] = block(&b, args[8 + j], 3 * (L.n - 2), "weights")) == NULL ||
+            (u[j] = block(&b, args[10 + j], L.n, "u")) == NULL) {
+            goto done;
+        }
+    }
     const double target = exp(log_target);
     double lo = -INFINITY, hi = INFINITY, slope = NAN;
     int want_slope = 1, cur = 0, status = 2;
@@ -1068,8 +1073,7 @@ py_drive_newton(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     for (it = 1; it <= maxiter; it++) {
         double eps = exp(t), s = s_y * (1.0 + eps);
         IterateOut o;
-        if (level_iterate(&L, s, eps, 1, want_slope, fields + cur * 6 * n, weights + cur * 3 * (n - 2),
-                          u + cur * n, &o) < 0) {
+        if (level_iterate(&L, s, eps, 1, want_slope, fields[cur], weights[cur], u[cur], &o) < 0) {
             goto done;
         }
         if (!o.finite) {
@@ -2129,7 +2133,7 @@ static PyMethodDef methods[] = {
      "level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int\n\n"
      "A drive level's S-independent arrays, after checking the stress field (0: valid)."},
     {"drive_newton", (PyCFunction)(void (*)(void))py_drive_newton, METH_FASTCALL,
-     "drive_newton(static, s_y, log_target, t, rtol, maxiter, fields, weights, u)\n"
+     "drive_newton(static, s_y, log_target, t, rtol, maxiter, fields0, fields1, weights0, weights1, u0, u1)\n"
      "    -> (t, iterations, status, residual, slope, slot, V, s, eps, blended)\n\n"
      "Newton's method for the drive stress on one level, every iterate in C; see ngflow.solvers.steady."},
     {"drive_local_guess", (PyCFunction)(void (*)(void))py_drive_local_guess, METH_FASTCALL,

@@ -165,10 +165,11 @@ def level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, 
 
 def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):
     """Newton's method for the drive stress on one level, every iterate a :func:`drive_iterate`, in one
-    compiled call. ``fields`` (2 x 6 x n), ``weights`` (2 x 3 x (n - 2)) and ``u`` (2 x n) hold two iterates.
-    Returns ``(t, iterations, status, residual, dlogV/dt, slot, V, s, eps, blended rows)``: the best iterate
-    is in block ``slot`` (-1: none); status 0 converged, 2 iteration limit, 3 not finite, 4 stalled."""
-    return _c.drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u)
+    compiled call. ``fields``, ``weights`` and ``u`` are pairs of blocks (6 x n, 3 x (n - 2) and n) that
+    hold two iterates. Returns ``(t, iterations, status, residual, dlogV/dt, slot, V, s, eps, blended
+    rows)``: the best iterate is in blocks ``[slot]`` (-1: none); status 0 converged, 2 iteration limit, 3
+    not finite, 4 stalled."""
+    return _c.drive_newton(level, s_y, log_target, t, rtol, maxiter, *fields, *weights, *u)
 
 
 def drive_local_guess(level, s_y, log_target) -> float:

@@ -414,7 +414,9 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
     of the best iterate, or None when no iterate is an answer.
     """
     n = ev.op.x.size
-    fields, weights, u = _empty((2, 6, n)), _empty((2, 3, n - 2)), _empty((2, n))
+    # two iterates' blocks, apart: the result keeps views of the best one's fields, not of both
+    fields, weights, u = (_empty((6, n)), _empty((6, n))), (_empty((3, n - 2)), _empty((3, n - 2))), \
+        (_empty(n), _empty(n))
     t, it, status, residual, slope, slot, speed, s, eps, blended = _kernels.drive_newton(
         ev.level, s_y, log_target, t, rtol, maxiter, fields, weights, u)
     if slot < 0:
