@@ -523,3 +523,33 @@ def test_steady_profile_is_its_formulas(from_end):
     np.testing.assert_array_equal(gdot, mu * (phi * u))
     ref = factor * cumulative_integral(x, weight * gdot, diag, from_end=from_end, positive=True)
     np.testing.assert_array_equal(v, ref)
+
+
+def test_level_arrays_are_their_formulas_and_check_the_field():
+    """An evaluator's S-independent arrays in one pass, bit for bit the NumPy formulas, and the stress-field
+    codes: 1 a NaN or infinity in the friction or the pressure, 2 a pressure not positive, 3 a negative
+    friction (NaN first, then the pressure, then the sign)."""
+    rng = np.random.default_rng(3)
+    n = 257
+    shape, pressure, sw, phi = rng.uniform(0.1, 2.0, n), rng.uniform(0.5, 2.0, n), rng.random(n), rng.random(n)
+    out = np.empty((4, n))
+    for m_max in (1.7, 0.0, np.inf):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            refs = (sw * phi * shape, sw * shape, shape / m_max, (shape - m_max) / m_max)
+        assert K.level_arrays(shape, pressure, sw, phi, m_max, *out) == 0
+        for got, ref in zip(out, refs):
+            np.testing.assert_array_equal(got, ref)
+    changes = [
+        ([("shape", 7, np.nan)], 1),
+        ([("pressure", 9, np.inf)], 1),
+        ([("pressure", 3, 0.0)], 2),
+        ([("pressure", 3, -1.0)], 2),
+        ([("shape", 5, -1e-300)], 3),
+        ([("shape", 5, -1.0), ("pressure", 8, 0.0)], 2),
+        ([("shape", 5, -1.0), ("shape", 6, np.nan)], 1),
+    ]
+    for change, code in changes:
+        arrays = {"shape": shape.copy(), "pressure": pressure.copy()}
+        for name, i, value in change:
+            arrays[name][i] = value
+        assert K.level_arrays(arrays["shape"], arrays["pressure"], sw, phi, 1.7, *out) == code
