@@ -553,3 +553,26 @@ def test_level_arrays_are_their_formulas_and_check_the_field():
         for name, i, value in change:
             arrays[name][i] = value
         assert K.level_arrays(arrays["shape"], arrays["pressure"], sw, phi, 1.7, *out) == code
+
+
+@pytest.mark.parametrize("fixed_at_b", [True, False])
+def test_profile_check_codes(fixed_at_b):
+    """The self-check's sign and shape pass: 0 for a fluidity >= 0 and a speed v / factor falling to 0 at
+    the fixed wall; 1 a negative g (first), 2 a fixed wall that moves, 3 a speed that rises towards it or
+    is NaN."""
+    n = 50
+    w = np.linspace(1.0, 0.0, n) if fixed_at_b else np.linspace(0.0, 1.0, n)   # angular speed
+    factor = np.linspace(2.0, 4.0, n)
+    g = np.full(n, 0.5)
+    assert K.profile_check(g, w * factor, factor, fixed_at_b) == 0
+    assert K.profile_check(g, w * 0.0, factor, fixed_at_b) == 0                # at rest: still monotone
+    bad_g = g.copy()
+    bad_g[10] = -1e-300
+    assert K.profile_check(bad_g, -w * factor, factor, fixed_at_b) == 1
+    moving = w + 1e-3
+    assert K.profile_check(g, moving * factor, factor, fixed_at_b) == 2
+    for value in (np.nan, 2.0):        # a NaN, or a bump above the driven wall's speed
+        bumped = w.copy()
+        bumped[n // 2] = value
+        assert K.profile_check(g, bumped * factor, factor, fixed_at_b) == 3
+    assert K.profile_check(g, w * factor, factor, not fixed_at_b) == 2          # the other end is not at rest
