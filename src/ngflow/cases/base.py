@@ -90,11 +90,12 @@ class Kinematics:
     def factor(self, x):
         return x if self.polar else np.ones_like(x)
 
-    def speed_weights(self, x, quadrature, drive_end: str):
+    def speed_weights(self, x, quadrature, drive_end: str, weight=None):
         """Weights ``w`` with the drive-end speed ``V = w @ gamma_dot`` on nodes ``x``: ``|factor(x_drive)|``
-        times the quadrature weights times ``weight(x)`` (the whole interval lies between the walls)."""
+        times the quadrature weights times ``weight(x)`` (the whole interval lies between the walls; pass
+        ``weight`` if it is at hand)."""
         x_drive = x[0] if drive_end == "a" else x[-1]
-        return abs(float(x_drive) if self.polar else 1.0) * quadrature * self.weight(x)
+        return abs(float(x_drive) if self.polar else 1.0) * quadrature * (self.weight(x) if weight is None else weight)
 
 
 class FlowCase(abc.ABC):

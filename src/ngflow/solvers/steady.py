@@ -183,11 +183,13 @@ class _Evaluator:
         x = op.x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
         self.pressure = np.asarray(case.pressure(x), dtype=float)
-        kin = case.kinematics
+        self.kin = kin = case.kinematics
         if kin.fixed_end == case.drive_end:
             raise InputError("the driving end and the fixed end of the kinematics must differ")
+        # the kinematics on the nodes, for the speed weights and the result's velocity
+        self.weight, self.factor = kin.weight(x), kin.factor(x)
         # V = factor(x_drive) * int weight * gamma_dot over the whole interval
-        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end)
+        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end, self.weight)
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
         m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
@@ -436,11 +438,10 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     else:                                      # (a static case: no iterate)
         mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
-    kin = case.kinematics
+    kin = ev.kin
     # g = phi u, gdot = mu g, v = factor * the integral of weight * gdot from the fixed wall (so that slow
     # creep keeps its relative precision; numerics.quadrature.cumulative_integral): one compiled call
-    g, gdot, v = _kernels.steady_profile(x, u, op.phi, mu, kin.weight(x), kin.factor(x), op.deriv,
-                                         kin.fixed_end == "b")
+    g, gdot, v = _kernels.steady_profile(x, u, op.phi, mu, ev.weight, ev.factor, op.deriv, kin.fixed_end == "b")
     inertial = rh.inertial_number(gdot, p, mat)
     fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
                   inertial_number=inertial, velocity=v)
@@ -482,7 +483,6 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     the driven end to it (so between its wall values); the profile's drive-end speed equal to the one the
     solve computed and, for a wall-speed drive, to the target. Returns None when all hold.
     """
-    x = ev.op.x
     if not ev.op.nodes_increasing:
         return "the mesh nodes are not strictly increasing"
     names = list(fields)
@@ -490,10 +490,9 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     if bad >= 0:
         return f"the {'fluidity' if bad == 0 else names[bad - 1].replace('_', ' ')} is not finite"
     g = fields["fluidity"]
-    kin = case.kinematics
     # g >= 0; the speed v / factor zero at the fixed wall and non-increasing towards it, where it is 0 (so
     # also >= 0 everywhere; NaN fails): one compiled pass, reported in this order around the row test
-    shape = _kernels.profile_check(g, fields["velocity"], kin.factor(x), kin.fixed_end == "b")
+    shape = _kernels.profile_check(g, fields["velocity"], ev.factor, ev.kin.fixed_end == "b")
     if shape == 1:
         return f"the fluidity is negative (min {g.min():.3g})"
     worst = _row_residual(ev, s, eps, u)
