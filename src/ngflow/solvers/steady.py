@@ -433,8 +433,8 @@ def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, s
     mat = ev.material
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
-        fields = last[2]                       # the accepted iterate's own
-        gl, mu, excess = fields[2], fields[4], fields[5]
+        fields = last[2]                       # the accepted iterate's own (copied: the result would
+        gl, mu = fields[2].copy(), fields[4].copy()   # otherwise keep all six of the iterate's rows alive)
     else:                                      # (a static case: no iterate)
         mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
