@@ -90,12 +90,13 @@ class Kinematics:
     def factor(self, x):
         return x if self.polar else np.ones_like(x)
 
-    def speed_weights(self, x, quadrature, drive_end: str, weight=None):
+    def speed_weights(self, x, quadrature, drive_end: str, weight=None, factor=None):
         """Weights ``w`` with the drive-end speed ``V = w @ gamma_dot`` on nodes ``x``: ``|factor(x_drive)|``
         times the quadrature weights times ``weight(x)`` (the whole interval lies between the walls; pass
-        ``weight`` if it is at hand)."""
-        x_drive = x[0] if drive_end == "a" else x[-1]
-        return abs(float(x_drive) if self.polar else 1.0) * quadrature * (self.weight(x) if weight is None else weight)
+        ``weight(x)`` and ``factor(x)`` if they are at hand)."""
+        weight = self.weight(x) if weight is None else weight
+        factor = self.factor(x) if factor is None else factor
+        return abs(float(factor[0 if drive_end == "a" else -1])) * quadrature * weight
 
 
 class FlowCase(abc.ABC):

@@ -113,6 +113,26 @@ output(Buffers *b, PyObject *obj, Py_ssize_t n, const char *name)
     return vector(b, obj, &n, 1, name);
 }
 
+/* A writable C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory. */
+static double *
+block(Buffers *b, PyObject *obj, Py_ssize_t count, const char *what)
+{
+    if (b->count >= MAX_BUFFERS) {
+        PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
+        return NULL;
+    }
+    Py_buffer *v = &b->views[b->count];
+    if (PyObject_GetBuffer(obj, v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+        return NULL;
+    }
+    b->count++;
+    if (v->len != count * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
+        PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", what, count);
+        return NULL;
+    }
+    return v->buf;
+}
+
 static int
 check_nargs(const char *fname, Py_ssize_t nargs, Py_ssize_t expected)
 {
@@ -813,26 +833,6 @@ level_read(Buffers *b, PyObject *st, Level *L)
     }
 #undef ITEM
     return 0;
-}
-
-/* A writable C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory. */
-static double *
-block(Buffers *b, PyObject *obj, Py_ssize_t count, const char *what)
-{
-    if (b->count >= MAX_BUFFERS) {
-        PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
-        return NULL;
-    }
-    Py_buffer *v = &b->views[b->count];
-    if (PyObject_GetBuffer(obj, v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
-        return NULL;
-    }
-    b->count++;
-    if (v->len != count * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
-        PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", what, count);
-        return NULL;
-    }
-    return v->buf;
 }
 
 /* One drive iterate at drive stress s: the friction and its excess (stress_core), the law's coefficients
@@ -1751,16 +1751,9 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     Py_ssize_t sizes[4] = {8 * n, 8 * (n - 2), 6, BC_SIZE};
     static const char *names[] = {"full", "inner", "ends", "bc"};
     for (int j = 0; j < 4; j++) {
-        Py_buffer *v = &b.views[b.count];
-        if (PyObject_GetBuffer(args[4 + j], v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+        if ((blocks[j] = block(&b, args[4 + j], sizes[j], names[j])) == NULL) {
             goto done;
         }
-        b.count++;
-        if (v->len != sizes[j] * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
-            PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", names[j], sizes[j]);
-            goto done;
-        }
-        blocks[j] = v->buf;
     }
     double guard = 0.0;
     int increasing = 1, ok = 1;

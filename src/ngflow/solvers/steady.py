@@ -189,7 +189,7 @@ class _Evaluator:
         # the kinematics on the nodes, for the speed weights and the result's velocity
         self.weight, self.factor = kin.weight(x), kin.factor(x)
         # V = factor(x_drive) * int weight * gamma_dot over the whole interval
-        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end, self.weight)
+        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end, self.weight, self.factor)
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
         m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
@@ -416,9 +416,10 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
     of the best iterate, or None when no iterate is an answer.
     """
     n = ev.op.x.size
-    # two iterates' blocks, apart: the result keeps views of the best one's fields, not of both
-    fields, weights, u = (_empty((6, n)), _empty((6, n))), (_empty((3, n - 2)), _empty((3, n - 2))), \
-        (_empty(n), _empty(n))
+    # two iterates' blocks, apart (the best one's fields outlive the other's)
+    fields = (_empty((6, n)), _empty((6, n)))
+    weights = (_empty((3, n - 2)), _empty((3, n - 2)))
+    u = (_empty(n), _empty(n))
     t, it, status, residual, slope, slot, speed, s, eps, blended = _kernels.drive_newton(
         ev.level, s_y, log_target, t, rtol, maxiter, fields, weights, u)
     if slot < 0:

@@ -208,7 +208,7 @@ def case_inputs(cases) -> dict:
             column = columns[name] = [None] * n
         column[i] = value
 
-    materials = {}   # a material's columns, read once per distinct material (sweeps share a few)
+    materials = {}   # a material's columns, read once per distinct (hashable, frozen) material
     for i, case in enumerate(cases):
         if case is None:
             continue
@@ -217,11 +217,11 @@ def case_inputs(cases) -> dict:
             if value is None or isinstance(value, (bool, int, float, str, np.integer, np.floating)):
                 put(name, i, value)
         mat = case.material
-        values = materials.get(id(mat))
-        if values is None or values[0] is not mat:
-            values = materials[id(mat)] = (mat, [("material", mat.name)] + [
-                (f"material.{f.name}", getattr(mat, f.name)) for f in dataclasses.fields(mat) if f.name != "name"])
-        for name, value in values[1]:
+        values = materials.get(mat)
+        if values is None:
+            values = materials[mat] = [("material", mat.name)] + [
+                (f"material.{f.name}", getattr(mat, f.name)) for f in dataclasses.fields(mat) if f.name != "name"]
+        for name, value in values:
             put(name, i, value)
     return {name: _column(values) for name, values in columns.items() if any(v is not None for v in values)}
 
