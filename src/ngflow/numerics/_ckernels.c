@@ -1485,6 +1485,17 @@ running_sum(Py_ssize_t n, const double *cells, int from_end, double *out)
     }
 }
 
+/* F(x_i), the fourth-order integral of f from the end (a, or b ``from_end``) to x_i: f' by the derivative
+ * diagonals, the cells' integrals, their running sum; ``work`` holds 2 n doubles */
+static void
+cumulative_core(Py_ssize_t n, const double *x, const Derivative *D, const double *f, int positive, int from_end,
+                double *work, double *out)
+{
+    derivative_core(n, D, f, work);
+    cell_integrals(n, x, f, work, positive, work + n);
+    running_sum(n, work + n, from_end, out);
+}
+
 static void
 profile_fields(Py_ssize_t n, const double *restrict u, const double *restrict phi, const double *restrict mu,
                const double *restrict weight, double *restrict g, double *restrict gdot, double *restrict f)
@@ -1534,14 +1545,12 @@ py_steady_profile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    double *f = work, *df = work + n, *cells = work + 2 * n;
+    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
     const double *factor = in[4];
     profile_fields(n, in[0], in[1], in[2], in[3], g, gdot, f);
-    derivative_core(n, &D, f, df);
-    cell_integrals(n, x, f, df, 1, cells);
-    running_sum(n, cells, from_end, df);
+    cumulative_core(n, x, &D, f, 1, from_end, work, v);
     for (Py_ssize_t i = 0; i < n; i++) {
-        v[i] = factor[i] * df[i];
+        v[i] = factor[i] * v[i];
     }
     Py_END_ALLOW_THREADS
     free(work);
@@ -1571,14 +1580,11 @@ py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs
     }
     int ok;
     Py_BEGIN_ALLOW_THREADS
-    double *df = malloc(2 * (size_t)n * sizeof(double));
-    ok = df != NULL;
+    double *work = malloc(2 * (size_t)n * sizeof(double));
+    ok = work != NULL;
     if (ok) {
-        derivative_core(n, &D, f, df);
-        double *cells = df + n;
-        cell_integrals(n, x, f, df, positive, cells);
-        running_sum(n, cells, from_end, out);
-        free(df);
+        cumulative_core(n, x, &D, f, positive, from_end, work, out);
+        free(work);
     }
     Py_END_ALLOW_THREADS
     if (!ok) {
