@@ -59,6 +59,10 @@ MESSAGES = {
 def check_real(name: str, value: Any, *, low: float | None = None, high: float | None = None,
                low_open: bool = True, high_open: bool = True) -> float:
     """Return ``value`` as a float, or raise :class:`InputError` naming ``name`` and the range."""
+    if (type(value) is float and value - value == 0.0      # a finite float within the range: as it is
+            and (low is None or (value > low if low_open else value >= low))
+            and (high is None or (value < high if high_open else value <= high))):
+        return value
     if isinstance(value, (bool, str, bytes)):   # a string is text, not a number: '50' is refused, not parsed
         raise InputError(f"{name} must be a real number {_range_text(low, high, low_open, high_open)}, "
                          f"got {value!r}")
@@ -79,6 +83,8 @@ def check_real(name: str, value: Any, *, low: float | None = None, high: float |
 def check_int(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
     """Return ``value`` as an ``int`` (Python or NumPy integer, never a bool, float or string), or raise
     :class:`InputError` naming ``name`` and the allowed range ``low <= value <= high``."""
+    if type(value) is int and (low is None or value >= low) and (high is None or value <= high):
+        return value   # a plain int within the range: as it is (the message below is built only when needed)
     import numbers
 
     if low is not None and high is not None:

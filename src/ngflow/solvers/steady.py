@@ -153,11 +153,6 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
     return tuple(float(r) for r in root)
 
 
-def _drive_free(case: FlowCase) -> bool:
-    """True for a case whose stress level is given (no drive stress to find, no yield stress needed)."""
-    return case.drive().kind != "speed"
-
-
 #: The fields of :meth:`_Evaluator._level`, in its order, which must be the C's DRIVE_* order.
 _LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "SHAPE_DEV", "SHAPE_REL", "PRESSURE",
           "SQRT_J", "LIOUVILLE", "WL", "WD", "WU", "DL0", "D0", "DU0", "HM", "HP", "GUARD", "LIMIT", "BC", "ENDS",
@@ -169,30 +164,53 @@ _END_KINDS = {"local": _kernels.DRIVE["END_LOCAL"], "value": _kernels.DRIVE["END
 _END_OTHER = _kernels.DRIVE["END_OTHER"]
 
 
+class _Problem:
+    """What a solve's levels share: the case's material (dimensionless) and its compiled laws, the wall
+    conditions and their drive-iterate codes, the kinematics, the drive and the friction at yield (read once
+    per solve, not once per mesh level)."""
+
+    __slots__ = ("case", "material", "law", "local_law", "bcs", "ends", "kin", "drive", "m_max")
+
+    def __init__(self, case: FlowCase, drive=None):
+        self.case = case
+        self.material = material = case.material.dimensionless()
+        # the law's loops compiled from ngflow.rheology.laws (bit for bit the NumPy evaluation, ~2x faster)
+        self.law = _kernels.compiled_law("nonlocal", material)
+        self.local_law = _kernels.compiled_law("local", material)
+        self.bcs = bcs = case.boundary_conditions()
+        ends = []
+        for bc in bcs:
+            ends += [_END_KINDS.get(bc.kind, _END_OTHER), bc.value if bc.kind == "value" else 0.0]
+        self.ends = np.array(ends, dtype=float)
+        self.kin = kin = case.kinematics
+        if kin.fixed_end == case.drive_end:
+            raise InputError("the driving end and the fixed end of the kinematics must differ")
+        self.drive = drive = case.drive() if drive is None else drive
+        # mu / mu(S_y) = shape / shape_max (only a wall-speed drive uses it; a prescribed field of zero
+        # friction has no yield stress at all); None: the shape's own maximum, on each level's nodes
+        self.m_max = None if drive.kind != "speed" else case.material.mu_s / case.yield_stress()
+
+
 class _Evaluator:
     """Solves the linear fluidity problem at a given drive stress S, with dV/dS on request."""
 
-    def __init__(self, case: FlowCase, op: SteadyOperator):
+    def __init__(self, case: FlowCase, op: SteadyOperator, problem: _Problem | None = None):
+        pb = _Problem(case) if problem is None else problem
         self.case = case
-        self.material = case.material.dimensionless()
-        # the law's loops compiled from ngflow.rheology.laws (bit for bit the NumPy evaluation, ~2x faster)
-        self.law = _kernels.compiled_law("nonlocal", self.material)
-        self.local_law = _kernels.compiled_law("local", self.material)
-        self.bcs = case.boundary_conditions()
+        self.material = pb.material
+        self.law, self.local_law = pb.law, pb.local_law
+        self.bcs = pb.bcs
         self.op = op
         x = op.x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
         self.pressure = np.asarray(case.pressure(x), dtype=float)
-        self.kin = kin = case.kinematics
-        if kin.fixed_end == case.drive_end:
-            raise InputError("the driving end and the fixed end of the kinematics must differ")
+        self.kin = kin = pb.kin
         # the kinematics on the nodes, for the speed weights and the result's velocity
         self.weight, self.factor = kin.weight(x), kin.factor(x)
         # V = factor(x_drive) * int weight * gamma_dot over the whole interval
         self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end, self.weight, self.factor)
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
-        # (only a wall-speed drive uses it; a prescribed field of zero friction has no yield stress at all)
-        m_max = float(np.max(self.shape)) if _drive_free(case) else case.material.mu_s / case.yield_stress()
+        m_max = float(np.max(self.shape)) if pb.m_max is None else pb.m_max
         # V = S cu @ u, V_loc = S local_weights @ g_loc, the shape ratios: one compiled pass that also checks
         # the stress field on the solver's own nodes (a field can dip below zero between a case's probes)
         n = x.size
@@ -208,7 +226,7 @@ class _Evaluator:
             raise InputError(f"mu must be >= 0 on the whole interval; it is {self.shape[i]:.3g} (per unit drive "
                              f"stress) at x = {x[i]:.6g}")
         self.blended = 0
-        self.level = self._level()
+        self.level = self._level(pb.ends)
 
     def stress(self, s: float, eps: float | None = None):
         """Friction and its excess over yield at drive stress ``s``; with ``eps = s/S_y - 1`` given, the
@@ -233,17 +251,14 @@ class _Evaluator:
                 u[j] = self.op.sqrtJ[i] * bc.value
         return u, du
 
-    def _level(self) -> tuple:
+    def _level(self, ends) -> tuple:
         """The static data of the compiled drive iterate, in the ``_ckernels`` DRIVE_* layout (the order of
         :data:`_LEVEL`, checked against the C at import), built once."""
         op = self.op
-        ends = []
-        for bc in self.bcs:
-            ends += [_END_KINDS.get(bc.kind, _END_OTHER), bc.value if bc.kind == "value" else 0.0]
         return (self.law.index, self.law.params, self.law.exponents[0], np.empty(op.x.size), self.material.mu_s,
                 self.shape, self.shape_dev, self.shape_rel, self.pressure, op.sqrtJ, op.liouville, op.wl, op.wd,
                 op.wu, op.dl0, op.d0, op.du0, op.hm, op.hp, op.guard, M_MATRIX_LIMIT, op.bc_template,
-                np.array(ends, dtype=float), self.cu, self.local_law.index, self.local_weights)
+                ends, self.cu, self.local_law.index, self.local_weights)
 
     def solve(self, s: float, derivative: bool, eps: float | None = None):
         """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite.
@@ -309,11 +324,11 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
     rtol = check_real("rtol", rtol, low=0.0, high=1e-2, high_open=False)
     maxiter = check_int("maxiter", maxiter, low=1)
     a, b = case.interval()
-    bcs = case.boundary_conditions()
+    problem = _Problem(case)
+    bcs, drive = problem.bcs, problem.drive
     polar = case.metric == "polar"
     dirichlet = tuple(bc.is_dirichlet for bc in bcs)
     coarse = None
-    drive = case.drive()
     if mesh is None:
         points = check_int("points", points, low=5, high=MAX_POINTS)
         wall_spacing = check_real("wall_spacing", wall_spacing, low=WALL_SPACING_RANGE[0],
@@ -322,13 +337,13 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
 
         def fine_for(s_guess):
             interior = () if s_guess is None else _yield_points(case, s_guess, a, b)
-            return _Evaluator(case, _cached_operator(a, b, points, spacing, polar, dirichlet, interior))
+            return _Evaluator(case, _cached_operator(a, b, points, spacing, polar, dirichlet, interior), problem)
 
         if drive.kind == "speed":
             # a coarse pass at every N places the fine mesh's yield-point clustering (issue 8: with it only
             # for N >= 1600 the error jumped by 1000x between N = 1599 and 1600); no clustering of its own
             n_coarse = min(points, max(_COARSE_MIN, points // _COARSE_RATIO))
-            coarse = _Evaluator(case, _cached_operator(a, b, n_coarse, spacing, polar, dirichlet))
+            coarse = _Evaluator(case, _cached_operator(a, b, n_coarse, spacing, polar, dirichlet), problem)
     else:
         x = np.asarray(mesh, dtype=float)
         if x.ndim != 1 or x.size < 5 or not np.all(np.diff(x) > 0) or not np.all(np.isfinite(x)):
@@ -340,7 +355,7 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
             raise InputError(f"mesh must span the case's interval [{a:g}, {b:g}]")
         x = x.copy()
         x[0], x[-1] = a, b
-        fixed = _Evaluator(case, SteadyOperator(x, polar, dirichlet))
+        fixed = _Evaluator(case, SteadyOperator(x, polar, dirichlet), problem)
         fine_for = lambda s_guess: fixed   # noqa: E731
     if drive.kind == "speed":
         s, out, niter, status, residual, eps, ev = _match_speed(fine_for, case, drive.value, rtol, maxiter,
