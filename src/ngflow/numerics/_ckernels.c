@@ -153,18 +153,22 @@ check_nodes(Py_ssize_t n)
     return 0;
 }
 
-/* 1 if every entry of a[0..n) is finite: x * 0 is NaN exactly for NaN and the infinities. Written as a
- * select that the compiler vectorises (a floating-point sum of x - x, whose order it may not change, ran
- * one add at a time; integer flags from the comparisons did not vectorise either). */
+/* 1 if every entry of a[0..n) is finite: a double is NaN or infinite exactly when its exponent field is all
+ * ones, i.e. when adding one to that field (bits & EXP) + 2**52 carries into the sign bit. Integer and, add
+ * and or, which the compiler may reorder, so the loop vectorises with no chain through a compare-and-select
+ * (the select form, x * 0 != x * 0, ran at one vector per three cycles: 6 us of a cold solve's 16 000
+ * entries checked; a floating-point sum, whose order it may not change, ran one add at a time). */
 static int
-all_finite(const double *a, Py_ssize_t n)
+all_finite(const double *restrict a, Py_ssize_t n)
 {
-    double flag = 0.0;
+    const uint64_t exponent = UINT64_C(0x7ff0000000000000), one = UINT64_C(0x0010000000000000);
+    uint64_t acc = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        double v = a[i] * 0.0;
-        flag = v != v ? 1.0 : flag;
+        uint64_t bits;
+        memcpy(&bits, a + i, sizeof bits);
+        acc |= (bits & exponent) + one;
     }
-    return flag == 0.0;
+    return (acc >> 63) == 0;
 }
 
 /* ------------------------------------------------------------------------------------------------------ */
