@@ -576,3 +576,25 @@ def test_profile_check_codes(fixed_at_b):
         bumped[n // 2] = value
         assert K.profile_check(g, bumped * factor, factor, fixed_at_b) == 3
     assert K.profile_check(g, w * factor, factor, not fixed_at_b) == 2          # the other end is not at rest
+
+
+def test_first_nonfinite_reads_every_bit_pattern_at_every_position():
+    """The finiteness test reads the exponent field: every NaN payload and sign, both infinities, and none of
+    the largest, smallest, subnormal or signed-zero finite values, at each position of short and long
+    arrays (the vector loop's body and its remainder)."""
+    from ngflow.numerics._kernels import first_nonfinite
+
+    finite = [np.finfo(float).max, -np.finfo(float).max, np.finfo(float).tiny, 5e-324, -5e-324, 0.0, -0.0, 1.0]
+    bits = np.array([0x7FF0000000000001, 0xFFF8000000000000, 0x7FFFFFFFFFFFFFFF, 0xFFFFFFFFFFFFFFFF],
+                    dtype=np.uint64)
+    not_finite = [np.inf, -np.inf, *bits.view(np.float64)]
+    for n in (1, 2, 3, 5, 17):
+        for i in range(n):
+            for value in finite:
+                a = np.ones(n)
+                a[i] = value
+                assert first_nonfinite(np.ones(4), a) == -1, (n, i, value)
+            for value in not_finite:
+                a = np.ones(n)
+                a[i] = value
+                assert first_nonfinite(np.ones(4), a) == 1, (n, i, value)
