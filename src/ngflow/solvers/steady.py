@@ -552,15 +552,21 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
                                   _SUBNORMAL_FLOOR)
     rows = [float(worst)]
     values = ev._bc_values(gl, dgl)[0]
-    if not all(bc.is_dirichlet for bc in ev.bcs):   # u'' and its rounding scale at a zero-flux end's nodes
-        pick = np.array([0, 1, 2, -3, -2, -1])
-        q = k[pick] - op.liouville[pick]
-        big = k[pick] * gl[pick] * op.sqrtJ[pick]
-        f_end, fa_end = q * u[pick] - big, np.abs(q * u[pick]) + np.abs(big)
-        f = dict(zip((0, 1, 2, -3, -2, -1), f_end))
-        fa = dict(zip((0, 1, 2, -3, -2, -1), fa_end))
-    for j, (bc, i, near, nxt, weights) in enumerate(((ev.bcs[0], 0, 1, 2, op.neu_left),
-                                                     (ev.bcs[1], -1, -2, -3, op.neu_right))):
+    bc_a, bc_b = ev.bcs
+    if bc_a.is_dirichlet and bc_b.is_dirichlet:   # (the common case, plainly: |u_end - value| / |value|)
+        va, vb = float(values[0]), float(values[1])
+        rows.append(abs(float(u[0]) - va) / (abs(va) + _SUBNORMAL_FLOOR))
+        rows.append(abs(float(u[-1]) - vb) / (abs(vb) + _SUBNORMAL_FLOOR))
+        return math.nan if any(r != r for r in rows) else max(rows)   # NaN anywhere stays NaN
+    # u'' and its rounding scale at a zero-flux end's nodes
+    pick = np.array([0, 1, 2, -3, -2, -1])
+    q = k[pick] - op.liouville[pick]
+    big = k[pick] * gl[pick] * op.sqrtJ[pick]
+    f_end, fa_end = q * u[pick] - big, np.abs(q * u[pick]) + np.abs(big)
+    f = dict(zip((0, 1, 2, -3, -2, -1), f_end))
+    fa = dict(zip((0, 1, 2, -3, -2, -1), fa_end))
+    for j, (bc, i, near, nxt, weights) in enumerate(((bc_a, 0, 1, 2, op.neu_left),
+                                                     (bc_b, -1, -2, -3, op.neu_right))):
         if bc.is_dirichlet:
             value = float(values[j])
             rows.append(abs(float(u[i]) - value) / (abs(value) + _SUBNORMAL_FLOOR))
