@@ -8,6 +8,15 @@ collocation BVP solver a user would otherwise reach for) on the same equations, 
 until its error is no worse than ngflow's (floored at 1e-9). The compared error is that of the excess
 stress S - S_y, which keeps its meaning in the slow regime where S itself tends to S_y. Ratios are measured in the same run.
 
+A second table compares like with like ("matched N"): ngflow's number of nodes is chosen the way solve_bvp's
+tolerance is, by a scan against the same N = 32000 reference. N is the smallest of the ladder 200 ... 4000
+whose error is <= 1e-9 (the floor solve_bvp gets) and stays so at every larger ladder N up to 2000 (the error
+is not monotone in N once it nears round-off); ngflow is timed there, cold and warm, and solve_bvp at the
+loosest tolerance whose error is <= max(1e-9, ngflow's error at that N). Both then reach <= 1e-9, and neither
+is held to the other's accuracy. ngflow's error at the chosen N is <= 1e-9, so solve_bvp's target there is 1e-9,
+the same as in the first table whenever ngflow's N = 2000 error is below 1e-9 too (every case here, ~1e-11):
+the two tables then share one solve_bvp search and timing.
+
     python benchmarks/steady.py            # all cases (about a minute)
     python benchmarks/steady.py --quick    # fewer repeats
 
@@ -16,7 +25,8 @@ annular cases. Goals (issue 12): the driven annular solve at N = 2000 in <= 0.2 
 >= 100x solve_bvp at matched accuracy and >= 30x solve_bvp at its tol = 1e-6 (whatever its error then), on
 every figure-2 case, warm and cold. The matched tolerance is the loosest of 1e-4 ... 1e-10 whose error is no
 worse than ngflow's, floored at 1e-9 (solve_bvp reaches ngflow's ~1e-11 on none of the cases): the
-comparison at "matched accuracy" lets solve_bvp be up to 100x less accurate.
+comparison at "matched accuracy" lets solve_bvp be up to 100x less accurate; the "matched N" table does not.
+The issue-12 goals are stated for N = 2000; the matched-N summary lines print the same 100x threshold for comparison.
 
 The run holds BLAS to one thread (``ngflow._threads.single_threaded_blas``; ``--blas-threads N`` to choose):
 solve_bvp's small LAPACK calls gain nothing from a second thread (21.8 against 22.8 ms on R = 50, V = 2.5),
@@ -49,6 +59,9 @@ FIG2 = [("annular R=25 V=2.5", ngflow.AnnularShear(radius=25, wall_speed=2.5)),
         ("annular R=50 V=0.00025", ngflow.AnnularShear(radius=50, wall_speed=0.00025))]
 OTHERS = [("planar H=40 wg=0.04 V=2.5", ngflow.PlanarShear(height=40, weight=0.04, wall_speed=2.5)),
           ("chute W=40 wg=0.02", ngflow.VerticalChute(width=40, weight=0.02))]
+TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)  # solve_bvp's, loosest first
+ERROR_FLOOR = 1e-9  # the accuracy solve_bvp is held to at most, and ngflow's target in the matched-N table
+LADDER = (200, 250, 300, 400, 500, 600, 800, 1000, 1200, 1600, 2000, 3000, 4000)  # ngflow's N, smallest first
 
 
 def scalar(res):
@@ -59,9 +72,9 @@ def scalar(res):
     return res.scalars["wall_shear_stress"] - res.case.yield_stress()
 
 
-def time_ngflow(case, repeats, cold, blocks=5):
-    """Seconds per solve: the median of each of ``blocks`` blocks of solves, the fastest block kept (other
-    jobs on the machine only ever add time; solve_bvp is timed the same way, by its fastest run)."""
+def time_ngflow(case, repeats, cold, blocks=5, points=2000):
+    """Seconds per solve at ``points`` nodes: the median of each of ``blocks`` blocks of solves, the fastest
+    block kept (other jobs on the machine only ever add time; solve_bvp is timed the same way, by its fastest run)."""
     medians = []
     for _ in range(blocks):
         times = []
@@ -69,7 +82,7 @@ def time_ngflow(case, repeats, cold, blocks=5):
             if cold:
                 steady._cached_operator.cache_clear()
             t0 = time.perf_counter()
-            res = ngflow.solve(case, points=2000)
+            res = ngflow.solve(case, points=points)
             times.append(time.perf_counter() - t0)
         medians.append(statistics.median(times))
     assert res.success, res.message
@@ -130,6 +143,35 @@ def solve_with_bvp(case, tol):
     return elapsed, value, sol
 
 
+def bvp_at_accuracy(case, ref, need, runs):
+    """solve_bvp at the loosest of ``TOLERANCES`` whose relative error against ``ref`` is <= ``need``:
+    (tol, seconds as the fastest of ``runs`` runs at it, error, nodes), or None if none reaches it."""
+    for tol in TOLERANCES:
+        _, value, sol = solve_with_bvp(case, tol)
+        bvp_err = abs(value / ref - 1) if sol.success else math.inf
+        if sol.success and bvp_err <= need:
+            # time it again at the chosen tolerance (the fastest of a few runs, as ngflow's fastest block)
+            t_bvp = min(solve_with_bvp(case, tol)[0] for _ in range(runs))
+            return tol, t_bvp, bvp_err, sol.x.size
+    return None
+
+
+def smallest_robust_points(errors, target, up_to=2000):
+    """The smallest N of ``errors`` ({N: relative error}) whose error and that of every larger N up to
+    ``up_to`` are <= ``target`` (beyond ``up_to``, N's own error alone), or None."""
+    for n in sorted(errors):
+        if all(errors[m] <= target for m in errors if n <= m <= max(n, up_to)):
+            return n
+    return None
+
+
+def matched_points(case, ref):
+    """ngflow's N chosen as solve_bvp's tolerance is: ``smallest_robust_points`` over ``LADDER`` at
+    ``ERROR_FLOOR``; returns (N or None, {N: error})."""
+    errors = {n: abs(scalar(ngflow.solve(case, points=n)) / ref - 1) for n in LADDER}
+    return smallest_robust_points(errors, ERROR_FLOOR), errors
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
@@ -154,43 +196,67 @@ def run(args):
           f"{'cold x':>7s} {'warm x':>7s}")
     ratios, warm_ratios = {}, {}
     loose, warm_loose = {}, {}
+    n_ratios, n_warm_ratios = {}, {}
+    n_rows = []
+    runs = 3 if args.quick else 5
     for label, case in FIG2 + OTHERS:
         cold, res = time_ngflow(case, repeats, cold=True)
         warm, _ = time_ngflow(case, repeats, cold=False)
         ref = scalar(ngflow.solve(case, points=32000))
         err = abs(scalar(res) / ref - 1)
-        need = max(1e-9, err)
-        found = None
-        for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
-            t_bvp, value, sol = solve_with_bvp(case, tol)
-            bvp_err = abs(value / ref - 1) if sol.success else math.inf
-            if sol.success and bvp_err <= need:
-                found = (tol, t_bvp, bvp_err, sol.x.size)
-                break
+        points, _ = matched_points(case, ref)
+        if points is not None:
+            n_cold, n_res = time_ngflow(case, repeats, cold=True, points=points)
+            n_warm, _ = time_ngflow(case, repeats, cold=False, points=points)
+            n_err = abs(scalar(n_res) / ref - 1)
+        need = max(ERROR_FLOOR, err)
+        found = bvp_at_accuracy(case, ref, need, runs)
+        if points is None:
+            n_rows.append(f"{label:28s} ngflow did not reach {ERROR_FLOOR:.0e} on N = {LADDER[0]} ... {LADDER[-1]}")
+        else:
+            n_need = max(ERROR_FLOOR, n_err)
+            # the same target as the first table's (both are the floor when ngflow is below it): one search serves both
+            n_found = found if n_need == need else bvp_at_accuracy(case, ref, n_need, runs)
+            row = f"{label:28s} {points:5d} {n_err:9.1e} {n_cold * 1e3:8.3f} {n_warm * 1e3:8.3f} | "
+            if n_found is None:
+                n_rows.append(row + f"solve_bvp did not reach {n_need:.0e}")
+            else:
+                n_tol, n_t_bvp, n_bvp_err, _ = n_found
+                n_ratios[label], n_warm_ratios[label] = n_t_bvp / n_cold, n_t_bvp / n_warm
+                n_rows.append(row + f"{n_tol:8.0e} {n_t_bvp * 1e3:9.2f} {n_bvp_err:9.1e} | "
+                              f"{n_t_bvp / n_cold:6.1f}x {n_t_bvp / n_warm:6.1f}x")
         if found is None:
             print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | solve_bvp did not reach {need:.0e}")
             continue
         tol, t_bvp, bvp_err, nodes = found
-        # time solve_bvp again at the chosen tolerance (the fastest of a few runs, as ngflow's fastest block)
-        t_bvp = min(solve_with_bvp(case, tol)[0] for _ in range(3 if args.quick else 5))
         ratios[label], warm_ratios[label] = t_bvp / cold, t_bvp / warm
         # solve_bvp at tol = 1e-6, whatever its error: the tolerance a user would typically leave it at
-        runs6 = [solve_with_bvp(case, 1e-6) for _ in range(3 if args.quick else 5)]
+        runs6 = [solve_with_bvp(case, 1e-6) for _ in range(runs)]
         t6 = min(r[0] for r in runs6)
         err6 = abs(runs6[0][1] / ref - 1) if runs6[0][2].success else math.inf
         loose[label], warm_loose[label] = t6 / cold, t6 / warm
         print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | {tol:8.0e} {t_bvp * 1e3:9.2f} "
               f"{bvp_err:9.1e} {nodes:6d} | {t_bvp / cold:6.1f}x {t_bvp / warm:6.1f}x | {t6 * 1e3:8.2f} "
               f"{err6:9.1e} {t6 / cold:6.1f}x {t6 / warm:6.1f}x")
+    print(f"\nmatched N: ngflow's N the smallest of {LADDER[0]} ... {LADDER[-1]} with error <= {ERROR_FLOOR:.0e} "
+          f"there and at every larger N up to 2000")
+    print(f"{'case':28s} {'N':>5s} {'err':>9s} {'cold ms':>8s} {'warm ms':>8s} | {'bvp tol':>8s} {'bvp ms':>9s} "
+          f"{'bvp err':>9s} | {'cold x':>7s} {'warm x':>7s}")
+    for row in n_rows:
+        print(row)
     gmean = lambda values: math.exp(statistics.fmean(map(math.log, values)))  # noqa: E731
-    for name, table, what, goal in (("cold", ratios, "matched accuracy", 100), ("warm", warm_ratios,
-                                                                                "matched accuracy", 100),
-                                    ("cold", loose, "solve_bvp at tol = 1e-6", 30),
-                                    ("warm", warm_loose, "solve_bvp at tol = 1e-6", 30)):
+    issue12 = "goal issue 12: "
+    for name, table, what, goal, source in (("cold", ratios, "matched accuracy", 100, issue12),
+                                            ("warm", warm_ratios, "matched accuracy", 100, issue12),
+                                            ("cold", loose, "solve_bvp at tol = 1e-6", 30, issue12),
+                                            ("warm", warm_loose, "solve_bvp at tol = 1e-6", 30, issue12),
+                                            # issue 12 states its goals at N = 2000: the same threshold, for comparison
+                                            ("cold", n_ratios, "matched accuracy at matched N", 100, "goal "),
+                                            ("warm", n_warm_ratios, "matched accuracy at matched N", 100, "goal ")):
         fig2 = [table[label] for label, _ in FIG2 if label in table]
         if fig2:
             print(f"figure 2 annular cases, {what}, solve_bvp / ngflow ({name} mesh cache): min "
-                  f"{min(fig2):.1f}x, geometric mean {gmean(fig2):.1f}x (goal issue 12: >= {goal}x on every case: "
+                  f"{min(fig2):.1f}x, geometric mean {gmean(fig2):.1f}x ({source}>= {goal}x on every case: "
                   f"{'met' if min(fig2) >= goal else 'not met'})")
     cold, _ = time_ngflow(FIG2[1][1], repeats, cold=True)
     warm, _ = time_ngflow(FIG2[1][1], repeats, cold=False)
