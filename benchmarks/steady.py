@@ -17,7 +17,7 @@ is held to the other's accuracy. ngflow's error at the chosen N is <= 1e-9, so s
 the same as in the first table whenever ngflow's N = 2000 error is below 1e-9 too (every case here, ~1e-11):
 the two tables then share one solve_bvp search and timing.
 
-    python benchmarks/steady.py            # all cases (about a minute)
+    python benchmarks/steady.py            # all cases (about 7 s on the 2-core machine)
     python benchmarks/steady.py --quick    # fewer repeats
 
 Goals (issue 2): driven annular solve at N = 2000 under 0.5 ms; >= 30x faster than solve_bvp over figure 2's
