@@ -199,6 +199,10 @@ def run(args):
     n_ratios, n_warm_ratios = {}, {}
     n_rows = []
     runs = 3 if args.quick else 5
+    # a first, untimed pass over every case: the first case timed otherwise pays the process's warm-up (its
+    # cold solves measured 0.38 ms against 0.30 ms once the others had run)
+    for _, case in FIG2 + OTHERS:
+        time_ngflow(case, max(5, repeats // 4), cold=True, blocks=1)
     for label, case in FIG2 + OTHERS:
         cold, res = time_ngflow(case, repeats, cold=True)
         warm, _ = time_ngflow(case, repeats, cold=False)
