@@ -145,3 +145,33 @@ def test_the_inverse_check_detects_a_loose_inversion(monkeypatch):
     monkeypatch.setattr(mesh_module, "_INVERSION_TOL", 1e-6)
     with pytest.raises(AssertionError):
         test_nodes_are_the_maps_inverse_images(40.0, 2000, (0.01, 0.01), (0.37,), True)
+
+
+@pytest.mark.parametrize("n,fractions", [(37, (0.05, 0.5, 0.93)), (2000, (0.37,)), (101, (0.1, 0.2, 0.3, 0.9)),
+                                         (12, (0.11, 0.12, 0.5, 0.51, 0.52, 0.97)), (7, (0.3, 0.6))])
+def test_graded_pieces_get_their_cells_by_largest_remainder(n, fractions):
+    """Each piece between graded points gets floor(share) cells (at least one), the cells left over going to
+    the largest remainders (ties to the first piece), where share = its part of phi(1) times n - 1."""
+    length, spacing, di_len = 40.0, (0.01, 0.01), 0.05
+    points = tuple(f * length for f in fractions)
+    x = clustered_mesh(0.0, length, n, *spacing, uniform_fraction=0.5, interior=points, interior_spacing=di_len,
+                       interior_nodes=True)
+    centres = sorted(points)
+    on = [int(np.argmin(np.abs(x - c))) for c in centres]
+    got = np.diff([0, *on, n - 1])
+    phi, total, _ = reference_map(length, n, *spacing, 0.5, [c / length for c in centres], di_len / length, True)
+    marks = [0.0, *phi(np.array(centres) / length), total]
+    share = [(hi - lo) / total * (n - 1) for lo, hi in zip(marks[:-1], marks[1:])]
+    cells = [max(math.floor(v), 1) for v in share]
+    for j in sorted(range(len(cells)), key=lambda j: cells[j] - share[j])[: max(0, n - 1 - sum(cells))]:
+        cells[j] += 1
+    while sum(cells) > n - 1:
+        cells[cells.index(max(cells))] -= 1
+    assert got.tolist() == cells
+
+
+def test_too_few_nodes_for_the_graded_points_is_refused():
+    with pytest.raises(ValueError, match="at least one cell"):
+        clustered_mesh(0.0, 40.0, 5, 0.01, 0.01, interior=tuple(np.linspace(2.0, 38.0, 8)), interior_nodes=True)
+    with pytest.raises(InputError, match="at most 64 points"):
+        clustered_mesh(0.0, 40.0, 500, 0.01, 0.01, interior=tuple(np.linspace(2.0, 38.0, 65)))

@@ -2143,6 +2143,9 @@ static PyMethodDef methods[] = {
      "drive_local_guess(static, s_y, log_target) -> t\n\nThe local law's starting t = log(S/S_y - 1)."},
     {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
      "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
+    {"mesh_build", (PyCFunction)(void (*)(void))py_mesh_build, METH_FASTCALL,
+     "mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> bisections (-2: no "
+     "clustering, the nodes uniform); see _mesh.h"},
     {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
      "mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> bisections (-1: not converged, -3: not "
      "increasing)\n\n"

@@ -96,6 +96,8 @@ mesh_eval(const MeshMap *map, double z, int left, double *d1, double *d2)
  * roots and reciprocals for all points, then the logs, so that the evaluations overlap (and the loops
  * without a call vectorise). */
 #define MESH_BATCH 64
+/* pieces of a mesh: one more than its interior points, of which mesh_build takes at most MESH_BATCH */
+#define MESH_MAX_PIECES (MESH_BATCH + 1)
 static void
 mesh_eval_many(const MeshMap *map, const double *restrict z, Py_ssize_t n, double *restrict phi,
                double *restrict d1)
@@ -460,6 +462,52 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     return 0;
 }
 
+/* The nodes x = a + (b - a) z of the map for targets uniform in pieces (see mesh_nodes below), written to
+ * x[0..n); cells[j] >= 1 and summing to n - 1 (checked by the callers). Returns the number of bisection
+ * steps taken, -1 if a node did not converge, -3 if the nodes are not strictly increasing, -4 out of
+ * memory. Needs no GIL. */
+static long
+mesh_place(const MeshMap *map, const double *marks, const Py_ssize_t *cells, Py_ssize_t n_marks, double tol,
+           double xa, double xb, double *x, Py_ssize_t n)
+{
+    long bisections = 0;
+    int failed = 0;
+    double *work = malloc(sizeof(double) * (size_t)(n + 4));   /* every piece's anchors' phi', phi'' */
+    if (work == NULL) {
+        return -4;
+    }
+    double *z = x;   /* z in place, then mapped to x */
+    const double floor_ = 16.0 * DBL_EPSILON * marks[n_marks - 1];
+    Py_ssize_t i = 0;
+    z[0] = 0.0;
+    for (Py_ssize_t j = 0; j + 1 < n_marks && !failed; j++) {
+        Py_ssize_t count = cells[j];
+        int last = j + 2 == n_marks;
+        double z_end = last ? 1.0 : map->centres[j];   /* inner marks exist only for a graded map */
+        double step = (marks[j + 1] - marks[j]) / (double)count;
+        int status = mesh_piece(map, z + i, count, marks[j], step, z_end, tol, floor_, &bisections, work);
+        if (status < 0) {
+            failed = status;
+        }
+        i += count;
+    }
+    if (!failed) {
+        const double length = xb - xa;
+        for (Py_ssize_t k = 0; k < n; k++) {
+            x[k] = xa + length * z[k];
+        }
+        x[0] = xa;
+        x[n - 1] = xb;
+        int unordered = 0;   /* no early exit: the loop vectorises */
+        for (Py_ssize_t k = 1; k < n; k++) {
+            unordered |= !(x[k] > x[k - 1]);
+        }
+        failed = unordered ? -3 : 0;
+    }
+    free(work);
+    return failed ? (failed == -3 ? -3 : -1) : bisections;
+}
+
 /* mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> number of bisection steps taken; -1 if a
  * node did not converge, -3 if the nodes x = a + (b - a) z written to ``out`` (x[0] = a, x[-1] = b) are
  * not strictly increasing (their rounding, ulp(x), reaches the smallest cell).
@@ -506,59 +554,160 @@ py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (x == NULL) {
         goto done;
     }
-    double *z = x;   /* z in place, then mapped to x */
-    Py_ssize_t total_cells = 0;
+    Py_ssize_t total_cells = 0, counts[MESH_MAX_PIECES];
+    if (n_marks < 2 || n_marks - 1 > MESH_MAX_PIECES) {
+        PyErr_SetString(PyExc_ValueError, "mesh_nodes: the pieces do not match the nodes and points");
+        goto done;
+    }
     for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
         if (!(cells[j] >= 1.0)) {
             PyErr_SetString(PyExc_ValueError, "every piece of the mesh needs at least one cell");
             goto done;
         }
-        total_cells += (Py_ssize_t)cells[j];
+        counts[j] = (Py_ssize_t)cells[j];
+        total_cells += counts[j];
     }
-    if (n_marks < 2 || total_cells != n - 1 || (map.graded && n_marks - 2 != map.m && n_marks != 2)) {
+    if (total_cells != n - 1 || (map.graded && n_marks - 2 != map.m && n_marks != 2)) {
         PyErr_SetString(PyExc_ValueError, "mesh_nodes: the pieces do not match the nodes and points");
         goto done;
     }
-    long bisections = 0;
-    int failed = 0;
-    double *work = malloc(sizeof(double) * (size_t)(n + 4));   /* every piece's anchors' phi', phi'' */
-    if (work == NULL) {
+    long placed;
+    Py_BEGIN_ALLOW_THREADS
+    placed = mesh_place(&map, marks, counts, n_marks, tol, xa, xb, x, n);
+    Py_END_ALLOW_THREADS
+    if (placed == -4) {
         PyErr_NoMemory();
         goto done;
     }
-    Py_BEGIN_ALLOW_THREADS
-    const double floor_ = 16.0 * DBL_EPSILON * marks[n_marks - 1];
-    Py_ssize_t i = 0;
-    z[0] = 0.0;
-    for (Py_ssize_t j = 0; j + 1 < n_marks && !failed; j++) {
-        Py_ssize_t count = (Py_ssize_t)cells[j];
-        int last = j + 2 == n_marks;
-        double z_end = last ? 1.0 : map.centres[j];   /* inner marks exist only for a graded map */
-        double step = (marks[j + 1] - marks[j]) / (double)count;
-        int status = mesh_piece(&map, z + i, count, marks[j], step, z_end, tol, floor_, &bisections, work);
-        if (status < 0) {
-            failed = status;
-        }
-        i += count;
-    }
-    if (!failed) {
-        const double length = xb - xa;
-        for (Py_ssize_t k = 0; k < n; k++) {
-            x[k] = xa + length * z[k];
-        }
-        x[0] = xa;
-        x[n - 1] = xb;
-        int unordered = 0;   /* no early exit: the loop vectorises */
-        for (Py_ssize_t k = 1; k < n; k++) {
-            unordered |= !(x[k] > x[k - 1]);
-        }
-        failed = unordered ? -3 : 0;
-    }
-    Py_END_ALLOW_THREADS
-    free(work);
-    result = PyLong_FromLong(failed ? (failed == -3 ? -3 : -1) : bisections);
+    result = PyLong_FromLong(placed);
 done:
     release_all(&b);
     return result;
 }
 
+/* mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> as mesh_nodes, or -2 when
+ * the map has no clustering (the nodes are then uniform: the caller's linspace).
+ *
+ * The steps numerics.mesh.clustered_mesh documents, after its checks: with ``params`` holding every
+ * MESH_* entry but the slope and the offset (zero there), phi(0) and phi(1) of the map without its uniform
+ * part give the offset (phi(0) = 0) and the sum of the logs; the uniform part's slope is
+ * uniform_fraction / (1 - uniform_fraction) times that sum; the targets are uniform in t = phi(z), in one
+ * piece, or (graded_pieces, with centres) in pieces between the graded points phi(z_k), each given
+ * floor(share) cells (at least one) and the cells left over by largest remainder (ties to the first
+ * piece), any excess taken from the first largest piece; then mesh_nodes. */
+static PyObject *
+py_mesh_build(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("mesh_build", nargs, 8) < 0) {
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t m = -1, n = -1;
+    const double *given = input(&b, args[0], MESH_SIZE, "params");
+    const double *centres = given == NULL ? NULL : vector(&b, args[1], &m, 0, "centres");
+    if (centres == NULL) {
+        goto done;
+    }
+    double uf = PyFloat_AsDouble(args[2]);
+    int pieces = PyObject_IsTrue(args[3]);
+    double tol = PyFloat_AsDouble(args[4]), xa = PyFloat_AsDouble(args[5]), xb = PyFloat_AsDouble(args[6]);
+    if (pieces < 0 || PyErr_Occurred()) {
+        goto done;
+    }
+    double *x = vector(&b, args[7], &n, 1, "out");
+    if (x == NULL) {
+        goto done;
+    }
+    if (n < 2 || m + 1 > MESH_MAX_PIECES || m > MESH_BATCH) {
+        PyErr_SetString(PyExc_ValueError, "mesh_build: at least 2 nodes and at most 64 interior points are needed");
+        goto done;
+    }
+    double p[MESH_SIZE];
+    memcpy(p, given, sizeof p);
+    p[MESH_SLOPE] = 0.0;
+    p[MESH_OFFSET] = 0.0;
+    MeshMap map;
+    mesh_map_init(&map, p, centres, m);
+    const double ends[2] = {0.0, 1.0};
+    double phi_ends[2], d_ends[2];
+    mesh_eval_many(&map, ends, 2, phi_ends, d_ends);
+    p[MESH_OFFSET] = -phi_ends[0];   /* phi(0) = 0: the points' terms at z = 0 cancel */
+    const double logs = phi_ends[1] - phi_ends[0];
+    if (logs == 0.0 || uf == 1.0) {
+        result = PyLong_FromLong(-2);
+        goto done;
+    }
+    const double slope = uf / (1.0 - uf) * logs;   /* = 1/ell in units of the length */
+    p[MESH_SLOPE] = slope;
+    const double total = logs + slope;
+    mesh_map_init(&map, p, centres, m);
+    double marks[MESH_MAX_PIECES + 1];
+    Py_ssize_t cells[MESH_MAX_PIECES], n_marks;
+    if (pieces && m > 0) {
+        double d_marks[MESH_BATCH];
+        marks[0] = 0.0;
+        mesh_eval_many(&map, centres, m, marks + 1, d_marks);
+        marks[m + 1] = total;
+        n_marks = m + 2;
+        double share[MESH_MAX_PIECES], gap[MESH_MAX_PIECES];
+        Py_ssize_t sum = 0;
+        for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
+            share[j] = (marks[j + 1] - marks[j]) / total * (double)(n - 1);
+            double f = floor(share[j]);
+            cells[j] = f > 1.0 ? (Py_ssize_t)f : 1;
+            gap[j] = (double)cells[j] - share[j];
+            sum += cells[j];
+        }
+        /* the pieces in order of cells - share, ties in index order (a stable sort); the first n - 1 - sum
+         * get one cell more */
+        Py_ssize_t order[MESH_MAX_PIECES];
+        for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
+            Py_ssize_t k = j;
+            while (k > 0 && gap[order[k - 1]] > gap[j]) {
+                order[k] = order[k - 1];
+                k--;
+            }
+            order[k] = j;
+        }
+        for (Py_ssize_t r = 0; r < n - 1 - sum && r < n_marks - 1; r++) {
+            cells[order[r]] += 1;
+        }
+        sum = 0;
+        for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
+            sum += cells[j];
+        }
+        while (sum > n - 1) {   /* only when some piece needed its one cell more than its share */
+            Py_ssize_t big = 0;
+            for (Py_ssize_t j = 1; j + 1 < n_marks; j++) {
+                big = cells[j] > cells[big] ? j : big;
+            }
+            cells[big] -= 1;
+            sum -= 1;
+        }
+        for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
+            if (cells[j] < 1) {   /* more pieces than cells */
+                PyErr_SetString(PyExc_ValueError, "every piece of the mesh needs at least one cell");
+                goto done;
+            }
+        }
+    }
+    else {
+        marks[0] = 0.0;
+        marks[1] = total;
+        cells[0] = n - 1;
+        n_marks = 2;
+    }
+    long placed;
+    Py_BEGIN_ALLOW_THREADS
+    placed = mesh_place(&map, marks, cells, n_marks, tol, xa, xb, x, n);
+    Py_END_ALLOW_THREADS
+    if (placed == -4) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = PyLong_FromLong(placed);
+done:
+    release_all(&b);
+    return result;
+}

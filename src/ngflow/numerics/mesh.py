@@ -33,9 +33,10 @@ _GRADING_FLOOR = 1e-2
 _GRADING_POINTS = 16000
 #: Each node is the map's inverse to this fraction of its cell in t (or to phi's rounding level).
 _INVERSION_TOL = 1e-13
+#: Most interior points a mesh clusters at (the compiled builder's limit; the steady solver asks for <= 8).
+_MAX_INTERIOR = 64
 #: The parameter vector's layout (``MESH_*`` of the compiled kernels), looked up once.
-_SLOPE, _DA, _DB, _LB, _DI, _EPS, _ROOTS, _OFFSET = (
-    _c.MESH_SLOPE, _c.MESH_DA, _c.MESH_DB, _c.MESH_LB, _c.MESH_DI, _c.MESH_EPS, _c.MESH_ROOTS, _c.MESH_OFFSET)
+_DA, _DB, _LB, _DI, _EPS, _ROOTS = (_c.MESH_DA, _c.MESH_DB, _c.MESH_LB, _c.MESH_DI, _c.MESH_EPS, _c.MESH_ROOTS)
 
 
 def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SPACING,
@@ -94,6 +95,9 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     hi_limit = 1.0 - di if db is not None else 1.0
     centres = [(xk - a) / length for xk in interior if lo_limit < (xk - a) / length < hi_limit]
     centres = sorted(centres)
+    if len(centres) > _MAX_INTERIOR:
+        raise InputError(f"interior must hold at most {_MAX_INTERIOR} points inside the interval, got "
+                         f"{len(centres)}")
     p = [0.0] * _c.MESH_SIZE   # the MESH_* layout, made an array once
     p[_DA] = -1.0 if da is None else da
     p[_DB] = -1.0 if db is None else db
@@ -107,33 +111,14 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
         eps = _GRADING_FLOOR * di * max(1.0, (n / _GRADING_POINTS) ** 2)
         p[_EPS] = eps
         p[_ROOTS] = math.sqrt(eps) + math.sqrt(di)
-    params = np.array(p)
-    # smooth clustering: density 1/sqrt(di**2 + (z - zk)**2), integral asinh((z - zk)/di)
-    cz = np.array(centres, dtype=float)
-    # the map with no uniform part and no offset, at 0 and 1, gives the offset and the sum of the logs
-    phi0, phi1 = _map(params, cz, np.array([0.0, 1.0]))[0].tolist()
-    params[_OFFSET] = -phi0           # phi(0) = 0: the points' terms at z = 0 cancel
-    logs = phi1 - phi0
-    if logs == 0.0 or uniform_fraction == 1.0:
-        return a + length * np.linspace(0.0, 1.0, n)
-    slope = uniform_fraction / (1.0 - uniform_fraction) * logs   # = 1/ell in units of the length
-    params[_SLOPE] = slope
-    total = logs + slope
-    # targets uniform in t = phi(z), in pieces between the graded points, each a whole number of cells
-    # (largest remainders); one piece otherwise
-    # (a handful of pieces: plain Python, which is faster than NumPy on arrays this short)
-    if interior_nodes and centres:
-        marks = [0.0, *_map(params, cz, cz)[0].tolist(), total]
-        share = [(hi - lo) / total * (n - 1) for lo, hi in zip(marks[:-1], marks[1:])]
-        cells = [max(math.floor(v), 1) for v in share]
-        for j in sorted(range(len(cells)), key=lambda j: cells[j] - share[j])[: max(0, n - 1 - sum(cells))]:
-            cells[j] += 1
-        while sum(cells) > n - 1:        # only when some piece needed its one cell more than its share
-            cells[cells.index(max(cells))] -= 1
-    else:
-        marks, cells = [0.0, total], [n - 1]
+    # the offset, the uniform part's slope, the pieces' targets and cells, and the nodes: one compiled call
+    # (``_c.mesh_build``, which documents those steps); the smooth clustering's density is
+    # 1/sqrt(di**2 + (z - zk)**2), its integral asinh((z - zk)/di)
     x = np.empty(n)   # x = a + length z, strictly increasing, checked in the same call
-    steps = _c.mesh_nodes(params, cz, np.array(marks), np.array(cells, dtype=float), _INVERSION_TOL, a, b, x)
+    steps = _c.mesh_build(np.array(p), np.array(centres, dtype=float), uniform_fraction, interior_nodes,
+                          _INVERSION_TOL, a, b, x)
+    if steps == -2:   # no clustering anywhere: uniform nodes
+        return a + length * np.linspace(0.0, 1.0, n)
     if steps < 0:
         # only when the nodes' own rounding (ulp of |x|) reaches the smallest spacing
         raise InputError(f"the mesh of {n} nodes on [{a:g}, {b:g}] with clustering lengths {spacing_a}, "
@@ -148,13 +133,3 @@ def _at_least(name, value, low):
     if type(value) is float and low <= value < math.inf:
         return value
     return check_real(name, value, low=low, low_open=False)
-
-
-def _map(params, centres, z):
-    """``(phi(z), phi'(z))`` of the mesh map (compiled; ``params`` in the ``MESH_*`` layout; ``z`` a
-    contiguous float array)."""
-    phi, dphi = np.empty(z.size), np.empty(z.size)
-    _c.mesh_phi(params, centres, z, phi, dphi)
-    return phi, dphi
-
-
