@@ -2146,10 +2146,6 @@ static PyMethodDef methods[] = {
     {"mesh_build", (PyCFunction)(void (*)(void))py_mesh_build, METH_FASTCALL,
      "mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> bisections (-2: no "
      "clustering, the nodes uniform); see _mesh.h"},
-    {"mesh_nodes", (PyCFunction)(void (*)(void))py_mesh_nodes, METH_FASTCALL,
-     "mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> bisections (-1: not converged, -3: not "
-     "increasing)\n\n"
-     "The clustered mesh's nodes; see ngflow.numerics.mesh."},
     {"steady_profile", (PyCFunction)(void (*)(void))py_steady_profile, METH_FASTCALL,
      "steady_profile(x, u, phi, mu, weight, factor, wm, w0, wp, ends, ends_r, from_end, g, gdot, v) -> None\n\n"
      "The steady solution's fluidity, shear rate and velocity profiles in one call."},

@@ -462,10 +462,23 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     return 0;
 }
 
-/* The nodes x = a + (b - a) z of the map for targets uniform in pieces (see mesh_nodes below), written to
- * x[0..n); cells[j] >= 1 and summing to n - 1 (checked by the callers). Returns the number of bisection
- * steps taken, -1 if a node did not converge, -3 if the nodes are not strictly increasing, -4 out of
- * memory. Needs no GIL. */
+/* mesh_place: the nodes x = a + (b - a) z written to x[0..n) (x[0] = a, x[-1] = b); cells[j] >= 1, summing
+ * to n - 1 (the caller's). Returns the number of bisection steps taken, -1 if a node did not converge, -3
+ * if the nodes are not strictly increasing (their rounding, ulp(x), reaches the smallest cell), -4 out of
+ * memory. Needs no GIL.
+ *
+ * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
+ * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
+ * node is z_k itself. Every node is accepted when |phi(z) - t| is below tol times its cell in t (or the
+ * rounding level 16 eps phi(1)), by its evaluation or by the bound |phi''| step^2 / 2 (below a quarter of
+ * that) of the residual after a Newton step from an evaluated point; or when the Newton correction is below
+ * two ulp of z (phi so steep that z cannot resolve that level), or when its bracket has closed to adjacent
+ * doubles. The anchors of a piece (every S-th node, about MESH_SPAN apart in t) are found first, in order,
+ * by Newton's method inside [previous anchor, end of the piece] from the extrapolated interpolant through
+ * the anchors before, bisecting when a step would leave the bracket; the nodes between start from the
+ * quintic Hermite interpolant of z(t) through the anchors (slopes 1/phi', second derivatives
+ * -phi''/phi'^3), are evaluated together, and take one Newton step inside their anchors' interval,
+ * certified by the bound of |phi''| over it; the few it leaves get the bracketed Newton of the anchors. */
 static long
 mesh_place(const MeshMap *map, const double *marks, const Py_ssize_t *cells, Py_ssize_t n_marks, double tol,
            double xa, double xb, double *x, Py_ssize_t n)
@@ -508,85 +521,8 @@ mesh_place(const MeshMap *map, const double *marks, const Py_ssize_t *cells, Py_
     return failed ? (failed == -3 ? -3 : -1) : bisections;
 }
 
-/* mesh_nodes(params, centres, marks, cells, tol, a, b, out) -> number of bisection steps taken; -1 if a
- * node did not converge, -3 if the nodes x = a + (b - a) z written to ``out`` (x[0] = a, x[-1] = b) are
- * not strictly increasing (their rounding, ulp(x), reaches the smallest cell).
- *
- * The nodes z_i = phi^-1(t_i) for targets t uniform in pieces: piece j runs from marks[j] to marks[j+1] in
- * cells[j] cells (marks[0] = 0, marks[-1] = phi(1)); with a graded map each inner mark is phi(z_k) and its
- * node is z_k itself. Every node is accepted when |phi(z) - t| is below tol times its cell in t (or the
- * rounding level 16 eps phi(1)), by its evaluation or by the bound |phi''| step^2 / 2 (below a quarter of
- * that) of the residual after a Newton step from an evaluated point; or when the Newton correction is below
- * two ulp of z (phi so steep that z cannot resolve that level), or when its bracket has closed to adjacent
- * doubles. The anchors of a piece (every S-th node, about MESH_SPAN apart in t) are found first, in order,
- * by Newton's method inside [previous anchor, end of the piece] from the extrapolated interpolant through
- * the anchors before, bisecting when a step would leave the bracket; the nodes between start from the
- * quintic Hermite interpolant of z(t) through the anchors (slopes 1/phi', second derivatives
- * -phi''/phi'^3), are evaluated together, and take one Newton step inside their anchors' interval,
- * certified by the bound of |phi''| over it; the few it leaves get the bracketed Newton of the anchors. */
-static PyObject *
-py_mesh_nodes(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
-{
-    if (check_nargs("mesh_nodes", nargs, 8) < 0) {
-        return NULL;
-    }
-    Buffers b = {.count = 0};
-    PyObject *result = NULL;
-    MeshMap map;
-    Py_ssize_t n_marks = -1, n = -1;
-    if (mesh_arguments(&b, args, &map) < 0) {
-        goto done;
-    }
-    const double *marks = vector(&b, args[2], &n_marks, 0, "marks");
-    if (marks == NULL) {
-        goto done;
-    }
-    const double *cells = input(&b, args[3], n_marks - 1, "cells");
-    double tol = PyFloat_AsDouble(args[4]);
-    if (cells == NULL || (tol == -1.0 && PyErr_Occurred())) {
-        goto done;
-    }
-    double xa = PyFloat_AsDouble(args[5]), xb = PyFloat_AsDouble(args[6]);
-    if (PyErr_Occurred()) {
-        goto done;
-    }
-    double *x = vector(&b, args[7], &n, 1, "out");
-    if (x == NULL) {
-        goto done;
-    }
-    Py_ssize_t total_cells = 0, counts[MESH_MAX_PIECES];
-    if (n_marks < 2 || n_marks - 1 > MESH_MAX_PIECES) {
-        PyErr_SetString(PyExc_ValueError, "mesh_nodes: the pieces do not match the nodes and points");
-        goto done;
-    }
-    for (Py_ssize_t j = 0; j + 1 < n_marks; j++) {
-        if (!(cells[j] >= 1.0)) {
-            PyErr_SetString(PyExc_ValueError, "every piece of the mesh needs at least one cell");
-            goto done;
-        }
-        counts[j] = (Py_ssize_t)cells[j];
-        total_cells += counts[j];
-    }
-    if (total_cells != n - 1 || (map.graded && n_marks - 2 != map.m && n_marks != 2)) {
-        PyErr_SetString(PyExc_ValueError, "mesh_nodes: the pieces do not match the nodes and points");
-        goto done;
-    }
-    long placed;
-    Py_BEGIN_ALLOW_THREADS
-    placed = mesh_place(&map, marks, counts, n_marks, tol, xa, xb, x, n);
-    Py_END_ALLOW_THREADS
-    if (placed == -4) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    result = PyLong_FromLong(placed);
-done:
-    release_all(&b);
-    return result;
-}
-
-/* mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> as mesh_nodes, or -2 when
- * the map has no clustering (the nodes are then uniform: the caller's linspace).
+/* mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> as mesh_place (-1, -3),
+ * or -2 when the map has no clustering (the nodes are then uniform: the caller's linspace).
  *
  * The steps numerics.mesh.clustered_mesh documents, after its checks: with ``params`` holding every
  * MESH_* entry but the slope and the offset (zero there), phi(0) and phi(1) of the map without its uniform
@@ -594,7 +530,7 @@ done:
  * uniform_fraction / (1 - uniform_fraction) times that sum; the targets are uniform in t = phi(z), in one
  * piece, or (graded_pieces, with centres) in pieces between the graded points phi(z_k), each given
  * floor(share) cells (at least one) and the cells left over by largest remainder (ties to the first
- * piece), any excess taken from the first largest piece; then mesh_nodes. */
+ * piece), any excess taken from the first largest piece; then mesh_place. */
 static PyObject *
 py_mesh_build(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
