@@ -16,6 +16,7 @@ profiles are NaN, never a number that could be mistaken for a solution.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import sys
 import time
@@ -95,7 +96,7 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
                     raise
                 r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
         if records is not None:
-            records.add(k, r)
+            records.add(r)
             del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
         else:
             results.append(_failed_result(case, r) if isinstance(r, tuple) else r)
@@ -120,56 +121,55 @@ def _failure_message(kind: str, text: str) -> str:
 
 
 class _Records:
-    """Columns of ``m`` results (or ``(kind, reason)`` failures): scalars, status, optional profiles on
-    ``profiles`` nodes of the normalised coordinate (linear interpolation of the solver's nodes)."""
+    """Columns of ``m`` results (or ``(kind, reason)`` failures), added in order: scalars, status, optional
+    profiles on ``profiles`` nodes of the normalised coordinate (linear interpolation of the solver's nodes).
+
+    A result leaves one row (its status and its scalars' dict, small and kept as they are); the rows become
+    columns once, in :meth:`columns`, so a solve is followed by no array writes but the profiles'."""
 
     def __init__(self, m: int, profiles: int):
         self.m, self.profiles = m, profiles
-        self.scalars: dict[str, np.ndarray] = {}
-        self.applicable: set = set()
-        self.success = np.zeros(m, dtype=bool)
-        self.status = np.zeros(m, dtype=np.int32)
-        self.niter = np.zeros(m, dtype=np.int32)
-        self.residual = np.full(m, np.nan)
-        self.message = [""] * m
+        # per result: success, status, niter, residual, message, its scalars if reported, the names it gives
+        self.rows: list[tuple] = []
         self.grid = np.linspace(0.0, 1.0, profiles) if profiles else None
         self.prof = {f: np.full((m, profiles), np.nan) for f in PROFILE_FIELDS} if profiles else {}
 
-    def add(self, i: int, r) -> None:
+    def add(self, r) -> None:
         if isinstance(r, tuple):
             kind, text = r
-            self.status[i] = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
-            self.message[i] = _failure_message(kind, text)
+            status = STATUS_INVALID if kind == "invalid" else STATUS_RAISED
+            self.rows.append((False, status, 0, np.nan, _failure_message(kind, text), None, ()))
             return
-        self.success[i] = bool(r.success)
-        self.status[i] = int(r.status)
-        self.niter[i] = int(r.niter)
-        self.residual[i] = float(r.residual)
-        self.message[i] = str(r.message)
-        for name, value in r.scalars.items():
-            col = self.scalars.get(name)
-            if col is None:   # (not setdefault: its default, an array of m, would be built at every call)
-                col = self.scalars[name] = np.full(self.m, np.nan)
-            if value is not None and r.success:     # a failed solve's last iterate is never reported
-                col[i] = float(value)
-                self.applicable.add(name)
-        if self.profiles and r.success and len(r.x) >= 2:
+        i = len(self.rows)
+        success = bool(r.success)
+        # a failed solve's scalars are named (their columns exist) but never reported: its last iterate
+        self.rows.append((success, int(r.status), int(r.niter), float(r.residual), str(r.message),
+                          r.scalars if success else None, r.scalars))
+        if self.profiles and success and len(r.x) >= 2:
             x = np.asarray(r.x, dtype=float)
             s = (x - x[0]) / (x[-1] - x[0])
             for f in PROFILE_FIELDS:
                 self.prof[f][i] = np.interp(self.grid, s, np.asarray(getattr(r, f), dtype=float))
 
     def columns(self) -> dict:
-        return {"success": self.success, "status": self.status, "message": np.array(self.message, dtype=str),
-                "niter": self.niter, "residual": self.residual, "scalars": self.scalars,
-                "applicable": sorted(self.applicable), "profiles": self.prof}
+        success, status, niter, residual, message, reported, named = list(zip(*self.rows)) or [()] * 7
+        scalars, applicable = {}, []
+        for name in dict.fromkeys(itertools.chain.from_iterable(named)):     # in order of first appearance
+            values = [None if d is None else d.get(name) for d in reported]
+            if values.count(None) < len(values):
+                applicable.append(name)
+            scalars[name] = np.array(values, dtype=float)      # (None, not reported, converts to NaN)
+        return {"success": np.array(success, dtype=bool), "status": np.array(status, dtype=np.int32),
+                "message": np.array(message, dtype=str), "niter": np.array(niter, dtype=np.int32),
+                "residual": np.array(residual, dtype=float), "scalars": scalars, "applicable": sorted(applicable),
+                "profiles": self.prof}
 
 
 def _records(results, profiles: int) -> dict:
     """The records of a list of results (see :class:`_Records`)."""
     rec = _Records(len(results), profiles)
-    for i, r in enumerate(results):
-        rec.add(i, r)
+    for r in results:
+        rec.add(r)
     return rec.columns()
 
 
@@ -195,41 +195,71 @@ def concat_records(parts: list) -> dict:
 # ---------------------------------------------------------------------------------------------------------
 # the dataset
 # ---------------------------------------------------------------------------------------------------------
+#: Types of a case parameter that become an input column (others, e.g. a stress field's samples, do not).
+_SCALAR = (bool, int, float, str, np.integer, np.floating)
+#: The usual types of a parameter, all scalar (a set: a case's parameters are checked at once against it).
+_PLAIN = {type(None), bool, int, float, str, np.float64}
+#: Types of a numeric column (bool excepted).
+_NUMBER = (int, float, np.integer, np.floating)
+
+
 def case_inputs(cases) -> dict:
     """The inputs of ``cases`` as columns (name -> array, one entry per case): ``geometry``, every scalar
     case parameter (a drive not given is NaN; a wall condition its kind or value, as text when they mix) and
-    the material's fields as ``material.<field>`` (its preset name as ``material``)."""
-    columns: dict[str, list] = {}
+    the material's fields as ``material.<field>`` (its preset name as ``material``). Columns are in the order
+    the names first appear, case by case."""
     n = len(cases)
-
-    def put(name, i, value):
-        column = columns.get(name)
-        if column is None:   # (not setdefault: its default, a list of n, would be built at every call)
-            column = columns[name] = [None] * n
-        column[i] = value
-
-    materials = {}   # a material's columns, read once per distinct (hashable, frozen) material
+    # each case's cells as one row of values under its tuple of names; cases of one kind and material share
+    # the names, so their rows are transposed into columns at once (not written cell by cell)
+    layouts: dict[tuple, tuple[list, list]] = {}   # names -> (case indices, rows of values)
+    materials = {}   # a material's names and values, read once per distinct (hashable, frozen) material
     for i, case in enumerate(cases):
         if case is None:
             continue
-        put("geometry", i, case.name)
-        for name, value in case.parameters().items():
-            if value is None or isinstance(value, (bool, int, float, str, np.integer, np.floating)):
-                put(name, i, value)
+        params = case.parameters()
+        if not set(map(type, params.values())) <= _PLAIN:   # (a rare case: only then filtered value by value)
+            params = {k: v for k, v in params.items() if v is None or isinstance(v, _SCALAR)}
         mat = case.material
-        values = materials.get(mat)
-        if values is None:
-            values = materials[mat] = [("material", mat.name)] + [
-                (f"material.{f.name}", getattr(mat, f.name)) for f in dataclasses.fields(mat) if f.name != "name"]
-        for name, value in values:
-            put(name, i, value)
-    return {name: _column(values) for name, values in columns.items() if any(v is not None for v in values)}
+        mat_cells = materials.get(mat)
+        if mat_cells is None:
+            fields = [f.name for f in dataclasses.fields(mat) if f.name != "name"]
+            mat_cells = materials[mat] = (("material", *(f"material.{f}" for f in fields)),
+                                          (mat.name, *(getattr(mat, f) for f in fields)))
+        names = ("geometry", *params, *mat_cells[0])
+        layout = layouts.get(names)
+        if layout is None:
+            layout = layouts[names] = ([], [])
+        layout[0].append(i)
+        layout[1].append((case.name, *params.values(), *mat_cells[1]))
+    columns: dict[str, object] = {}
+    for names, (index, rows) in layouts.items():
+        whole = len(index) == n      # the one layout, of every case: its columns are complete as they are
+        for name, values in zip(names, zip(*rows)):
+            if whole:
+                columns[name] = values
+                continue
+            column = columns.get(name)
+            if column is None:
+                column = columns[name] = np.full(n, None, dtype=object)
+            column[index] = values
+    out = {}
+    for name, values in columns.items():
+        column = _column(values)
+        if column is not None:      # (None: a parameter no case gives, e.g. the wall stress of speed drives)
+            out[name] = column
+    return out
 
 
-def _column(values: list) -> np.ndarray:
-    present = [v for v in values if v is not None]
-    if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in present):
-        return np.array([np.nan if v is None else float(v) for v in values])
+def _column(values) -> np.ndarray | None:
+    """A column of numbers as floats (NaN where absent), else as text ("" where absent); None if empty."""
+    values = list(values)
+    kinds = set(map(type, values))
+    if kinds <= {type(None)}:
+        return None
+    if all(issubclass(t, _NUMBER) and not issubclass(t, bool) for t in kinds - {type(None)}):
+        return np.array(values, dtype=float)    # (None converts to NaN)
+    if kinds == {str}:
+        return np.array(values, dtype=str)
     return np.array(["" if v is None else str(v) for v in values], dtype=str)
 
 
