@@ -111,6 +111,82 @@ def test_process_pool_gives_the_serial_results_bit_for_bit():
         assert _same(got.velocity, ngflow.solve(case, points=POINTS).velocity)
 
 
+def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
+    """``engine="auto"``: a pool when ``cases * (c (1 - 1/p) - r) > POOL_START_SECONDS`` (c the estimated
+    solve, p the solves at once, r the cost of taking back a full result), this process otherwise."""
+    from ngflow.sweep import engines
+    from ngflow.sweep.engines import (POOL_START_SECONDS, RESULT_RETURN_SECONDS_PER_NODE, SerialEngine,
+                                      choose_engine, estimated_solve_seconds)
+
+    monkeypatch.setattr(engines, "default_workers", lambda: 2)      # the rule on 2 CPUs, wherever it runs
+
+    def kind(n, points=2000, **kwargs):
+        return type(choose_engine("auto", cases=n, points=points, **kwargs))
+
+    saved = estimated_solve_seconds(2000) / 2       # per case, by the second worker
+    threshold = POOL_START_SECONDS / saved
+    assert kind(int(threshold) - 1) is kind(10) is SerialEngine
+    assert kind(int(threshold) + 1) is kind(100_000) is ProcessEngine
+    assert choose_engine("auto", cases=100_000, points=2000).workers == 2
+    assert choose_engine("auto", workers=3, cases=100_000, points=2000).workers == 3
+    # full results cost more to take back at 2000 nodes than a second worker saves: never a pool
+    assert 2000 * RESULT_RETURN_SECONDS_PER_NODE > saved
+    assert kind(10**7, results=True) is SerialEngine
+    assert kind(10**7, points=400, results=True) is ProcessEngine
+    assert kind(10**7, workers=1) is SerialEngine         # one worker, or one CPU: nothing to gain
+    monkeypatch.setattr(engines, "default_workers", lambda: 1)
+    assert kind(10**7, workers=4) is SerialEngine
+    # an explicit engine is taken as asked, whatever the size
+    assert type(choose_engine("process", cases=1, points=2000)) is ProcessEngine
+    assert type(choose_engine("serial", cases=10**7, points=2000)) is SerialEngine
+    pool = ProcessEngine(2)
+    assert choose_engine(pool, cases=1, points=2000) is pool
+    with pytest.raises(InputError, match="engine must be one of 'auto', 'serial', 'process', 'dask' or an engine"):
+        choose_engine("threads", cases=1, points=2000)
+    if __import__("importlib").util.find_spec("distributed") is not None:    # Dask when a scheduler is given
+        assert choose_engine("auto", scheduler="tcp://127.0.0.1:1", cases=1, points=2000).name == "dask"
+
+
+def test_solve_many_and_run_sweep_default_to_auto_with_the_same_output(monkeypatch, tmp_path):
+    """The default engine is chosen by the rule above (recorded here, not timed); with the pool's start-up
+    taken as nothing, the same small batch goes to a pool, and the output is the serial one bit for bit."""
+    from ngflow.sweep import engines
+
+    chosen = []
+    choose = engines.choose_engine
+
+    def recording(*args, **kwargs):
+        engine = choose(*args, **kwargs)
+        chosen.append((kwargs["cases"], kwargs.get("results", False), engine.name))
+        return engine
+
+    monkeypatch.setattr(engines, "choose_engine", recording)
+    monkeypatch.setattr(engines, "default_workers", lambda: 2)
+    serial_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9, engine="serial")
+    serial_results = solve_many(CASES, points=POINTS, engine="serial")
+    auto_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
+    auto_results = solve_many(CASES, points=POINTS)
+    monkeypatch.setattr(engines, "POOL_START_SECONDS", 0.0)
+    pooled_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
+    pooled_results = solve_many(CASES, points=POINTS)
+    design = _design(12)
+    run_sweep(design, tmp_path / "auto.nc", points=POINTS, engine="auto")
+    monkeypatch.setattr(engines, "POOL_START_SECONDS", 1e9)
+    run_sweep(design, tmp_path / "auto-serial.nc", points=POINTS, engine="auto")
+    n = len(CASES)
+    assert [c[2] for c in chosen] == ["serial", "serial", "serial", "serial", "process", "process", "process",
+                                      "serial"]
+    assert chosen[2][:2] == (n, False) and chosen[3][:2] == (n, True) and chosen[6][0] == 12
+    for ds in (auto_ds, pooled_ds):
+        _assert_identical(serial_ds, ds)
+    for results in (auto_results, pooled_results):
+        for ref, got in zip(serial_results, results):
+            assert (got.case, got.status, got.niter, got.scalars) == (ref.case, ref.status, ref.niter, ref.scalars)
+            for f in FIELDS:
+                assert _same(getattr(got, f), getattr(ref, f)), f
+    assert (tmp_path / "auto.nc").read_bytes() == (tmp_path / "auto-serial.nc").read_bytes()
+
+
 def test_recorded_exceptions_and_bad_arguments():
     class Boom(ngflow.AnnularShear):   # a case whose solve raises: recorded, or raised (the default)
         def interval(self):
@@ -125,7 +201,8 @@ def test_recorded_exceptions_and_bad_arguments():
     bad = solve_many(cases, points=POINTS, on_error="record")[1]
     assert not bad.success and bad.status == -2 and "boom" in bad.message
     for kwargs, match in [({"engine": "threads"}, "engine must be one of"),
-                          ({"workers": 2}, "workers must be 1"),
+                          ({"engine": "serial", "workers": 2}, "workers must be 1"),
+                          ({"workers": 0}, "workers must be an integer >= 1"),
                           ({"profiles": 5}, "profiles applies with as_dataset"),
                           ({"chunk_size": 0}, r"chunk_size must be an integer >= 1"),
                           ({"on_error": "ignore"}, "on_error must be one of")]:

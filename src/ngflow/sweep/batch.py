@@ -310,7 +310,7 @@ def records_to_dataset(records: dict, inputs: dict, attrs: dict | None = None):
 # ---------------------------------------------------------------------------------------------------------
 # the entry point
 # ---------------------------------------------------------------------------------------------------------
-def solve_many(cases, *, points: int = defaults.POINTS, engine="serial", workers: int | None = None,
+def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: int | None = None,
                chunk_size: int | None = None, scheduler=None, as_dataset: bool = False, profiles: int = 0,
                on_error: str = "raise", progress: bool = False, **options):
     """Solve many flow cases, on this process, a process pool or a Dask cluster.
@@ -324,8 +324,15 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="serial", workers
         The cases, in output order.
     points : int
         Mesh nodes per solve.
-    engine : {"serial", "process", "dask"} or engine object
+    engine : {"auto", "serial", "process", "dask"} or engine object
         Where the chunks run (:mod:`ngflow.sweep.engines`); ``"dask"`` needs the ``dask`` extra.
+        ``"auto"`` (:func:`~ngflow.sweep.engines.choose_engine`): Dask when a ``scheduler`` is given; else
+        a process pool of ``workers`` when the time it saves exceeds its start-up
+        (:data:`~ngflow.sweep.engines.POOL_START_SECONDS`, ~0.2 s measured): the cases' estimated solve
+        time (:func:`~ngflow.sweep.engines.estimated_solve_seconds` each) times ``1 - 1/p`` for ``p``
+        solves at once, less what taking back full results costs (nothing with ``as_dataset``); else this
+        process. On 2 CPUs at 2000 nodes: a pool from 1,143 cases with ``as_dataset``, never for
+        results (a result's profiles cost more to send back than the second worker saves).
     workers : int, optional
         Processes of the pool or workers of a local Dask cluster (default: the CPUs available).
     chunk_size : int, optional
@@ -347,8 +354,14 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="serial", workers
     -------
     list of SteadyResult, or xarray.Dataset
         One entry per case, in the order of ``cases``.
+
+    Notes
+    -----
+    A process pool's workers import the caller's main module (they are started by ``forkserver`` or
+    ``spawn``): a script whose batch may run on one (``engine="auto"`` included) calls ``solve_many`` under
+    ``if __name__ == "__main__":``, as for any process pool.
     """
-    from .engines import estimated_solve_seconds, get_engine
+    from .engines import choose_engine, estimated_solve_seconds
     from .engines import chunk_size as auto_chunk
 
     cases = list(cases)
@@ -362,7 +375,7 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="serial", workers
     for i, c in enumerate(cases):
         if not isinstance(c, FlowCase):
             raise InputError(f"cases[{i}] must be a FlowCase (e.g. ngflow.AnnularShear), got {type(c).__name__}")
-    eng = get_engine(engine, workers, scheduler)
+    eng = choose_engine(engine, workers, scheduler, cases=len(cases), points=points, results=not as_dataset)
     with eng:
         size = (auto_chunk(len(cases), eng.workers, estimated_solve_seconds(points)) if chunk_size is None
                 else check_int("chunk_size", chunk_size, low=1))

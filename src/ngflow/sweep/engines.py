@@ -20,7 +20,8 @@ exit stops them.
 
 A worker's first task pays its start-up (interpreter, imports, loading the compiled kernels): a few tenths
 of a second, measured by ``benchmarks/sweep.py``. Tasks are therefore chunks of many solves
-(:func:`chunk_size`).
+(:func:`chunk_size`), and ``engine="auto"`` (:func:`choose_engine`) starts a pool only for a batch whose
+solves take long enough to pay for it.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ import math
 from ..errors import InputError, check_choice, check_int
 from ._workers import default_workers, sigint_held_for_children
 
-__all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "default_workers", "chunk_size",
-           "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS"]
+__all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "choose_engine", "default_workers",
+           "chunk_size", "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS",
+           "POOL_START_SECONDS", "RESULT_RETURN_SECONDS_PER_NODE"]
 
 #: Engine names accepted by :func:`get_engine` (and ``--engine``).
 ENGINES = ("serial", "process", "dask")
@@ -41,6 +43,16 @@ MIN_TASK_SECONDS = 0.05
 TARGET_TASK_SECONDS = 0.25
 #: Tasks per worker aimed at when a sweep is too small for :data:`TARGET_TASK_SECONDS` tasks.
 TASKS_PER_WORKER = 4
+#: A process pool's start-up, from its creation to its workers' first results (the fork server, each worker's
+#: interpreter and imports, its first solve): 0.17-0.22 s measured by ``benchmarks/sweep.py`` (item 5) on the
+#: 2-core reference machine; a batch of 300-3,000 cases took 0.07-0.34 s longer on a new pool
+#: than on a warm one.
+POOL_START_SECONDS = 0.2
+#: What this process spends per mesh node taking back a full result from a worker (its eight profiles,
+#: 64 bytes a node, pickled, piped and unpickled): on a warm 2-worker pool a result took 0.11 us a node
+#: longer than a record at N = 2000 (220 us: more than half a solve), 0.18 us a node at N = 400. A record
+#: (``as_dataset=True``) is a few hundred bytes: nothing to count.
+RESULT_RETURN_SECONDS_PER_NODE = 1e-7
 
 
 def estimated_solve_seconds(points: int) -> float:
@@ -209,3 +221,36 @@ def get_engine(engine="serial", workers: int | None = None, scheduler=None, proc
     from .dask_engine import DaskEngine
 
     return DaskEngine(scheduler=scheduler, workers=workers, processes=processes)
+
+
+def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, cases: int, points: int,
+                  results: bool = False):
+    """The engine for ``cases`` solves at ``points`` nodes: :func:`get_engine` of ``engine``, or for ``"auto"``
+
+    * Dask, when a ``scheduler`` is given;
+    * else a :class:`ProcessEngine` of ``workers`` processes (default: the CPUs available) when the time its
+      workers save pays for the pool's start-up,
+      ``cases * (c * (1 - 1/p) - r) > POOL_START_SECONDS``, with ``c = estimated_solve_seconds(points)``,
+      ``p = min(workers, CPUs)`` the solves that can run at once and ``r`` what this process spends taking
+      back one result: ``points * RESULT_RETURN_SECONDS_PER_NODE`` for full ``results``, 0 for records;
+    * else a :class:`SerialEngine`.
+
+    On 2 CPUs at 2000 nodes that is a pool from 1,143 cases when the workers return records
+    (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
+    worker saves); at 400 nodes from 2,106 cases of records, 3,637 of results. ``c`` is a low estimate, so
+    the pool comes late rather than early. Only where the solves run depends on this, never their results.
+    """
+    if isinstance(engine, str) and engine not in ("auto", *ENGINES):
+        raise InputError(f"engine must be one of {', '.join(map(repr, ('auto', *ENGINES)))} or an engine object, "
+                         f"got {engine!r}")
+    if not (isinstance(engine, str) and engine == "auto"):
+        return get_engine(engine, workers, scheduler)
+    if scheduler is not None:
+        return get_engine("dask", workers, scheduler)
+    w = default_workers() if workers is None else check_int("workers", workers, low=1)
+    parallel = min(w, default_workers())
+    saved = estimated_solve_seconds(points) * (1.0 - 1.0 / parallel)
+    returned = points * RESULT_RETURN_SECONDS_PER_NODE if results else 0.0
+    if parallel > 1 and cases * (saved - returned) > POOL_START_SECONDS:
+        return ProcessEngine(w)
+    return SerialEngine()

@@ -177,7 +177,8 @@ def run_sweep(config, out, *, engine="serial", workers: int | None = None, sched
         The NetCDF file to write (whole, by a rename, once every row is done).
     engine, workers, scheduler, chunk_size
         As for :func:`~ngflow.sweep.solve_many`; ``engine="auto"`` picks Dask when a scheduler is given,
-        else a process pool of ``workers`` when there is more than one chunk of work, else this process.
+        else a process pool of ``workers`` when the rows to solve pay for its start-up, else this process
+        (:func:`~ngflow.sweep.engines.choose_engine`).
     points, profiles : int, optional
         Override the configuration's mesh nodes and profile grid.
     force : bool
@@ -195,7 +196,7 @@ def run_sweep(config, out, *, engine="serial", workers: int | None = None, sched
     -------
     SweepRun
     """
-    from .engines import chunk_bounds, estimated_solve_seconds
+    from .engines import choose_engine, chunk_bounds, estimated_solve_seconds
     from .engines import chunk_size as auto_chunk
 
     if isinstance(config, Design):
@@ -231,7 +232,7 @@ def run_sweep(config, out, *, engine="serial", workers: int | None = None, sched
     todo = np.flatnonzero(~covered)
     resumed = n - todo.size
     if todo.size:
-        eng = _choose_engine(engine, workers, scheduler, int(todo.size), points)
+        eng = choose_engine(engine, workers, scheduler, cases=int(todo.size), points=points)
         with eng:
             size = (auto_chunk(int(todo.size), eng.workers, estimated_solve_seconds(points)) if chunk_size is None
                     else check_int("chunk_size", chunk_size, low=1))
@@ -266,22 +267,6 @@ def run_sweep(config, out, *, engine="serial", workers: int | None = None, sched
     return SweepRun(dataset=ds, out=out, cases=n, resumed=resumed, solved=int(todo.size),
                     failed=int(ds.attrs["failed"]), invalid=int(ds.attrs["invalid"]), task_seconds=task_seconds,
                     elapsed=time.perf_counter() - t0)
-
-
-def _choose_engine(engine, workers, scheduler, n: int, points: int):
-    """``"auto"``: Dask with a scheduler; else a process pool when there are several workers and more than
-    one chunk of work (a pool's start-up, ~1 s per worker, is not worth less); else this process."""
-    from .engines import ProcessEngine, SerialEngine, chunk_size, default_workers, estimated_solve_seconds, \
-        get_engine
-
-    if engine != "auto":
-        return get_engine(engine, workers, scheduler)
-    if scheduler is not None:
-        return get_engine("dask", workers, scheduler)
-    w = default_workers() if workers is None else check_int("workers", workers, low=1)
-    if w > 1 and n > chunk_size(n, w, estimated_solve_seconds(points)):
-        return ProcessEngine(w)
-    return SerialEngine()
 
 
 def _start_sidecar(side: str, fingerprint: str, n: int) -> None:
