@@ -5,7 +5,11 @@ Cases: driven annular shear, N = 2000 nodes, radius R ~ U(10, 100) and wall spee
 sweep, not of repeating one case).
 
 1. Baseline: ``[ngflow.solve(case).scalars["mu_wall"] for case in cases]`` (the loop a user would write).
-2. ``solve_many(..., engine="serial", as_dataset=True)``: the batch machinery's own cost per case.
+2. ``solve_many(..., engine="serial", as_dataset=True)``: the batch machinery's own cost per case, as the
+   difference of wall times and as the time spent outside the solver (which drops the solves' noise); then
+   ``solve_many`` with its default engine (``"auto"``, :func:`ngflow.sweep.engines.choose_engine`: a new
+   process pool, start-up included, or this process) as a user calls it, for a dataset against the loop,
+   and for the results against a loop keeping its results.
 3. ``solve_many(..., engine="process", workers=2)``: wall time including the pool's start-up, and with a
    pool already warm. Goal (issue 12): 10,000 solves <= 3 s on 2 cores.
 4. A larger sweep on a 2-worker ``dask.distributed.LocalCluster`` (worker processes): wall time with and
@@ -37,9 +41,10 @@ import time
 import numpy as np
 
 import ngflow
+import ngflow.solvers as solvers
 from ngflow.sweep import solve_many
 from ngflow.sweep.batch import ChunkTask, run_chunk
-from ngflow.sweep.engines import ProcessEngine, chunk_size, estimated_solve_seconds
+from ngflow.sweep.engines import ProcessEngine, choose_engine, chunk_size, estimated_solve_seconds
 
 POINTS = 2000
 
@@ -97,6 +102,10 @@ def available_cores(workers: int, n: int = 4_000_000) -> float:
     return serial / parallel
 
 
+def _engine_text(engine) -> str:
+    return f"a pool of {engine.workers} processes" if engine.name == "process" else f"the {engine.name} engine"
+
+
 def make_cases(n: int, seed: int):
     rng = np.random.default_rng(seed)
     radius = rng.uniform(10.0, 100.0, n)
@@ -115,6 +124,27 @@ def baseline(cases) -> float:
     _CPU["cases"] += len(cases)
     assert all(m is not None for m in mu)
     return elapsed
+
+
+def outside_solves(fn) -> float:
+    """Seconds ``fn()`` spends outside ngflow's solver, which is wrapped by a timer meanwhile: the solves'
+    own noise (other jobs slowing them) drops out; the wrapper's ~0.3 us a call is in every figure alike."""
+    real, inside = solvers.solve, [0.0]
+
+    def timed_solve(case, **options):
+        t0 = time.perf_counter()
+        try:
+            return real(case, **options)
+        finally:
+            inside[0] += time.perf_counter() - t0
+
+    solvers.solve = timed_solve      # what solve_many's tasks and the loop below both call
+    try:
+        t0 = time.perf_counter()
+        fn()
+        return time.perf_counter() - t0 - inside[0]
+    finally:
+        solvers.solve = real
 
 
 def timed(fn):
@@ -177,13 +207,14 @@ def main(argv=None) -> int:
     print(f"ngflow {ngflow.__version__}; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f}; "
           f"{n} driven annular cases, {POINTS} nodes, distinct yield points")
     ngflow.solve(make_cases(1, seed=5)[0], points=POINTS)      # this process's own start-up, not timed
+    solve_many(make_cases(2, seed=5), points=POINTS, engine="serial", as_dataset=True)   # imports xarray (0.35 s)
     figures = {"cases": n, "workers": w, "points": POINTS}
 
     t_loop = baseline(base_cases)
     per = t_loop / n
     figures["loop_s"] = t_loop
     print(f"1. plain serial loop              {t_loop:8.2f} s   {per * 1e3:.3f} ms/case   (baseline = 1)")
-    serial, t_serial = timed(lambda: solve_many(base_cases, points=POINTS, as_dataset=True))
+    serial, t_serial = timed(lambda: solve_many(base_cases, points=POINTS, engine="serial", as_dataset=True))
     figures["serial_s"] = t_serial
     print(f"2. solve_many serial              {t_serial:8.2f} s   {t_serial / n * 1e3:.3f} ms/case   "
           f"x{t_loop / t_serial:.2f} of the loop")
@@ -194,10 +225,44 @@ def main(argv=None) -> int:
     for k in range(0, m, 100):
         block = base_cases[k:k + 100]
         d_loop += min(baseline(block) for _ in range(3))
-        d_many += min(timed(lambda: solve_many(block, points=POINTS, as_dataset=True))[1] for _ in range(3))
+        d_many += min(timed(lambda: solve_many(block, points=POINTS, engine="serial", as_dataset=True))[1]
+                      for _ in range(3))
     figures["batch_overhead_us"] = (d_many - d_loop) / m * 1e6
     print(f"   the batch's own cost: {(d_many - d_loop) / m * 1e6:+.0f} us/case ({d_many / d_loop:.3f} x the loop; "
-          f"best of 3, alternated, {m} cases)")
+          f"best of 3, alternated, {m} cases in batches of 100)")
+    # the same without the solves' noise: the time each spends outside the solver, in one batch
+    m = min(n, 2000)
+    o_loop = o_many = float("inf")
+    for _ in range(3):
+        o_loop = min(o_loop, outside_solves(lambda: [solvers.solve(c, points=POINTS).scalars["mu_wall"]
+                                                     for c in base_cases[:m]]))
+        o_many = min(o_many, outside_solves(lambda: solve_many(base_cases[:m], points=POINTS, engine="serial",
+                                                               as_dataset=True)))
+    figures.update(outside_solves_loop_us=o_loop / m * 1e6, outside_solves_batch_us=o_many / m * 1e6)
+    print(f"   outside the solves (solver timed from inside): the batch {o_many / m * 1e6:.1f} us/case, the loop "
+          f"{o_loop / m * 1e6:.1f}: the batch's own cost {(o_many - o_loop) / m * 1e6:+.1f} us/case "
+          f"(best of 3, alternated, {m} cases in one batch)")
+    default = choose_engine(cases=n, points=POINTS)
+    auto, t_auto = timed(lambda: solve_many(base_cases, points=POINTS, as_dataset=True))
+    assert auto.equals(serial), "the default engine's dataset differs from the serial run"
+    figures.update(default_engine=default.name, default_workers=default.workers, default_s=t_auto)
+    print(f"   solve_many, default engine     {t_auto:8.2f} s   {t_auto / n * 1e3:.3f} ms/case   "
+          f"x{t_loop / t_auto:.2f} of the loop (auto chose {_engine_text(default)}"
+          f"{', start-up included' if default.name == 'process' else ''}; dataset identical to the serial one)")
+    # the results themselves, against a loop that keeps them too (the loop above keeps one number a case):
+    # 2,000 results of 2000 nodes hold 256 MB, whose first use costs whichever runs first; the better of two
+    # runs of each, alternated
+    k = min(n, 2000)
+    chosen = choose_engine(cases=k, points=POINTS, results=True)
+    t_results = t_keep = float("inf")
+    for _ in range(2):
+        t_keep = min(t_keep, timed(lambda: [ngflow.solve(c, points=POINTS) for c in base_cases[:k]])[1])
+        t_results = min(t_results, timed(lambda: solve_many(base_cases[:k], points=POINTS))[1])
+    figures.update(default_results_engine=chosen.name, default_results_s=t_results, loop_keeping_s=t_keep,
+                   results_cases=k)
+    print(f"   the same for results, {k} cases {t_results:6.2f} s   {t_results / k * 1e3:.3f} ms/case   "
+          f"x{t_keep / t_results:.2f} of a loop keeping its results ({t_keep / k * 1e3:.3f} ms/case; auto chose "
+          f"{_engine_text(chosen)})")
 
     cores = available_cores(w)
     figures["available_cores"] = cores
