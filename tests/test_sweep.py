@@ -134,6 +134,9 @@ def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
     assert kind(10**7, results=True) is SerialEngine
     assert kind(10**7, points=400, results=True) is ProcessEngine
     assert kind(10**7, workers=1) is SerialEngine         # one worker, or one CPU: nothing to gain
+    monkeypatch.setattr("multiprocessing.parent_process", lambda: object())   # inside a pool's worker
+    assert kind(10**7, workers=4) is SerialEngine
+    monkeypatch.undo()
     monkeypatch.setattr(engines, "default_workers", lambda: 1)
     assert kind(10**7, workers=4) is SerialEngine
     # an explicit engine is taken as asked, whatever the size

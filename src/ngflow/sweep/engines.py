@@ -233,7 +233,8 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
       ``cases * (c * (1 - 1/p) - r) > POOL_START_SECONDS``, with ``c = estimated_solve_seconds(points)``,
       ``p = min(workers, CPUs)`` the solves that can run at once and ``r`` what this process spends taking
       back one result: ``points * RESULT_RETURN_SECONDS_PER_NODE`` for full ``results``, 0 for records;
-    * else a :class:`SerialEngine`.
+    * else a :class:`SerialEngine`; always in a process that :mod:`multiprocessing` started (a worker of a
+      pool or of a Dask cluster: its cores are spoken for, and a daemonic one may not start processes).
 
     On 2 CPUs at 2000 nodes that is a pool from 1,143 cases when the workers return records
     (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
@@ -247,7 +248,11 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
         return get_engine(engine, workers, scheduler)
     if scheduler is not None:
         return get_engine("dask", workers, scheduler)
+    import multiprocessing
+
     w = default_workers() if workers is None else check_int("workers", workers, low=1)
+    if multiprocessing.parent_process() is not None:
+        return SerialEngine()
     parallel = min(w, default_workers())
     saved = estimated_solve_seconds(points) * (1.0 - 1.0 / parallel)
     returned = points * RESULT_RETURN_SECONDS_PER_NODE if results else 0.0
