@@ -115,8 +115,8 @@ def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
     """``engine="auto"``: a pool when ``cases * (c (1 - 1/p) - r) > POOL_START_SECONDS`` (c the estimated
     solve, p the solves at once, r the cost of taking back a full result), this process otherwise."""
     from ngflow.sweep import engines
-    from ngflow.sweep.engines import (POOL_START_SECONDS, RESULT_RETURN_SECONDS_PER_NODE, SerialEngine,
-                                      choose_engine, estimated_solve_seconds)
+    from ngflow.sweep.engines import (POOL_START_SECONDS, SerialEngine, choose_engine, estimated_return_seconds,
+                                      estimated_solve_seconds)
 
     monkeypatch.setattr(engines, "default_workers", lambda: 2)      # the rule on 2 CPUs, wherever it runs
 
@@ -130,7 +130,7 @@ def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
     assert choose_engine("auto", cases=100_000, points=2000).workers == 2
     assert choose_engine("auto", workers=3, cases=100_000, points=2000).workers == 3
     # full results cost more to take back at 2000 nodes than a second worker saves: never a pool
-    assert 2000 * RESULT_RETURN_SECONDS_PER_NODE > saved
+    assert estimated_return_seconds(2000) > saved
     assert kind(10**7, results=True) is SerialEngine
     assert kind(10**7, points=400, results=True) is ProcessEngine
     assert kind(10**7, workers=1) is SerialEngine         # one worker, or one CPU: nothing to gain

@@ -33,7 +33,7 @@ from ._workers import default_workers, sigint_held_for_children
 
 __all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "choose_engine", "default_workers",
            "chunk_size", "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS",
-           "POOL_START_SECONDS", "RESULT_RETURN_SECONDS_PER_NODE"]
+           "POOL_START_SECONDS", "estimated_solve_seconds", "estimated_return_seconds"]
 
 #: Engine names accepted by :func:`get_engine` (and ``--engine``).
 ENGINES = ("serial", "process", "dask")
@@ -48,11 +48,6 @@ TASKS_PER_WORKER = 4
 #: 2-core reference machine; a batch of 300-3,000 cases took 0.07-0.34 s longer on a new pool
 #: than on a warm one.
 POOL_START_SECONDS = 0.2
-#: What this process spends per mesh node taking back a full result from a worker (its eight profiles,
-#: 64 bytes a node, pickled, piped and unpickled): on a warm 2-worker pool a result took 0.11 us a node
-#: longer than a record at N = 2000 (220 us: more than half a solve), 0.18 us a node at N = 400. A record
-#: (``as_dataset=True``) is a few hundred bytes: nothing to count.
-RESULT_RETURN_SECONDS_PER_NODE = 1e-7
 
 
 def estimated_solve_seconds(points: int) -> float:
@@ -62,6 +57,15 @@ def estimated_solve_seconds(points: int) -> float:
     0.35-0.45 ms at 2000 nodes, 0.25 ms at 400, 0.19 ms at 100 (it was 1.7, 1.27 and 0.94 ms before the
     drive iteration and the meshes were compiled). Only chunk sizes depend on it, never results."""
     return 1.5e-4 + 1e-7 * points
+
+
+def estimated_return_seconds(points: int) -> float:
+    """What this process spends taking back one full result of ``points`` nodes from a pool's worker (its
+    eight profiles, 64 bytes a node, pickled, piped and unpickled): 30 us + 0.1 us per node. Measured on a
+    warm 2-worker pool of the 2-core reference machine as the time a case took longer with results than
+    with records (``as_dataset=True``, a few hundred bytes: nothing to count): 222-235 us at 2000 nodes, more
+    than half a solve; 63-70 us at 400; 42 us at 100."""
+    return 3e-5 + 1e-7 * points
 
 
 def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
@@ -232,13 +236,13 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
       workers save pays for the pool's start-up,
       ``cases * (c * (1 - 1/p) - r) > POOL_START_SECONDS``, with ``c = estimated_solve_seconds(points)``,
       ``p = min(workers, CPUs)`` the solves that can run at once and ``r`` what this process spends taking
-      back one result: ``points * RESULT_RETURN_SECONDS_PER_NODE`` for full ``results``, 0 for records;
+      back one result: ``estimated_return_seconds(points)`` for full ``results``, 0 for records;
     * else a :class:`SerialEngine`; always in a process that :mod:`multiprocessing` started (a worker of a
       pool or of a Dask cluster: its cores are spoken for, and a daemonic one may not start processes).
 
     On 2 CPUs at 2000 nodes that is a pool from 1,143 cases when the workers return records
     (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
-    worker saves); at 400 nodes from 2,106 cases of records, 3,637 of results. ``c`` is a low estimate, so
+    worker saves); at 400 nodes from 2,106 cases of records, 8,001 of results. ``c`` is a low estimate, so
     the pool comes late rather than early. Only where the solves run depends on this, never their results.
     """
     if isinstance(engine, str) and engine not in ("auto", *ENGINES):
@@ -255,7 +259,7 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
         return SerialEngine()
     parallel = min(w, default_workers())
     saved = estimated_solve_seconds(points) * (1.0 - 1.0 / parallel)
-    returned = points * RESULT_RETURN_SECONDS_PER_NODE if results else 0.0
+    returned = estimated_return_seconds(points) if results else 0.0
     if parallel > 1 and cases * (saved - returned) > POOL_START_SECONDS:
         return ProcessEngine(w)
     return SerialEngine()
