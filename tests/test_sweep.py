@@ -190,6 +190,50 @@ def test_solve_many_and_run_sweep_default_to_auto_with_the_same_output(monkeypat
     assert (tmp_path / "auto.nc").read_bytes() == (tmp_path / "auto-serial.nc").read_bytes()
 
 
+def test_auto_pool_does_not_run_an_unguarded_script_again(tmp_path):
+    """A script that calls solve_many at its top level, with no ``if __name__ == "__main__":`` guard: the pool
+    ``engine="auto"`` starts must not import it in its workers (which would run it again in each one and
+    break the pool), and the batch must still come out as the serial one, bit for bit."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "import os, numpy as np, ngflow\n"
+        "from ngflow.sweep import engines\n"
+        "print('top level', os.getpid(), flush=True)\n"
+        "engines.POOL_START_SECONDS = 0.0\n"
+        "engines.default_workers = lambda: 2\n"
+        "choose, chosen = engines.choose_engine, []\n"
+        "engines.choose_engine = lambda *a, **k: chosen.append(choose(*a, **k)) or chosen[-1]\n"
+        "cases = [ngflow.AnnularShear(radius=r, wall_speed=v) for r in (20.0, 60.0) for v in (0.01, 1.0)]\n"
+        "pooled = ngflow.solve_many(cases, points=100, as_dataset=True, chunk_size=1)\n"
+        "serial = ngflow.solve_many(cases, points=100, as_dataset=True, engine='serial')\n"
+        "same = bool(pooled.wall_shear_stress.values.tobytes() == serial.wall_shear_stress.values.tobytes())\n"
+        "print('engine', chosen[0].name, chosen[0].hide_main, 'same', same, int(pooled.success.sum()), flush=True)\n")
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+    lines = run.stdout.splitlines()
+    assert sum(line.startswith("top level") for line in lines) == 1, run.stdout
+    assert "engine process True same True 4" in lines, run.stdout
+
+
+def test_auto_stays_here_for_cases_of_classes_defined_in_main(monkeypatch):
+    """Workers that do not import ``__main__`` could not unpickle a case of a class defined there: auto then
+    keeps the batch in this process; the hiding puts the main module's attributes back."""
+    from ngflow.sweep import engines
+    from ngflow.sweep._workers import main_module_hidden
+    from ngflow.sweep.engines import SerialEngine
+
+    monkeypatch.setattr(engines, "default_workers", lambda: 2)
+    assert type(engines.choose_engine("auto", cases=10**6, points=2000, needs_main=True)) is SerialEngine
+    assert engines.choose_engine("auto", cases=10**6, points=2000).hide_main is True
+    assert ProcessEngine(2).hide_main is False                # an explicit pool imports it, as usual
+    main = sys.modules["__main__"]
+    before = {k: vars(main).get(k, "absent") for k in ("__file__", "__spec__")}
+    with main_module_hidden():
+        assert getattr(main, "__file__", None) is None and getattr(main, "__spec__", None) is None
+    assert {k: vars(main).get(k, "absent") for k in ("__file__", "__spec__")} == before
+
+
 def test_recorded_exceptions_and_bad_arguments():
     class Boom(ngflow.AnnularShear):   # a case whose solve raises: recorded, or raised (the default)
         def interval(self):

@@ -9,9 +9,10 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 
-__all__ = ["default_workers", "sigint_held_for_children"]
+__all__ = ["default_workers", "sigint_held_for_children", "main_module_hidden"]
 
 
 def default_workers() -> int:
@@ -51,3 +52,30 @@ def sigint_held_for_children():
         mask(signal.SIG_SETMASK, previous_mask)
         if seen:
             previous(signal.SIGINT, None)      # Python's default handler (or the CLI's) raises KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def main_module_hidden():
+    """Start worker processes under this block and they do not import the caller's ``__main__``.
+
+    A ``spawn`` or ``forkserver`` child runs the parent's main script (or ``-m`` module) again, as
+    ``__mp_main__``, before its first task: a script without an ``if __name__ == "__main__":`` guard then
+    repeats its work, or its solve_many, in every worker, and fails (``BrokenProcessPool``). Workers that run
+    ngflow's own functions on ngflow's objects need nothing from it; so inside the block the main module
+    shows no ``__file__`` and no ``__spec__`` (what :mod:`multiprocessing` reads to send it to children),
+    and both are put back on leaving. Not for tasks that hold objects of classes defined in ``__main__``
+    (their workers must import it to unpickle them).
+    """
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    names = vars(main)
+    saved = {k: names[k] for k in ("__file__", "__spec__") if k in names}
+    try:
+        names.pop("__file__", None)
+        if "__spec__" in saved:
+            names["__spec__"] = None
+        yield
+    finally:
+        names.update(saved)

@@ -357,9 +357,11 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
 
     Notes
     -----
-    A process pool's workers import the caller's main module (they are started by ``forkserver`` or
-    ``spawn``): a script whose batch may run on one (``engine="auto"`` included) calls ``solve_many`` under
-    ``if __name__ == "__main__":``, as for any process pool.
+    The pool ``engine="auto"`` starts does not import the caller's main module, so an unguarded script is
+    not run again in its workers; ``auto`` stays in this process when a case (or its material) is of a class
+    defined in ``__main__``, which workers could not unpickle without it. An explicit ``engine="process"``
+    imports it, as any process pool started by ``forkserver`` or ``spawn`` does: a script using one calls
+    ``solve_many`` under ``if __name__ == "__main__":``.
     """
     from .engines import choose_engine, estimated_solve_seconds
     from .engines import chunk_size as auto_chunk
@@ -375,7 +377,9 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
     for i, c in enumerate(cases):
         if not isinstance(c, FlowCase):
             raise InputError(f"cases[{i}] must be a FlowCase (e.g. ngflow.AnnularShear), got {type(c).__name__}")
-    eng = choose_engine(engine, workers, scheduler, cases=len(cases), points=points, results=not as_dataset)
+    needs_main = any(type(c).__module__ == "__main__" or type(c.material).__module__ == "__main__" for c in cases)
+    eng = choose_engine(engine, workers, scheduler, cases=len(cases), points=points, results=not as_dataset,
+                        needs_main=needs_main)
     with eng:
         size = (auto_chunk(len(cases), eng.workers, estimated_solve_seconds(points)) if chunk_size is None
                 else check_int("chunk_size", chunk_size, low=1))

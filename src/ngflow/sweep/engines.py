@@ -26,10 +26,11 @@ solves take long enough to pay for it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 from ..errors import InputError, check_choice, check_int
-from ._workers import default_workers, sigint_held_for_children
+from ._workers import default_workers, main_module_hidden, sigint_held_for_children
 
 __all__ = ["ENGINES", "SerialEngine", "ProcessEngine", "get_engine", "choose_engine", "default_workers",
            "chunk_size", "chunk_bounds", "sigint_held_for_children", "MIN_TASK_SECONDS", "TARGET_TASK_SECONDS",
@@ -143,11 +144,15 @@ class ProcessEngine:
         Worker processes (>= 1; default :func:`default_workers`).
     start_method : {"forkserver", "spawn"}, optional
         Default ``"forkserver"`` where available, else ``"spawn"``.
+    hide_main : bool
+        Start the workers without importing the caller's ``__main__`` (:func:`main_module_hidden`): an
+        unguarded script is then not run again in each worker. For tasks of ngflow's own classes only (the
+        choice of ``engine="auto"``); the default imports it, as :mod:`multiprocessing` does.
     """
 
     name = "process"
 
-    def __init__(self, workers: int | None = None, start_method: str | None = None):
+    def __init__(self, workers: int | None = None, start_method: str | None = None, hide_main: bool = False):
         import multiprocessing
 
         self.workers = default_workers() if workers is None else check_int("workers", workers, low=1)
@@ -156,6 +161,7 @@ class ProcessEngine:
             start_method = "forkserver" if "forkserver" in methods else "spawn"
         check_choice("start_method", start_method, tuple(m for m in ("forkserver", "spawn") if m in methods))
         self.start_method = start_method
+        self.hide_main = bool(hide_main)
         self._pool = None
         self._depth = 0
 
@@ -189,7 +195,8 @@ class ProcessEngine:
 
         if self._pool is None:
             raise RuntimeError("ProcessEngine.map_unordered must be called inside 'with engine:'")
-        with sigint_held_for_children():     # the first submit starts the workers (and the fork server)
+        # the first submits start the workers (and the fork server)
+        with sigint_held_for_children(), main_module_hidden() if self.hide_main else contextlib.nullcontext():
             futures = {self._pool.submit(fn, task): i for i, task in enumerate(tasks)}
         try:
             for fut in concurrent.futures.as_completed(futures):
@@ -228,7 +235,7 @@ def get_engine(engine="serial", workers: int | None = None, scheduler=None, proc
 
 
 def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, cases: int, points: int,
-                  results: bool = False):
+                  results: bool = False, needs_main: bool = False):
     """The engine for ``cases`` solves at ``points`` nodes: :func:`get_engine` of ``engine``, or for ``"auto"``
 
     * Dask, when a ``scheduler`` is given;
@@ -238,7 +245,11 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
       ``p = min(workers, CPUs)`` the solves that can run at once and ``r`` what this process spends taking
       back one result: ``estimated_return_seconds(points)`` for full ``results``, 0 for records;
     * else a :class:`SerialEngine`; always in a process that :mod:`multiprocessing` started (a worker of a
-      pool or of a Dask cluster: its cores are spoken for, and a daemonic one may not start processes).
+      pool or of a Dask cluster: its cores are spoken for, and a daemonic one may not start processes), and
+      when the tasks ``needs_main`` (hold objects of classes defined in the caller's ``__main__``).
+
+    The pool it starts does not import the caller's ``__main__`` (``hide_main``): a script that calls
+    solve_many without an ``if __name__ == "__main__":`` guard is not run again in its workers.
 
     On 2 CPUs at 2000 nodes that is a pool from 1,143 cases when the workers return records
     (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
@@ -255,11 +266,11 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
     import multiprocessing
 
     w = default_workers() if workers is None else check_int("workers", workers, low=1)
-    if multiprocessing.parent_process() is not None:
+    if multiprocessing.parent_process() is not None or needs_main:
         return SerialEngine()
     parallel = min(w, default_workers())
     saved = estimated_solve_seconds(points) * (1.0 - 1.0 / parallel)
     returned = estimated_return_seconds(points) if results else 0.0
     if parallel > 1 and cases * (saved - returned) > POOL_START_SECONDS:
-        return ProcessEngine(w)
+        return ProcessEngine(w, hide_main=True)
     return SerialEngine()
