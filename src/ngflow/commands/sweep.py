@@ -32,8 +32,8 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     run = p.add_argument_group("running a sweep")
     run.add_argument("--engine", choices=_ENGINES, default="auto",
-                     help="where the solves run (default auto: a process pool of --workers when there is "
-                          "more than one chunk of work, dask with --scheduler)")
+                     help="where the solves run (default auto: a process pool of --workers when the solves "
+                          "it takes off this process pay for its start-up, dask with --scheduler)")
     run.add_argument("--workers", type=int_in("workers", 1, 4096), metavar="N",
                      help="worker processes of the pool or of a local Dask cluster (default: the CPUs available)")
     run.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://host:8786); needs the dask "
