@@ -1,8 +1,7 @@
 """Benchmark: the steady 1D solver against scipy.integrate.solve_bvp at matched accuracy.
 
-For each case: ngflow's time per solve at N = 2000 nodes (the median of a block of repeats, the fastest of
-5 blocks; "cold" clears the mesh cache before every solve, "warm" reuses it as sweeps and fits do; solve_bvp
-is timed by its fastest of 5 runs, since other jobs only ever add time), its relative error in the drive stress S (or
+For each case: ngflow's time per solve at N = 2000 nodes (the median of a block of 40 solves; "cold" clears
+the mesh cache before every solve, "warm" reuses it as sweeps and fits do), its relative error in the drive stress S (or
 the centre velocity of the chute) against an N = 32000 reference, and the time of solve_bvp (the general
 collocation BVP solver a user would otherwise reach for) on the same equations, with its tolerance tightened
 until its error is no worse than ngflow's (floored at 1e-9). The compared error is that of the excess
@@ -17,7 +16,13 @@ is held to the other's accuracy. ngflow's error at the chosen N is <= 1e-9, so s
 the same as in the first table whenever ngflow's N = 2000 error is below 1e-9 too (every case here, ~1e-11):
 the two tables then share one solve_bvp search and timing.
 
-    python benchmarks/steady.py            # all cases (about 7 s on the 2-core machine)
+Timing: after an untimed setup (references, errors, the chosen N and tolerances), 7 rounds (3 with
+``--quick``) each time one block of every ngflow configuration of every case and one solve_bvp run at each of
+its tolerances, and every figure is the fastest of its rounds: other jobs only ever add time, and the bursts
+of other work on this machine last seconds, so samples spread over the whole run are not all caught in one
+(five blocks back to back had been, making one case 2x slower in one run and not in the next).
+
+    python benchmarks/steady.py            # all cases (about 8 s on the 2-core machine)
     python benchmarks/steady.py --quick    # fewer repeats
 
 Goals (issue 2): driven annular solve at N = 2000 under 0.5 ms; >= 30x faster than solve_bvp over figure 2's
@@ -72,21 +77,18 @@ def scalar(res):
     return res.scalars["wall_shear_stress"] - res.case.yield_stress()
 
 
-def time_ngflow(case, repeats, cold, blocks=5, points=2000):
-    """Seconds per solve at ``points`` nodes: the median of each of ``blocks`` blocks of solves, the fastest
-    block kept (other jobs on the machine only ever add time; solve_bvp is timed the same way, by its fastest run)."""
-    medians = []
-    for _ in range(blocks):
-        times = []
-        for _ in range(max(1, repeats // blocks)):
-            if cold:
-                steady._cached_operator.cache_clear()
-            t0 = time.perf_counter()
-            res = ngflow.solve(case, points=points)
-            times.append(time.perf_counter() - t0)
-        medians.append(statistics.median(times))
+def time_block(case, repeats, cold, points=2000):
+    """The median seconds per solve of one block of ``repeats`` solves at ``points`` nodes ("cold" clears the
+    mesh cache before each), and the last result."""
+    times = []
+    for _ in range(max(1, repeats)):
+        if cold:
+            steady._cached_operator.cache_clear()
+        t0 = time.perf_counter()
+        res = ngflow.solve(case, points=points)
+        times.append(time.perf_counter() - t0)
     assert res.success, res.message
-    return min(medians), res
+    return statistics.median(times), res
 
 
 def bvp_problem(case):
@@ -143,16 +145,14 @@ def solve_with_bvp(case, tol):
     return elapsed, value, sol
 
 
-def bvp_at_accuracy(case, ref, need, runs):
+def bvp_at_accuracy(case, ref, need):
     """solve_bvp at the loosest of ``TOLERANCES`` whose relative error against ``ref`` is <= ``need``:
-    (tol, seconds as the fastest of ``runs`` runs at it, error, nodes), or None if none reaches it."""
+    (tol, error, nodes), or None if none reaches it."""
     for tol in TOLERANCES:
         _, value, sol = solve_with_bvp(case, tol)
         bvp_err = abs(value / ref - 1) if sol.success else math.inf
         if sol.success and bvp_err <= need:
-            # time it again at the chosen tolerance (the fastest of a few runs, as ngflow's fastest block)
-            t_bvp = min(solve_with_bvp(case, tol)[0] for _ in range(runs))
-            return tol, t_bvp, bvp_err, sol.x.size
+            return tol, bvp_err, sol.x.size
     return None
 
 
@@ -189,55 +189,80 @@ def _blas_threads(n):
     return threadpool_limits(limits=n, user_api="blas")
 
 
+class Fastest:
+    """The fastest of the times given for each key (other jobs on the machine only ever add time)."""
+
+    def __init__(self):
+        self.best = {}
+
+    def add(self, key, seconds):
+        self.best[key] = min(seconds, self.best.get(key, math.inf))
+
+    def __getitem__(self, key):
+        return self.best[key]
+
+
 def run(args):
-    repeats = 20 if args.quick else 200
+    repeats = 8 if args.quick else 40
+    rounds = 3 if args.quick else 7
+    labels = FIG2 + OTHERS
+    # the setup, untimed: references, errors, ngflow's matched N, solve_bvp's tolerances
+    setup = {}
+    for label, case in labels:
+        ref = scalar(ngflow.solve(case, points=32000))
+        err = abs(scalar(ngflow.solve(case, points=2000)) / ref - 1)
+        points, errors = matched_points(case, ref)
+        need = max(ERROR_FLOOR, err)
+        found = bvp_at_accuracy(case, ref, need)
+        n_need = None if points is None else max(ERROR_FLOOR, errors[points])
+        # the same target as the first table's (both are the floor when ngflow is below it): one search serves both
+        n_found = found if n_need == need else (None if points is None else bvp_at_accuracy(case, ref, n_need))
+        err6 = solve_with_bvp(case, 1e-6)
+        err6 = abs(err6[1] / ref - 1) if err6[2].success else math.inf
+        setup[label] = (ref, err, points, errors, found, n_need, n_found, err6)
+    # the timing, in rounds: every case's blocks (ngflow cold and warm at N = 2000 and at its matched N) and
+    # solve_bvp runs (at its matched tolerances and at 1e-6) once a round, each kept at its fastest, so that a
+    # burst of other work on the machine (seconds long here) cannot fall on all of one case's samples
+    best = Fastest()
+    for _ in range(rounds):
+        for label, case in labels:
+            _, _, points, _, found, _, n_found, _ = setup[label]
+            for cold in (True, False):
+                best.add((label, 2000, cold), time_block(case, repeats, cold)[0])
+                if points is not None:
+                    best.add((label, points, cold), time_block(case, repeats, cold, points)[0])
+            for tol in sorted({t[0] for t in (found, n_found) if t is not None} | {1e-6}):
+                best.add((label, "bvp", tol), solve_with_bvp(case, tol)[0])
     print(f"{'case':28s} {'cold ms':>8s} {'warm ms':>8s} {'err':>9s} | {'bvp tol':>8s} {'bvp ms':>9s} "
           f"{'bvp err':>9s} {'nodes':>6s} | {'cold x':>7s} {'warm x':>7s} | {'1e-6 ms':>8s} {'1e-6 err':>9s} "
           f"{'cold x':>7s} {'warm x':>7s}")
-    ratios, warm_ratios = {}, {}
-    loose, warm_loose = {}, {}
-    n_ratios, n_warm_ratios = {}, {}
+    ratios, warm_ratios, loose, warm_loose, n_ratios, n_warm_ratios = {}, {}, {}, {}, {}, {}
     n_rows = []
-    runs = 3 if args.quick else 5
-    # a first, untimed pass over every case: the first case timed otherwise pays the process's warm-up (its
-    # cold solves measured 0.38 ms against 0.30 ms once the others had run)
-    for _, case in FIG2 + OTHERS:
-        time_ngflow(case, max(5, repeats // 4), cold=True, blocks=1)
-    for label, case in FIG2 + OTHERS:
-        cold, res = time_ngflow(case, repeats, cold=True)
-        warm, _ = time_ngflow(case, repeats, cold=False)
-        ref = scalar(ngflow.solve(case, points=32000))
-        err = abs(scalar(res) / ref - 1)
-        points, _ = matched_points(case, ref)
-        if points is not None:
-            n_cold, n_res = time_ngflow(case, repeats, cold=True, points=points)
-            n_warm, _ = time_ngflow(case, repeats, cold=False, points=points)
-            n_err = abs(scalar(n_res) / ref - 1)
-        need = max(ERROR_FLOOR, err)
-        found = bvp_at_accuracy(case, ref, need, runs)
+    for label, case in labels:
+        ref, err, points, errors, found, n_need, n_found, err6 = setup[label]
+        cold, warm = best[(label, 2000, True)], best[(label, 2000, False)]
         if points is None:
             n_rows.append(f"{label:28s} ngflow did not reach {ERROR_FLOOR:.0e} on N = {LADDER[0]} ... {LADDER[-1]}")
         else:
-            n_need = max(ERROR_FLOOR, n_err)
-            # the same target as the first table's (both are the floor when ngflow is below it): one search serves both
-            n_found = found if n_need == need else bvp_at_accuracy(case, ref, n_need, runs)
-            row = f"{label:28s} {points:5d} {n_err:9.1e} {n_cold * 1e3:8.3f} {n_warm * 1e3:8.3f} | "
+            n_cold, n_warm = best[(label, points, True)], best[(label, points, False)]
+            row = f"{label:28s} {points:5d} {errors[points]:9.1e} {n_cold * 1e3:8.3f} {n_warm * 1e3:8.3f} | "
             if n_found is None:
                 n_rows.append(row + f"solve_bvp did not reach {n_need:.0e}")
             else:
-                n_tol, n_t_bvp, n_bvp_err, _ = n_found
+                n_tol, n_bvp_err, _ = n_found
+                n_t_bvp = best[(label, "bvp", n_tol)]
                 n_ratios[label], n_warm_ratios[label] = n_t_bvp / n_cold, n_t_bvp / n_warm
                 n_rows.append(row + f"{n_tol:8.0e} {n_t_bvp * 1e3:9.2f} {n_bvp_err:9.1e} | "
                               f"{n_t_bvp / n_cold:6.1f}x {n_t_bvp / n_warm:6.1f}x")
         if found is None:
-            print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | solve_bvp did not reach {need:.0e}")
+            print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | solve_bvp did not reach "
+                  f"{max(ERROR_FLOOR, err):.0e}")
             continue
-        tol, t_bvp, bvp_err, nodes = found
+        tol, bvp_err, nodes = found
+        t_bvp = best[(label, "bvp", tol)]
         ratios[label], warm_ratios[label] = t_bvp / cold, t_bvp / warm
         # solve_bvp at tol = 1e-6, whatever its error: the tolerance a user would typically leave it at
-        runs6 = [solve_with_bvp(case, 1e-6) for _ in range(runs)]
-        t6 = min(r[0] for r in runs6)
-        err6 = abs(runs6[0][1] / ref - 1) if runs6[0][2].success else math.inf
+        t6 = best[(label, "bvp", 1e-6)]
         loose[label], warm_loose[label] = t6 / cold, t6 / warm
         print(f"{label:28s} {cold * 1e3:8.3f} {warm * 1e3:8.3f} {err:9.1e} | {tol:8.0e} {t_bvp * 1e3:9.2f} "
               f"{bvp_err:9.1e} {nodes:6d} | {t_bvp / cold:6.1f}x {t_bvp / warm:6.1f}x | {t6 * 1e3:8.2f} "
@@ -262,8 +287,8 @@ def run(args):
             print(f"figure 2 annular cases, {what}, solve_bvp / ngflow ({name} mesh cache): min "
                   f"{min(fig2):.1f}x, geometric mean {gmean(fig2):.1f}x ({source}>= {goal}x on every case: "
                   f"{'met' if min(fig2) >= goal else 'not met'})")
-    cold, _ = time_ngflow(FIG2[1][1], repeats, cold=True)
-    warm, _ = time_ngflow(FIG2[1][1], repeats, cold=False)
+    label = FIG2[1][0]
+    cold, warm = best[(label, 2000, True)], best[(label, 2000, False)]
     print(f"driven annular R=50 V=2.5 at N=2000: {cold * 1e3:.3f} ms cold, {warm * 1e3:.3f} ms warm "
           f"(goals issue 12: <= 0.3 ms cold, <= 0.2 ms warm: ratios {cold / 3e-4:.2f}, {warm / 2e-4:.2f})")
 
