@@ -8,6 +8,7 @@ kernels in threads against serial calls.
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -598,3 +599,49 @@ def test_first_nonfinite_reads_every_bit_pattern_at_every_position():
                 a = np.ones(n)
                 a[i] = value
                 assert first_nonfinite(np.ones(4), a) == 1, (n, i, value)
+
+
+@pytest.mark.parametrize("ends", [(0.7, 1.3), (None, 1.3), (0.7, None), (None, None)])
+def test_steady_check_is_the_kernels_it_fuses(ends):
+    """The self-check's one call gives first_nonfinite, profile_check and the row residual (the interior
+    rows, and |u_end - value| / (|value| + floor) at each Dirichlet end given) exactly, each found whatever
+    the others find, and NaN in any row gives NaN."""
+    rng = np.random.default_rng(17)
+    n = 257
+    x = np.cumsum(rng.uniform(0.5, 1.5, n))
+    wl, wd, wu, dl0, d0, du0, _ = K.compact_weights(x)
+    k, gl, sj, c = rng.uniform(0.0, 2.0, n), rng.uniform(0.0, 1.0, n), rng.uniform(1.0, 2.0, n), \
+        rng.uniform(0.0, 0.1, n)
+    u, g, factor = rng.uniform(0.5, 1.5, n), rng.uniform(0.0, 1.0, n), rng.uniform(1.0, 2.0, n)
+    v = factor * np.linspace(1.0, 0.0, n)
+    floor = 1e-280
+
+    def reference(arrays, u, g, v):
+        rows = [K.row_residual(k, gl, sj, c, u, wl, wd, wu, dl0, du0, floor)]
+        rows += [abs(float(u[i]) - e) / (abs(e) + floor) for e, i in zip(ends, (0, -1)) if e is not None]
+        worst = math.nan if any(r != r for r in rows) else max(rows)
+        return K.first_nonfinite(*arrays), K.profile_check(g, v, factor, True), worst
+
+    def check(arrays, u, g, v):
+        got = K.steady_check(arrays, u, g, v, factor, True, k, gl, sj, c, wl, wd, wu, dl0, du0, floor, *ends)
+        ref = reference(arrays, u, g, v)
+        assert got[:2] == ref[:2]
+        assert got[2] == ref[2] or (math.isnan(got[2]) and math.isnan(ref[2]))
+        return got
+
+    assert check((u, g, v), u, g, v)[:2] == (-1, 0)
+    far = u.copy()
+    far[0], far[-1] = 50.0, -50.0          # the end rows dominate where they are checked
+    worst = check((far, g, v), far, g, v)[2]
+    assert (worst > 10.0) == (ends != (None, None))
+    bad_g = g.copy()
+    bad_g[9] = -1.0
+    nan = u.copy()
+    nan[100] = np.nan
+    assert check((u, v, bad_g), u, bad_g, v)[:2] == (-1, 1)
+    bumped = v.copy()
+    bumped[50] += factor[50]
+    got = check((u, g, nan), nan, g, bumped)   # not finite, not monotone, NaN rows: each seen
+    assert got[0] == 2 and got[1] == 3 and math.isnan(got[2])
+    strided = np.repeat(u, 2)[::2]          # any float vector is converted
+    assert check((strided,), strided, g, v)[:2] == (-1, 0)

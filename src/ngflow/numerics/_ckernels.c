@@ -1957,6 +1957,116 @@ done:
     return result;
 }
 
+/* A Dirichlet end's row |u_end - value| / (|value| + floor), or -1 (none: not a Dirichlet end) */
+static double
+end_row(PyObject *value, double u_end, double floor_, int *error)
+{
+    if (value == Py_None) {
+        return -1.0;
+    }
+    double v = PyFloat_AsDouble(value);
+    if (v == -1.0 && PyErr_Occurred()) {
+        *error = 1;
+        return NAN;
+    }
+    return fabs(u_end - v) / (fabs(v) + floor_);
+}
+
+/* steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, sqrt_j, liouville, wl, wd, wu, dl0, du0, floor,
+ *              value_a, value_b) -> (first non-finite array, profile code, largest row residual)
+ *
+ * The steady self-check's compiled tests in one call, each the kernel it fuses: first_nonfinite over the
+ * tuple ``arrays``; profile_check(g, v, factor, fixed_at_b); and the largest relative residual of the
+ * discrete equations: row_residual's interior rows and, at an end whose ``value`` (u there, derived by the
+ * caller from the boundary condition) is given rather than None, |u_end - value| / (|value| + floor). NaN
+ * in any row gives NaN. Every test runs whatever the others find: the caller reports them in its order. */
+static PyObject *
+py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("steady_check", nargs, 18) < 0) {
+        return NULL;
+    }
+    PyObject *arrays = args[0];
+    if (!PyTuple_Check(arrays) || PyTuple_GET_SIZE(arrays) > MAX_BUFFERS - 16) {
+        PyErr_Format(PyExc_TypeError, "steady_check: arrays must be a tuple of at most %d arrays", MAX_BUFFERS - 16);
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    const Py_ssize_t count = PyTuple_GET_SIZE(arrays);
+    const double *data[MAX_BUFFERS];
+    Py_ssize_t sizes[MAX_BUFFERS];
+    for (Py_ssize_t j = 0; j < count; j++) {
+        sizes[j] = -1;
+        if ((data[j] = vector(&b, PyTuple_GET_ITEM(arrays, j), &sizes[j], 0, "an array")) == NULL) {
+            goto done;
+        }
+    }
+    Py_ssize_t n = -1;
+    const double *u = vector(&b, args[1], &n, 0, "u");
+    if (u == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    const double *full[7];
+    static const int full_at[] = {2, 3, 4, 6, 7, 8, 9};
+    static const char *full_names[] = {"g", "v", "factor", "k", "gl", "sqrt_j", "liouville"};
+    for (int i = 0; i < 7; i++) {
+        if ((full[i] = input(&b, args[full_at[i]], n, full_names[i])) == NULL) {
+            goto done;
+        }
+    }
+    const double *inner[5];
+    static const char *inner_names[] = {"wl", "wd", "wu", "dl0", "du0"};
+    for (int i = 0; i < 5; i++) {
+        if ((inner[i] = input(&b, args[10 + i], n - 2, inner_names[i])) == NULL) {
+            goto done;
+        }
+    }
+    int fixed_at_b = PyObject_IsTrue(args[5]);
+    double floor_ = PyFloat_AsDouble(args[15]);
+    if (fixed_at_b < 0 || (floor_ == -1.0 && PyErr_Occurred())) {
+        goto done;
+    }
+    int error = 0;
+    double row_a = end_row(args[16], u[0], floor_, &error), row_b = end_row(args[17], u[n - 1], floor_, &error);
+    if (error) {
+        goto done;
+    }
+    double *work = malloc(3 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    long found = -1;
+    int shape;
+    double worst;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t j = 0; j < count && found < 0; j++) {
+        if (!all_finite(data[j], sizes[j])) {
+            found = (long)j;
+        }
+    }
+    shape = profile_core(n, full[0], full[1], full[2], fixed_at_b, work);
+    worst = row_residual_core(n, full[3], full[4], full[5], full[6], u, inner[0], inner[1], inner[2], inner[3],
+                              inner[4], floor_, work);
+    /* the ends' rows (NaN anywhere stays NaN) */
+    for (int e = 0; e < 2; e++) {
+        double row = e == 0 ? row_a : row_b;
+        if (isnan(row)) {
+            worst = NAN;
+        }
+        else if (!isnan(worst) && row > worst) {
+            worst = row;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(work);
+    result = Py_BuildValue("(lid)", found, shape, worst);
+done:
+    release_all(&b);
+    return result;
+}
+
 /* first_nonfinite(*arrays) -> index of the first array holding a NaN or an infinity, or -1 (the
  * self-check's test of every field in one call) */
 static PyObject *
@@ -2151,6 +2261,10 @@ static PyMethodDef methods[] = {
      "The steady solution's fluidity, shear rate and velocity profiles in one call."},
     {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
      "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
+    {"steady_check", (PyCFunction)(void (*)(void))py_steady_check, METH_FASTCALL,
+     "steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, sqrt_j, liouville, wl, wd, wu, dl0, du0, floor, "
+     "value_a, value_b) -> (first non-finite array, profile code, largest row residual)\n\n"
+     "The steady self-check's compiled tests in one call; see ngflow.numerics._kernels.steady_check."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
      "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},
     {"law_info", (PyCFunction)(void (*)(void))py_law_info, METH_FASTCALL,

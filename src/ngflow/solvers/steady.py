@@ -501,17 +501,29 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     """
     if not ev.op.nodes_increasing:
         return "the mesh nodes are not strictly increasing"
-    names = list(fields)
-    bad = _kernels.first_nonfinite(u, *fields.values())
+    op = ev.op
+    k, gl, dgl, (wl, wd, wu) = _iterate_rows(ev, s, eps)
+    # the Dirichlet ends' values derived here from the case's conditions (not read from the iterate)
+    values = ev._bc_values(gl, dgl)[0]
+    bc_a, bc_b = ev.bcs
+    value_a = float(values[0]) if bc_a.is_dirichlet else None
+    value_b = float(values[1]) if bc_b.is_dirichlet else None
+    g, v = fields["fluidity"], fields["velocity"]
+    # finite u and fields; g >= 0 and the speed v / factor zero at the fixed wall and non-increasing towards
+    # it (so also >= 0 everywhere; NaN fails); the discrete equations' rows, in difference form (row sum
+    # exactly zero, so the check adds no cancellation), each against its own rounding scale plus a floor
+    # (creep tails of 1e-300 and below carry the absolute rounding of subnormal numbers): one compiled call,
+    # reported in this order
+    bad, shape, worst = _kernels.steady_check(
+        (u, *fields.values()), u, g, v, ev.factor, ev.kin.fixed_end == "b", k, gl, op.sqrtJ, op.liouville, wl,
+        wd, wu, op.dl0, op.du0, _SUBNORMAL_FLOOR, value_a, value_b)
     if bad >= 0:
-        return f"the {'fluidity' if bad == 0 else names[bad - 1].replace('_', ' ')} is not finite"
-    g = fields["fluidity"]
-    # g >= 0; the speed v / factor zero at the fixed wall and non-increasing towards it, where it is 0 (so
-    # also >= 0 everywhere; NaN fails): one compiled pass, reported in this order around the row test
-    shape = _kernels.profile_check(g, fields["velocity"], ev.factor, ev.kin.fixed_end == "b")
+        name = "fluidity" if bad == 0 else list(fields)[bad - 1].replace("_", " ")
+        return f"the {name} is not finite"
     if shape == 1:
         return f"the fluidity is negative (min {g.min():.3g})"
-    worst = _row_residual(ev, s, eps, u)
+    if value_a is None or value_b is None:
+        worst = _zero_flux_rows(ev, u, k, gl, worst)
     if not worst <= _ROW_RESIDUAL_LIMIT:
         return f"the discrete equations are not satisfied (largest relative row residual {worst:.3g})"
     if shape == 2:
@@ -530,34 +542,23 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     return None
 
 
-def _row_residual(ev: _Evaluator, s, eps, u) -> float:
-    """Largest residual of the discrete equations at ``u``, each row against its own rounding scale.
-
-    The rows are formed in difference form, ``(u_{i+1} - u_i)/h+ - (u_i - u_{i-1})/h-``, whose row sum is
-    exactly zero, so the check itself adds no cancellation.
-    """
-    op = ev.op
-    x = op.x
+def _iterate_rows(ev: _Evaluator, s, eps):
+    """``(k, g_loc, dg_loc/dmu, (wl, wd, wu))`` at ``s``: the accepted iterate's own, else evaluated."""
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
         fields = last[2]
-        k, gl, dgl = fields[0], fields[2], fields[3]
-        wl, wd, wu = last[3]
-    else:
-        _, k, _, gl, dgl = ev.fields(s, eps)
-        wl, wd, wu, _ = op.weights(k)
-    # rows whose terms are near underflow (creep tails of 1e-300 and below) carry absolute rounding of the
-    # subnormal numbers, O(1) relatively: measure them against that floor, not against themselves
-    worst = _kernels.row_residual(k, gl, op.sqrtJ, op.liouville, u, wl, wd, wu, op.dl0, op.du0,
-                                  _SUBNORMAL_FLOOR)
+        return fields[0], fields[2], fields[3], last[3]
+    _, k, _, gl, dgl = ev.fields(s, eps)
+    wl, wd, wu, _ = ev.op.weights(k)
+    return k, gl, dgl, (wl, wd, wu)
+
+
+def _zero_flux_rows(ev: _Evaluator, u, k, gl, worst: float) -> float:
+    """The largest of ``worst`` and the relative residuals of the zero-flux ends' compact closures
+    (``u' = beta u``, read from each end inwards), each against its own rounding scale; NaN stays NaN."""
+    op = ev.op
+    x = op.x
     rows = [float(worst)]
-    values = ev._bc_values(gl, dgl)[0]
-    bc_a, bc_b = ev.bcs
-    if bc_a.is_dirichlet and bc_b.is_dirichlet:   # (the common case, plainly: |u_end - value| / |value|)
-        va, vb = float(values[0]), float(values[1])
-        rows.append(abs(float(u[0]) - va) / (abs(va) + _SUBNORMAL_FLOOR))
-        rows.append(abs(float(u[-1]) - vb) / (abs(vb) + _SUBNORMAL_FLOOR))
-        return math.nan if any(r != r for r in rows) else max(rows)   # NaN anywhere stays NaN
     # u'' and its rounding scale at a zero-flux end's nodes
     pick = np.array([0, 1, 2, -3, -2, -1])
     q = k[pick] - op.liouville[pick]
@@ -565,11 +566,8 @@ def _row_residual(ev: _Evaluator, s, eps, u) -> float:
     f_end, fa_end = q * u[pick] - big, np.abs(q * u[pick]) + np.abs(big)
     f = dict(zip((0, 1, 2, -3, -2, -1), f_end))
     fa = dict(zip((0, 1, 2, -3, -2, -1), fa_end))
-    for j, (bc, i, near, nxt, weights) in enumerate(((bc_a, 0, 1, 2, op.neu_left),
-                                                     (bc_b, -1, -2, -3, op.neu_right))):
-        if bc.is_dirichlet:
-            value = float(values[j])
-            rows.append(abs(float(u[i]) - value) / (abs(value) + _SUBNORMAL_FLOOR))
+    for bc, i, near, nxt, weights in ((ev.bcs[0], 0, 1, 2, op.neu_left), (ev.bcs[1], -1, -2, -3, op.neu_right)):
+        if bc.is_dirichlet:   # (its row is in worst)
             continue
         h = abs(x[near] - x[i])
         sign = -1.0 if i == 0 else 1.0   # zero flux: u' = beta u, read from each end inwards
