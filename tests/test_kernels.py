@@ -526,20 +526,33 @@ def test_steady_profile_is_its_formulas(from_end):
     np.testing.assert_array_equal(v, ref)
 
 
-def test_level_arrays_are_their_formulas_and_check_the_field():
-    """An evaluator's S-independent arrays in one pass, bit for bit the NumPy formulas, and the stress-field
-    codes: 1 a NaN or infinity in the friction or the pressure, 2 a pressure not positive, 3 a negative
-    friction (NaN first, then the pressure, then the sign)."""
+@pytest.mark.parametrize("polar", [False, True])
+def test_level_arrays_are_their_formulas_and_check_the_field(polar):
+    """An evaluator's S-independent arrays in one pass, bit for bit the NumPy formulas (the speed weights
+    those of the kinematics, ``Kinematics.speed_weights``, on the operator's quadrature), and the
+    stress-field codes: 1 a NaN or infinity in the friction or the pressure, 2 a pressure not positive, 3 a
+    negative friction (NaN first, then the pressure, then the sign)."""
+    from ngflow.cases.base import Kinematics
+    from ngflow.numerics.compact import SteadyOperator
+
     rng = np.random.default_rng(3)
     n = 257
-    shape, pressure, sw, phi = rng.uniform(0.1, 2.0, n), rng.uniform(0.5, 2.0, n), rng.random(n), rng.random(n)
-    out = np.empty((4, n))
-    for m_max in (1.7, 0.0, np.inf):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            refs = (sw * phi * shape, sw * shape, shape / m_max, (shape - m_max) / m_max)
-        assert K.level_arrays(shape, pressure, sw, phi, m_max, *out) == 0
-        for got, ref in zip(out, refs):
-            np.testing.assert_array_equal(got, ref)
+    x = 3.0 + np.cumsum(rng.uniform(0.01, 0.2, n))
+    op = SteadyOperator(x, polar, (True, True))
+    kin = Kinematics(fixed_end="b", polar=polar)
+    shape, pressure = rng.uniform(0.1, 2.0, n), rng.uniform(0.5, 2.0, n)
+    weight, factor = kin.weight(op.x), kin.factor(op.x)
+    out = np.empty((K.LEVEL_ROWS, n))
+    for drive_end in ("a", "b"):
+        sw = kin.speed_weights(op.x, op.quad, drive_end, weight, factor)
+        scale = kin.speed_scale(factor, drive_end)
+        for m_max in (1.7, 0.0, np.inf):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                refs = {K.LEVEL_SPEED_WEIGHTS: sw, K.LEVEL_CU: sw * op.phi * shape, K.LEVEL_LOCAL_WEIGHTS: sw * shape,
+                        K.LEVEL_SHAPE_REL: shape / m_max, K.LEVEL_SHAPE_DEV: (shape - m_max) / m_max}
+            assert K.level_arrays(shape, pressure, weight, scale, op.data, m_max, out) == 0
+            for row, ref in refs.items():
+                np.testing.assert_array_equal(out[row], ref)
     changes = [
         ([("shape", 7, np.nan)], 1),
         ([("pressure", 9, np.inf)], 1),
@@ -553,7 +566,11 @@ def test_level_arrays_are_their_formulas_and_check_the_field():
         arrays = {"shape": shape.copy(), "pressure": pressure.copy()}
         for name, i, value in change:
             arrays[name][i] = value
-        assert K.level_arrays(arrays["shape"], arrays["pressure"], sw, phi, 1.7, *out) == code
+        assert K.level_arrays(arrays["shape"], arrays["pressure"], weight, 1.0, op.data, 1.7, out) == code
+    with pytest.raises(ValueError, match="operator"):
+        K.level_arrays(shape, pressure, weight, 1.0, op.data[:-1], 1.7, out)
+    with pytest.raises(ValueError, match="arrays"):
+        K.level_arrays(shape, pressure, weight, 1.0, op.data, 1.7, out[:-1])
 
 
 @pytest.mark.parametrize("fixed_at_b", [True, False])

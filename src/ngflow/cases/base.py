@@ -96,7 +96,13 @@ class Kinematics:
         ``weight(x)`` and ``factor(x)`` if they are at hand)."""
         weight = self.weight(x) if weight is None else weight
         factor = self.factor(x) if factor is None else factor
-        return abs(float(factor[0 if drive_end == "a" else -1])) * quadrature * weight
+        return self.speed_scale(factor, drive_end) * quadrature * weight
+
+    @staticmethod
+    def speed_scale(factor, drive_end: str) -> float:
+        """``|factor(x_drive)|`` from ``factor(x)`` on the nodes: the speed weights are it times the
+        quadrature weights times ``weight(x)``, in that order (the steady solver forms them so, compiled)."""
+        return abs(float(factor[0 if drive_end == "a" else -1]))
 
 
 class FlowCase(abc.ABC):

@@ -38,6 +38,21 @@ enum {
     BC_SIZE = 16
 };
 
+/* layout of the steady operator's data, one vector that steady_operator writes and a drive level reads:
+ * OP_FULL_ROWS rows of n values, OP_INNER_ROWS rows of n - 2, the two ends' one-sided first-derivative
+ * weights (3 each), then the drive iterate's boundary data template (BC_SIZE); exported to Python */
+enum { OP_SQRT_J = 0, OP_LIOUVILLE, OP_BETA, OP_PHI, OP_WM, OP_W0, OP_WP, OP_QUAD, OP_FULL_ROWS };
+enum { OP_WL = 0, OP_WD, OP_WU, OP_DL0, OP_D0, OP_DU0, OP_HM, OP_HP, OP_INNER_ROWS };
+enum { OP_ENDS_SIZE = 6 };
+#define OP_SIZE(n) (OP_FULL_ROWS * (n) + OP_INNER_ROWS * ((n) - 2) + OP_ENDS_SIZE + BC_SIZE)
+#define OP_FULL(data, n, row) ((data) + (row) * (n))
+#define OP_INNER(data, n, row) ((data) + OP_FULL_ROWS * (n) + (row) * ((n) - 2))
+#define OP_ENDS(data, n) ((data) + OP_FULL_ROWS * (n) + OP_INNER_ROWS * ((n) - 2))
+#define OP_BC(data, n) (OP_ENDS(data, n) + OP_ENDS_SIZE)
+
+/* rows of a drive level's S-independent block, (LEVEL_ROWS x n), that level_arrays writes */
+enum { LEVEL_SPEED_WEIGHTS = 0, LEVEL_CU, LEVEL_LOCAL_WEIGHTS, LEVEL_SHAPE_REL, LEVEL_SHAPE_DEV, LEVEL_ROWS };
+
 /* ------------------------------------------------------------------------------------------------------ */
 /* argument handling                                                                                      */
 
@@ -113,24 +128,32 @@ output(Buffers *b, PyObject *obj, Py_ssize_t n, const char *name)
     return vector(b, obj, &n, 1, name);
 }
 
-/* A writable C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory. */
+/* A C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory; writable or not. */
 static double *
-block(Buffers *b, PyObject *obj, Py_ssize_t count, const char *what)
+any_block(Buffers *b, PyObject *obj, Py_ssize_t count, int writable, const char *what)
 {
     if (b->count >= MAX_BUFFERS) {
         PyErr_SetString(PyExc_SystemError, "_ckernels: too many buffers");
         return NULL;
     }
     Py_buffer *v = &b->views[b->count];
-    if (PyObject_GetBuffer(obj, v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) {
+    if (PyObject_GetBuffer(obj, v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0) {
         return NULL;
     }
     b->count++;
     if (v->len != count * (Py_ssize_t)sizeof(double) || !is_float64_format(v->format)) {
-        PyErr_Format(PyExc_ValueError, "%s must be a writable float64 block of %zd values", what, count);
+        PyErr_Format(PyExc_ValueError, "%s must be a %sfloat64 block of %zd values", what,
+                     writable ? "writable " : "", count);
         return NULL;
     }
     return v->buf;
+}
+
+/* A writable C-contiguous float64 block of ``count`` doubles (any shape), read as flat memory. */
+static double *
+block(Buffers *b, PyObject *obj, Py_ssize_t count, const char *what)
+{
+    return any_block(b, obj, count, 1, what);
 }
 
 static int
@@ -750,11 +773,10 @@ done:
 }
 
 /* the static data of one level (mesh) of a drive: DRIVE_* is its layout, a tuple built once per evaluator */
+/* (DRIVE_ARRAYS: the level's block in the LEVEL_* layout; DRIVE_OPERATOR: the operator's data, OP_* layout) */
 enum {
-    DRIVE_LAW_INDEX = 0, DRIVE_LAW_PARAMS, DRIVE_EXPONENT, DRIVE_BASE, DRIVE_MU_S, DRIVE_SHAPE, DRIVE_SHAPE_DEV,
-    DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE, DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0,
-    DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP, DRIVE_GUARD, DRIVE_LIMIT, DRIVE_BC, DRIVE_ENDS, DRIVE_CU,
-    DRIVE_LOCAL_INDEX, DRIVE_LOCAL_WEIGHTS,
+    DRIVE_LAW_INDEX = 0, DRIVE_LAW_PARAMS, DRIVE_EXPONENT, DRIVE_BASE, DRIVE_MU_S, DRIVE_SHAPE, DRIVE_PRESSURE,
+    DRIVE_ARRAYS, DRIVE_OPERATOR, DRIVE_GUARD, DRIVE_LIMIT, DRIVE_ENDS, DRIVE_LOCAL_INDEX,
     DRIVE_SIZE
 };
 /* kinds of a Dirichlet end in the DRIVE_ENDS vector (kind_a, value_a, kind_b, value_b) */
@@ -809,32 +831,35 @@ level_read(Buffers *b, PyObject *st, Level *L)
     if ((L->shape = vector(b, ITEM(DRIVE_SHAPE), &L->n, 0, "shape")) == NULL || check_nodes(L->n) < 0) {
         return -1;
     }
-    const Py_ssize_t n = L->n, m2 = n - 2;
+    const Py_ssize_t n = L->n;
     L->base_obj = ITEM(DRIVE_BASE);
     L->exponent = ITEM(DRIVE_EXPONENT);
     if ((L->par = input(b, ITEM(DRIVE_LAW_PARAMS), LAW_NPARAMS, "law params")) == NULL ||
         (L->base = output(b, L->base_obj, n, "base")) == NULL) {
         return -1;
     }
-    const double **full[] = {&L->dev, &L->rel, &L->pressure, &L->sj, &L->lv, &L->cu, &L->local_weights};
-    static const int full_at[] = {DRIVE_SHAPE_DEV, DRIVE_SHAPE_REL, DRIVE_PRESSURE, DRIVE_SQRT_J, DRIVE_LIOUVILLE,
-                                  DRIVE_CU, DRIVE_LOCAL_WEIGHTS};
-    for (int i = 0; i < 7; i++) {
-        if ((*full[i] = input(b, ITEM(full_at[i]), n, "a level array")) == NULL) {
-            return -1;
-        }
-    }
-    const double **inner[] = {&L->wl, &L->wd, &L->wu, &L->dl0, &L->d0, &L->du0, &L->hm, &L->hp};
-    static const int inner_at[] = {DRIVE_WL, DRIVE_WD, DRIVE_WU, DRIVE_DL0, DRIVE_D0, DRIVE_DU0, DRIVE_HM, DRIVE_HP};
-    for (int i = 0; i < 8; i++) {
-        if ((*inner[i] = input(b, ITEM(inner_at[i]), m2, "a level weight")) == NULL) {
-            return -1;
-        }
-    }
-    if ((L->bc_template = input(b, ITEM(DRIVE_BC), BC_SIZE, "bc")) == NULL ||
+    const double *arrays, *op;
+    if ((L->pressure = input(b, ITEM(DRIVE_PRESSURE), n, "pressure")) == NULL ||
+        (arrays = any_block(b, ITEM(DRIVE_ARRAYS), LEVEL_ROWS * n, 0, "the level's arrays")) == NULL ||
+        (op = any_block(b, ITEM(DRIVE_OPERATOR), OP_SIZE(n), 0, "the operator's data")) == NULL ||
         (L->ends = input(b, ITEM(DRIVE_ENDS), 4, "ends")) == NULL) {
         return -1;
     }
+    L->cu = arrays + LEVEL_CU * n;
+    L->local_weights = arrays + LEVEL_LOCAL_WEIGHTS * n;
+    L->rel = arrays + LEVEL_SHAPE_REL * n;
+    L->dev = arrays + LEVEL_SHAPE_DEV * n;
+    L->sj = OP_FULL(op, n, OP_SQRT_J);
+    L->lv = OP_FULL(op, n, OP_LIOUVILLE);
+    L->wl = OP_INNER(op, n, OP_WL);
+    L->wd = OP_INNER(op, n, OP_WD);
+    L->wu = OP_INNER(op, n, OP_WU);
+    L->dl0 = OP_INNER(op, n, OP_DL0);
+    L->d0 = OP_INNER(op, n, OP_D0);
+    L->du0 = OP_INNER(op, n, OP_DU0);
+    L->hm = OP_INNER(op, n, OP_HM);
+    L->hp = OP_INNER(op, n, OP_HP);
+    L->bc_template = OP_BC(op, n);
 #undef ITEM
     return 0;
 }
@@ -929,22 +954,27 @@ level_iterate(const Level *L, double s, double eps, int use_eps, int derivative,
     return 0;
 }
 
-/* level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int
+/* level_arrays(shape, pressure, weight, scale, operator, m_max, arrays) -> int
  *
- * A level's S-independent arrays in one pass, after checking the case's stress field on the level's nodes:
- * cu = speed_weights phi shape (V = S cu . u), local_weights = speed_weights shape (V_loc = S local_weights .
- * g_loc), shape_rel = shape / m_max and shape_dev = (shape - m_max) / m_max (mu / mu(S_y) and its distance
- * from 1). Returns 0; 1 if shape or pressure is not finite somewhere, 2 if the pressure is not positive
- * everywhere, 3 if the shape is negative somewhere (the outputs are then not to be used). */
+ * A level's S-independent arrays in one pass into the block ``arrays`` (LEVEL_* rows), after checking the
+ * case's stress field on the level's nodes: the speed weights sw = scale quad weight (the kinematics'
+ * speed_weights: V = sw . gamma_dot, quad the operator's quadrature weights), cu = sw phi shape
+ * (V = S cu . u), local_weights = sw shape (V_loc = S local_weights . g_loc), shape_rel = shape / m_max and
+ * shape_dev = (shape - m_max) / m_max (mu / mu(S_y) and its distance from 1). Returns 0; 1 if shape or
+ * pressure is not finite somewhere, 2 if the pressure is not positive everywhere, 3 if the shape is
+ * negative somewhere (the outputs are then not to be used). */
 static int
-level_arrays_core(Py_ssize_t n, const double *restrict sh, const double *restrict pr, const double *restrict w,
-                  const double *restrict ph, double m_max, double *restrict cu, double *restrict lw,
-                  double *restrict rel, double *restrict dev)
+level_arrays_core(Py_ssize_t n, const double *restrict sh, const double *restrict pr, const double *restrict wt,
+                  double scale, const double *restrict quad, const double *restrict ph, double m_max,
+                  double *restrict sw, double *restrict cu, double *restrict lw, double *restrict rel,
+                  double *restrict dev)
 {
     double not_positive = 0.0, negative = 0.0;   /* flags as selects, so that the loop vectorises */
     for (Py_ssize_t i = 0; i < n; i++) {
-        cu[i] = w[i] * ph[i] * sh[i];
-        lw[i] = w[i] * sh[i];
+        double w = scale * quad[i] * wt[i];
+        sw[i] = w;
+        cu[i] = w * ph[i] * sh[i];
+        lw[i] = w * sh[i];
         rel[i] = sh[i] / m_max;
         dev[i] = (sh[i] - m_max) / m_max;
         not_positive = pr[i] > 0.0 ? not_positive : 1.0;
@@ -959,30 +989,29 @@ level_arrays_core(Py_ssize_t n, const double *restrict sh, const double *restric
 static PyObject *
 py_level_arrays(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("level_arrays", nargs, 9) < 0) {
+    if (check_nargs("level_arrays", nargs, 7) < 0) {
         return NULL;
     }
     Buffers b = {.count = 0};
     PyObject *result = NULL;
     Py_ssize_t n = -1;
     const double *shape = vector(&b, args[0], &n, 0, "shape");
-    const double *pressure = shape == NULL ? NULL : input(&b, args[1], n, "pressure");
-    const double *sw = pressure == NULL ? NULL : input(&b, args[2], n, "speed_weights");
-    const double *phi = sw == NULL ? NULL : input(&b, args[3], n, "phi");
-    double m_max = PyFloat_AsDouble(args[4]);
-    if (phi == NULL || PyErr_Occurred()) {
+    if (shape == NULL || check_nodes(n) < 0) {
         goto done;
     }
-    double *out[4];
-    static const char *names[] = {"cu", "local_weights", "shape_rel", "shape_dev"};
-    for (int j = 0; j < 4; j++) {
-        if ((out[j] = output(&b, args[5 + j], n, names[j])) == NULL) {
-            goto done;
-        }
+    const double *pressure = input(&b, args[1], n, "pressure");
+    const double *weight = pressure == NULL ? NULL : input(&b, args[2], n, "weight");
+    const double *op = weight == NULL ? NULL : any_block(&b, args[4], OP_SIZE(n), 0, "the operator's data");
+    double *out = op == NULL ? NULL : block(&b, args[6], LEVEL_ROWS * n, "arrays");
+    double scale = PyFloat_AsDouble(args[3]), m_max = PyFloat_AsDouble(args[5]);
+    if (out == NULL || PyErr_Occurred()) {
+        goto done;
     }
     int status;
     Py_BEGIN_ALLOW_THREADS
-    status = level_arrays_core(n, shape, pressure, sw, phi, m_max, out[0], out[1], out[2], out[3]);
+    status = level_arrays_core(n, shape, pressure, weight, scale, OP_FULL(op, n, OP_QUAD), OP_FULL(op, n, OP_PHI),
+                               m_max, out + LEVEL_SPEED_WEIGHTS * n, out + LEVEL_CU * n,
+                               out + LEVEL_LOCAL_WEIGHTS * n, out + LEVEL_SHAPE_REL * n, out + LEVEL_SHAPE_DEV * n);
     Py_END_ALLOW_THREADS
     result = PyLong_FromLong(status);
 done:
@@ -1734,18 +1763,19 @@ neumann_weights(double h1, double h2, double *w)
     w[2] = c;
 }
 
-/* steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)
+/* steady_operator(x, polar, dirichlet_a, dirichlet_b, data) -> (guard, increasing)
  *
- * Every mesh array of the steady operator in one call. ``full`` (8 x n) receives sqrt(J), the Liouville
- * term c, beta = J'/(2J), phi = 1/sqrt(J), the derivative diagonals wm, w0, wp and the quadrature weights;
- * ``inner`` (8 x (n - 2)) the compact weights wl, wd, wu, dl0, d0, du0 and the cells h-, h+; ``ends``
- * (2 x 3) the one-sided derivative weights at each end; ``bc`` (BC_SIZE) the drive iterate's boundary data
- * template (Dirichlet flags, zero-flux closure weights, end cells and beta; values zero). J = x (polar) or
- * 1. ``increasing``: the nodes are finite and strictly increasing (else nothing else is meaningful). */
+ * Every mesh array of the steady operator in one call, into ``data`` (OP_SIZE(n) values, the OP_* layout):
+ * rows of n, sqrt(J), the Liouville term c, beta = J'/(2J), phi = 1/sqrt(J), the derivative diagonals wm,
+ * w0, wp and the quadrature weights; rows of n - 2, the compact weights wl, wd, wu, dl0, d0, du0 and the
+ * cells h-, h+; the one-sided derivative weights at each end (3 each); the drive iterate's boundary data
+ * template (BC_SIZE: Dirichlet flags, zero-flux closure weights, end cells and beta; values zero). J = x
+ * (polar) or 1. ``increasing``: the nodes are finite and strictly increasing (else nothing else is
+ * meaningful, and nothing is written). */
 static PyObject *
 py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("steady_operator", nargs, 8) < 0) {
+    if (check_nargs("steady_operator", nargs, 5) < 0) {
         return NULL;
     }
     Buffers b = {.count = 0};
@@ -1757,30 +1787,29 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (x == NULL || polar < 0 || dirichlet_a < 0 || dirichlet_b < 0 || check_nodes(n) < 0) {
         goto done;
     }
-    double *blocks[4];
-    Py_ssize_t sizes[4] = {8 * n, 8 * (n - 2), 6, BC_SIZE};
-    static const char *names[] = {"full", "inner", "ends", "bc"};
-    for (int j = 0; j < 4; j++) {
-        if ((blocks[j] = block(&b, args[4 + j], sizes[j], names[j])) == NULL) {
-            goto done;
-        }
+    double *data = block(&b, args[4], OP_SIZE(n), "data");
+    if (data == NULL) {
+        goto done;
     }
     double guard = 0.0;
     int increasing = 1, ok = 1;
     Py_BEGIN_ALLOW_THREADS
     increasing = nodes_increasing(n, x);
     if (increasing) {
-        double *full = blocks[0], *inner = blocks[1], *ends = blocks[2];
-        const Py_ssize_t m = n - 2;
-        double *w[6] = {inner, inner + m, inner + 2 * m, inner + 3 * m, inner + 4 * m, inner + 5 * m};
+        double *ends = OP_ENDS(data, n);
+        double *w[6] = {OP_INNER(data, n, OP_WL), OP_INNER(data, n, OP_WD), OP_INNER(data, n, OP_WU),
+                        OP_INNER(data, n, OP_DL0), OP_INNER(data, n, OP_D0), OP_INNER(data, n, OP_DU0)};
         guard = compact_core(n, x, w);
-        operator_metric(n, x, polar, inner + 6 * m, inner + 7 * m, full, full + n, full + 2 * n, full + 3 * n);
-        double *wm = full + 4 * n, *w0 = full + 5 * n, *wp = full + 6 * n, *quad = full + 7 * n;
+        operator_metric(n, x, polar, OP_INNER(data, n, OP_HM), OP_INNER(data, n, OP_HP),
+                        OP_FULL(data, n, OP_SQRT_J), OP_FULL(data, n, OP_LIOUVILLE), OP_FULL(data, n, OP_BETA),
+                        OP_FULL(data, n, OP_PHI));
+        double *wm = OP_FULL(data, n, OP_WM), *w0 = OP_FULL(data, n, OP_W0), *wp = OP_FULL(data, n, OP_WP);
         diagonals_core(n, x, wm, w0, wp, ends, ends + 3);
         Derivative D = {wm, w0, wp, ends, ends + 3};
-        ok = integral_core(n, x, &D, quad);
+        ok = integral_core(n, x, &D, OP_FULL(data, n, OP_QUAD));
         /* the boundary data template of the drive iterate (BC_* layout; the values are the iterate's) */
-        double *bc = blocks[3];
+        double *bc = OP_BC(data, n);
+        const double *beta = OP_FULL(data, n, OP_BETA);
         double h0 = x[1] - x[0], h1 = x[2] - x[1], hl = x[n - 1] - x[n - 2], hl2 = x[n - 2] - x[n - 3];
         memset(bc, 0, BC_SIZE * sizeof(double));
         bc[BC_DIRICHLET_A] = dirichlet_a;
@@ -1789,8 +1818,8 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         neumann_weights(hl, hl2, bc + BC_NEUMANN_B);
         bc[BC_H_A] = h0;
         bc[BC_H_B] = hl;
-        bc[BC_BETA_A] = full[2 * n];          /* beta at the ends */
-        bc[BC_BETA_B] = full[3 * n - 1];
+        bc[BC_BETA_A] = beta[0];          /* beta at the ends */
+        bc[BC_BETA_B] = beta[n - 1];
     }
     Py_END_ALLOW_THREADS
     if (!ok) {
@@ -2231,7 +2260,7 @@ static PyMethodDef methods[] = {
     {"integral_weights", (PyCFunction)(void (*)(void))py_integral_weights, METH_FASTCALL,
      "integral_weights(x, wm, w0, wp, ends, ends_r, out) -> out\n\nSee ngflow.numerics.quadrature."},
     {"steady_operator", (PyCFunction)(void (*)(void))py_steady_operator, METH_FASTCALL,
-     "steady_operator(x, polar, dirichlet_a, dirichlet_b, full, inner, ends, bc) -> (guard, increasing)\n\n"
+     "steady_operator(x, polar, dirichlet_a, dirichlet_b, data) -> (guard, increasing)\n\n"
      "The steady operator's mesh "
      "arrays in one call; see ngflow.numerics.compact.SteadyOperator."},
     {"blend_weights", (PyCFunction)(void (*)(void))py_blend_weights, METH_FASTCALL,
@@ -2243,7 +2272,7 @@ static PyMethodDef methods[] = {
      "drive_iterate(static, s, eps, derivative, fields, weights, u) -> (V, dV/dS, blended, finite)\n\n"
      "One whole drive iterate; see ngflow.solvers.steady."},
     {"level_arrays", (PyCFunction)(void (*)(void))py_level_arrays, METH_FASTCALL,
-     "level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int\n\n"
+     "level_arrays(shape, pressure, weight, scale, operator, m_max, arrays) -> int\n\n"
      "A drive level's S-independent arrays, after checking the stress field (0: valid)."},
     {"drive_newton", (PyCFunction)(void (*)(void))py_drive_newton, METH_FASTCALL,
      "drive_newton(static, s_y, log_target, t, rtol, maxiter, fields0, fields1, weights0, weights1, u0, u1)\n"
@@ -2296,15 +2325,19 @@ exec_module(PyObject *m)
         {"MESH_OFFSET", MESH_OFFSET}, {"MESH_SIZE", MESH_SIZE},
         {"DRIVE_LAW_INDEX", DRIVE_LAW_INDEX}, {"DRIVE_LAW_PARAMS", DRIVE_LAW_PARAMS},
         {"DRIVE_EXPONENT", DRIVE_EXPONENT}, {"DRIVE_BASE", DRIVE_BASE}, {"DRIVE_MU_S", DRIVE_MU_S},
-        {"DRIVE_SHAPE", DRIVE_SHAPE}, {"DRIVE_SHAPE_DEV", DRIVE_SHAPE_DEV}, {"DRIVE_SHAPE_REL", DRIVE_SHAPE_REL},
-        {"DRIVE_PRESSURE", DRIVE_PRESSURE}, {"DRIVE_SQRT_J", DRIVE_SQRT_J}, {"DRIVE_LIOUVILLE", DRIVE_LIOUVILLE},
-        {"DRIVE_WL", DRIVE_WL}, {"DRIVE_WD", DRIVE_WD}, {"DRIVE_WU", DRIVE_WU}, {"DRIVE_DL0", DRIVE_DL0},
-        {"DRIVE_D0", DRIVE_D0}, {"DRIVE_DU0", DRIVE_DU0}, {"DRIVE_HM", DRIVE_HM}, {"DRIVE_HP", DRIVE_HP},
-        {"DRIVE_GUARD", DRIVE_GUARD}, {"DRIVE_LIMIT", DRIVE_LIMIT}, {"DRIVE_BC", DRIVE_BC},
-        {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_CU", DRIVE_CU},
-        {"DRIVE_LOCAL_INDEX", DRIVE_LOCAL_INDEX}, {"DRIVE_LOCAL_WEIGHTS", DRIVE_LOCAL_WEIGHTS},
+        {"DRIVE_SHAPE", DRIVE_SHAPE}, {"DRIVE_PRESSURE", DRIVE_PRESSURE}, {"DRIVE_ARRAYS", DRIVE_ARRAYS},
+        {"DRIVE_OPERATOR", DRIVE_OPERATOR}, {"DRIVE_GUARD", DRIVE_GUARD}, {"DRIVE_LIMIT", DRIVE_LIMIT},
+        {"DRIVE_ENDS", DRIVE_ENDS}, {"DRIVE_LOCAL_INDEX", DRIVE_LOCAL_INDEX},
         {"DRIVE_SIZE", DRIVE_SIZE},
         {"END_OTHER", END_OTHER}, {"END_LOCAL", END_LOCAL}, {"END_VALUE", END_VALUE},
+        {"OP_SQRT_J", OP_SQRT_J}, {"OP_LIOUVILLE", OP_LIOUVILLE}, {"OP_BETA", OP_BETA}, {"OP_PHI", OP_PHI},
+        {"OP_WM", OP_WM}, {"OP_W0", OP_W0}, {"OP_WP", OP_WP}, {"OP_QUAD", OP_QUAD}, {"OP_FULL_ROWS", OP_FULL_ROWS},
+        {"OP_WL", OP_WL}, {"OP_WD", OP_WD}, {"OP_WU", OP_WU}, {"OP_DL0", OP_DL0}, {"OP_D0", OP_D0},
+        {"OP_DU0", OP_DU0}, {"OP_HM", OP_HM}, {"OP_HP", OP_HP}, {"OP_INNER_ROWS", OP_INNER_ROWS},
+        {"OP_ENDS_SIZE", OP_ENDS_SIZE},
+        {"LEVEL_SPEED_WEIGHTS", LEVEL_SPEED_WEIGHTS}, {"LEVEL_CU", LEVEL_CU},
+        {"LEVEL_LOCAL_WEIGHTS", LEVEL_LOCAL_WEIGHTS}, {"LEVEL_SHAPE_REL", LEVEL_SHAPE_REL},
+        {"LEVEL_SHAPE_DEV", LEVEL_SHAPE_DEV}, {"LEVEL_ROWS", LEVEL_ROWS},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {
         if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) {

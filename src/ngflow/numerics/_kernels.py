@@ -32,6 +32,13 @@ from ._ckernels import (  # noqa: F401
     BC_SIZE,
     BC_VALUE_A, BC_VALUE_B,        # u at a Dirichlet end
 )
+# layout of the steady operator's data vector (rows of n, rows of n - 2, the ends' derivative weights, the
+# boundary data template) and of a drive level's block of S-independent arrays, defined in the C source
+from ._ckernels import (  # noqa: F401
+    OP_SQRT_J, OP_LIOUVILLE, OP_BETA, OP_PHI, OP_WM, OP_W0, OP_WP, OP_QUAD, OP_FULL_ROWS,
+    OP_WL, OP_WD, OP_WU, OP_DL0, OP_D0, OP_DU0, OP_HM, OP_HP, OP_INNER_ROWS, OP_ENDS_SIZE,
+    LEVEL_SPEED_WEIGHTS, LEVEL_CU, LEVEL_LOCAL_WEIGHTS, LEVEL_SHAPE_REL, LEVEL_SHAPE_DEV, LEVEL_ROWS,
+)
 
 __all__ = [
     "iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile",
@@ -118,11 +125,12 @@ def row_residual(k, gl, sqrt_j, liouville, u, wl, wd, wu, dl0, du0, floor):
         return _c.row_residual(*arrays, float(floor))
 
 
-def steady_operator(x, polar, dirichlet, full, inner, ends, bc):
-    """Every mesh array of the steady operator into the blocks ``full`` (8 x n), ``inner`` (8 x (n - 2)),
-    ``ends`` (2 x 3) and ``bc`` (``BC_SIZE``, the boundary data template; ``dirichlet`` the ends' kinds);
-    returns ``(guard, increasing)``. See :class:`ngflow.numerics.compact.SteadyOperator`."""
-    return _c.steady_operator(x, polar, dirichlet[0], dirichlet[1], full, inner, ends, bc)
+def steady_operator(x, polar, dirichlet, data):
+    """Every mesh array of the steady operator into the vector ``data`` in the ``OP_*`` layout
+    (``OP_FULL_ROWS`` rows of n, ``OP_INNER_ROWS`` rows of n - 2, the ``OP_ENDS_SIZE`` one-sided derivative
+    weights, the ``BC_SIZE`` boundary data template; ``dirichlet`` the ends' kinds); returns ``(guard,
+    increasing)``. See :class:`ngflow.numerics.compact.SteadyOperator`."""
+    return _c.steady_operator(x, polar, dirichlet[0], dirichlet[1], data)
 
 
 def blend_weights(k, liouville, wl, wd, wu, hm, hp, guard, limit, bl, bd, bu) -> int:
@@ -152,15 +160,18 @@ def drive_iterate(level, s, eps, derivative, fields, weights, u):
     return _c.drive_iterate(level, s, eps, derivative, fields, weights, u)
 
 
-def level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev) -> int:
-    """A drive level's S-independent arrays (``cu = speed_weights phi shape``, ``local_weights = speed_weights
-    shape``, ``shape_rel = shape / m_max``, ``shape_dev = (shape - m_max) / m_max``) written into the outputs,
-    after checking the stress field: 0 valid, 1 not finite, 2 pressure not positive, 3 shape negative."""
+def level_arrays(shape, pressure, weight, scale, operator, m_max, arrays) -> int:
+    """A drive level's S-independent arrays written into the rows of ``arrays`` (``LEVEL_ROWS`` x n), after
+    checking the stress field: the speed weights ``sw = scale quad weight`` (``quad`` the operator's
+    quadrature weights; the kinematics' ``speed_weights``), ``cu = sw phi shape``, ``local_weights = sw
+    shape``, ``shape_rel = shape / m_max``, ``shape_dev = (shape - m_max) / m_max``; ``operator`` is a
+    :class:`~ngflow.numerics.compact.SteadyOperator`'s ``data``. Returns 0 valid, 1 not finite, 2 pressure
+    not positive, 3 shape negative."""
     try:
-        return _c.level_arrays(shape, pressure, speed_weights, phi, m_max, cu, local_weights, shape_rel, shape_dev)
+        return _c.level_arrays(shape, pressure, weight, scale, operator, m_max, arrays)
     except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
-        arrays = [_vector(a) for a in (shape, pressure, speed_weights, phi)]
-        return _c.level_arrays(*arrays, float(m_max), cu, local_weights, shape_rel, shape_dev)
+        return _c.level_arrays(_vector(shape), _vector(pressure), _vector(weight), float(scale), operator,
+                               float(m_max), arrays)
 
 
 def drive_newton(level, s_y, log_target, t, rtol, maxiter, fields, weights, u):

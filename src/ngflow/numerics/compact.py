@@ -26,6 +26,14 @@ __all__ = ["SteadyOperator", "solve_fluidity"]
 
 #: Blend toward second order where a_+ Q h_+ (the size of an off-diagonal correction) exceeds this.
 M_MATRIX_LIMIT = 0.5
+#: The operator data's layout (``OP_*`` of the compiled kernels): rows of n, rows of n - 2, end weights.
+_FULL_ROWS, _INNER_ROWS, _ENDS_SIZE = _kernels.OP_FULL_ROWS, _kernels.OP_INNER_ROWS, _kernels.OP_ENDS_SIZE
+if ((_kernels.OP_SQRT_J, _kernels.OP_LIOUVILLE, _kernels.OP_BETA, _kernels.OP_PHI, _kernels.OP_WM, _kernels.OP_W0,
+     _kernels.OP_WP, _kernels.OP_QUAD) != tuple(range(_FULL_ROWS))
+        or (_kernels.OP_WL, _kernels.OP_WD, _kernels.OP_WU, _kernels.OP_DL0, _kernels.OP_D0, _kernels.OP_DU0,
+            _kernels.OP_HM, _kernels.OP_HP) != tuple(range(_INNER_ROWS))):
+    raise ImportError("ngflow.numerics.compact and the compiled kernels disagree on the operator's layout: "
+                      "reinstall the package (pip install -e .)")
 
 
 @dataclass
@@ -41,17 +49,22 @@ class SteadyOperator:
         n = x.size
         if n < 3:
             raise ValueError(f"the operator needs at least 3 nodes, got {n}")
-        # every mesh array in one compiled call (rows of three blocks, and the boundary data template)
-        full, inner, ends = _empty((8, n)), _empty((8, n - 2)), _empty((2, 3))
-        bc = _empty(_kernels.BC_SIZE)
-        self.guard, increasing = _kernels.steady_operator(x, self.polar, self.dirichlet, full, inner, ends, bc)
+        # every mesh array in one compiled call, into one vector (the OP_* layout, which a drive level reads
+        # whole): rows of n, rows of n - 2, the ends' derivative weights and the boundary data template
+        m = n - 2
+        full_end = _FULL_ROWS * n
+        inner_end = full_end + _INNER_ROWS * m
+        self.data = data = _empty(inner_end + _ENDS_SIZE + _kernels.BC_SIZE)
+        self.guard, increasing = _kernels.steady_operator(x, self.polar, self.dirichlet, data)
         # checked once per operator (cached with its mesh), read by every solve's self-check; without it the
-        # blocks are meaningless, so NaN (a solve on them fails as not finite)
+        # arrays are meaningless, so NaN (a solve on them fails as not finite)
         self.nodes_increasing = bool(increasing)
-        for block in (full, inner, ends, bc):
-            if not increasing:
-                block.fill(np.nan)
-            block.flags.writeable = False   # cached and shared: the rows below are read-only views
+        if not increasing:
+            data.fill(np.nan)
+        data.flags.writeable = False   # cached and shared: the views below are read-only, as views of it
+        full = data[:full_end].reshape(_FULL_ROWS, n)
+        inner = data[full_end:inner_end].reshape(_INNER_ROWS, m)
+        ends = data[inner_end:inner_end + _ENDS_SIZE]
         # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
         # (rows by index: unpacking an array iterates it to an IndexError, whose message costs a few us)
         self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = (
@@ -59,15 +72,25 @@ class SteadyOperator:
         # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
         self.sqrtJ, self.liouville, self.beta, self.phi = full[0], full[1], full[2], full[3]
         # fourth-order derivative and quadrature (numerics.quadrature)
-        self.deriv = (full[4], full[5], full[6], ends[0], ends[1])
+        self.deriv = (full[4], full[5], full[6], ends[:3], ends[3:])
         self.quad = full[7]
-        # the zero-flux closures' weights (A, B, C): u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 + C u''_2 exact
-        # to degree 4, from each end inwards; in the template of the drive iterate's boundary data
-        a, b = _kernels.BC_NEUMANN_A, _kernels.BC_NEUMANN_B
-        self.neu_left, self.neu_right = tuple(bc[a:a + 3].tolist()), tuple(bc[b:b + 3].tolist())
-        self.bc_template = bc
+        # the drive iterate's boundary data template, which holds the zero-flux closures' weights
+        self.bc_template = data[inner_end + _ENDS_SIZE:]
         if isinstance(self.x, np.ndarray):
             self.x.flags.writeable = False
+
+    @property
+    def neu_left(self) -> tuple:
+        """The zero-flux closure's weights (A, B, C) at ``a``: ``u_1 - u_0 - h1 u'_0 = A u''_0 + B u''_1 +
+        C u''_2`` exact to degree 4 (from each end inwards; :attr:`neu_right` at ``b``)."""
+        a = _kernels.BC_NEUMANN_A
+        return tuple(self.bc_template[a:a + 3].tolist())
+
+    @property
+    def neu_right(self) -> tuple:
+        """The zero-flux closure's weights at ``b`` (see :attr:`neu_left`)."""
+        b = _kernels.BC_NEUMANN_B
+        return tuple(self.bc_template[b:b + 3].tolist())
 
     def weights(self, k: np.ndarray):
         """Interior weights, blended toward second order only where the mesh under-resolves xi: the compact

@@ -154,10 +154,12 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
 
 
 #: The fields of :meth:`_Evaluator._level`, in its order, which must be the C's DRIVE_* order.
-_LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "SHAPE_DEV", "SHAPE_REL", "PRESSURE",
-          "SQRT_J", "LIOUVILLE", "WL", "WD", "WU", "DL0", "D0", "DU0", "HM", "HP", "GUARD", "LIMIT", "BC", "ENDS",
-          "CU", "LOCAL_INDEX", "LOCAL_WEIGHTS")
-if [_kernels.DRIVE["DRIVE_" + name] for name in _LEVEL] != list(range(_kernels.DRIVE["DRIVE_SIZE"])):
+_LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "PRESSURE", "ARRAYS", "OPERATOR",
+          "GUARD", "LIMIT", "ENDS", "LOCAL_INDEX")
+#: The rows of an evaluator's block of S-independent arrays (``_kernels.level_arrays``), in the C's order.
+_ARRAYS = ("SPEED_WEIGHTS", "CU", "LOCAL_WEIGHTS", "SHAPE_REL", "SHAPE_DEV")
+if ([_kernels.DRIVE["DRIVE_" + name] for name in _LEVEL] != list(range(_kernels.DRIVE["DRIVE_SIZE"]))
+        or [getattr(_kernels, "LEVEL_" + name) for name in _ARRAYS] != list(range(_kernels.LEVEL_ROWS))):
     raise ImportError("ngflow.solvers.steady and the compiled kernels disagree on the drive iterate's layout: "
                       "reinstall the package (pip install -e .)")
 _END_KINDS = {"local": _kernels.DRIVE["END_LOCAL"], "value": _kernels.DRIVE["END_VALUE"]}
@@ -207,16 +209,14 @@ class _Evaluator:
         self.kin = kin = pb.kin
         # the kinematics on the nodes, for the speed weights and the result's velocity
         self.weight, self.factor = kin.weight(x), kin.factor(x)
-        # V = factor(x_drive) * int weight * gamma_dot over the whole interval
-        self.speed_weights = kin.speed_weights(x, op.quad, case.drive_end, self.weight, self.factor)
         # mu / mu(S_y) = shape / shape_max; its distance from 1, kept apart to avoid cancellation near yield
         m_max = float(np.max(self.shape)) if pb.m_max is None else pb.m_max
-        # V = S cu @ u, V_loc = S local_weights @ g_loc, the shape ratios: one compiled pass that also checks
-        # the stress field on the solver's own nodes (a field can dip below zero between a case's probes)
-        n = x.size
-        blocks = _empty((4, n))   # (rows by index: unpacking an array ends in a costly IndexError)
-        self.cu, self.local_weights, self.shape_rel, self.shape_dev = blocks[0], blocks[1], blocks[2], blocks[3]
-        problem = _kernels.level_arrays(self.shape, self.pressure, self.speed_weights, op.phi, m_max, *blocks)
+        # V = factor(x_drive) * int weight * gamma_dot over the whole interval (the speed weights), V = S cu @ u,
+        # V_loc = S local_weights @ g_loc, the shape ratios: one compiled pass that also checks the stress
+        # field on the solver's own nodes (a field can dip below zero between a case's probes)
+        self.arrays = _empty((_kernels.LEVEL_ROWS, x.size))
+        problem = _kernels.level_arrays(self.shape, self.pressure, self.weight,
+                                        kin.speed_scale(self.factor, case.drive_end), op.data, m_max, self.arrays)
         if problem == 1:
             raise InputError("the case's stress field is not finite on its interval")
         if problem == 2:
@@ -227,6 +227,13 @@ class _Evaluator:
                              f"stress) at x = {x[i]:.6g}")
         self.blended = 0
         self.level = self._level(pb.ends)
+
+    # the rows of the S-independent block (see _ARRAYS)
+    speed_weights = property(lambda self: self.arrays[0], doc="``w`` with the drive-end speed ``V = w @ gamma_dot``")
+    cu = property(lambda self: self.arrays[1], doc="``V = S cu @ u``")
+    local_weights = property(lambda self: self.arrays[2], doc="``V_loc = S local_weights @ g_loc``")
+    shape_rel = property(lambda self: self.arrays[3], doc="``mu / mu(S_y)``")
+    shape_dev = property(lambda self: self.arrays[4], doc="``mu / mu(S_y) - 1``, without cancellation")
 
     def stress(self, s: float, eps: float | None = None):
         """Friction and its excess over yield at drive stress ``s``; with ``eps = s/S_y - 1`` given, the
@@ -253,12 +260,12 @@ class _Evaluator:
 
     def _level(self, ends) -> tuple:
         """The static data of the compiled drive iterate, in the ``_ckernels`` DRIVE_* layout (the order of
-        :data:`_LEVEL`, checked against the C at import), built once."""
+        :data:`_LEVEL`, checked against the C at import), built once: the operator's data and the block of
+        S-independent arrays go whole."""
         op = self.op
         return (self.law.index, self.law.params, self.law.exponents[0], np.empty(op.x.size), self.material.mu_s,
-                self.shape, self.shape_dev, self.shape_rel, self.pressure, op.sqrtJ, op.liouville, op.wl, op.wd,
-                op.wu, op.dl0, op.d0, op.du0, op.hm, op.hp, op.guard, M_MATRIX_LIMIT, op.bc_template,
-                ends, self.cu, self.local_law.index, self.local_weights)
+                self.shape, self.pressure, self.arrays, op.data, op.guard, M_MATRIX_LIMIT, ends,
+                self.local_law.index)
 
     def solve(self, s: float, derivative: bool, eps: float | None = None):
         """``(u, V, dV/dS or None)`` at drive stress ``s``, or None if the solve is not finite.
