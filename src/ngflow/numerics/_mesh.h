@@ -521,9 +521,32 @@ mesh_place(const MeshMap *map, const double *marks, const Py_ssize_t *cells, Py_
     return failed ? (failed == -3 ? -3 : -1) : bisections;
 }
 
+/* The floats of a list (of ``low`` to ``high`` of them) into dst: their count, or -1 with a Python error. */
+static Py_ssize_t
+float_list(PyObject *obj, double *dst, Py_ssize_t low, Py_ssize_t high, const char *name)
+{
+    if (!PyList_Check(obj)) {
+        PyErr_Format(PyExc_TypeError, "%s must be a list of floats", name);
+        return -1;
+    }
+    Py_ssize_t count = PyList_GET_SIZE(obj);
+    if (count < low || count > high) {
+        PyErr_Format(PyExc_ValueError, "%s must hold %zd to %zd floats, got %zd", name, low, high, count);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < count; i++) {
+        dst[i] = PyFloat_AsDouble(PyList_GET_ITEM(obj, i));
+        if (dst[i] == -1.0 && PyErr_Occurred()) {
+            return -1;
+        }
+    }
+    return count;
+}
+
 /* mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> as mesh_place (-1, -3),
  * or -2 when the map has no clustering (the nodes are then uniform: the caller's linspace).
  *
+ * ``params`` (MESH_SIZE) and ``centres`` (at most MESH_BATCH) are lists of floats.
  * The steps numerics.mesh.clustered_mesh documents, after its checks: with ``params`` holding every
  * MESH_* entry but the slope and the offset (zero there), phi(0) and phi(1) of the map without its uniform
  * part give the offset (phi(0) = 0) and the sum of the logs; the uniform part's slope is
@@ -540,9 +563,9 @@ py_mesh_build(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     Buffers b = {.count = 0};
     PyObject *result = NULL;
     Py_ssize_t m = -1, n = -1;
-    const double *given = input(&b, args[0], MESH_SIZE, "params");
-    const double *centres = given == NULL ? NULL : vector(&b, args[1], &m, 0, "centres");
-    if (centres == NULL) {
+    double given[MESH_SIZE], centres[MESH_BATCH];
+    if (float_list(args[0], given, MESH_SIZE, MESH_SIZE, "params") < 0 ||
+        (m = float_list(args[1], centres, 0, MESH_BATCH, "centres")) < 0) {
         goto done;
     }
     double uf = PyFloat_AsDouble(args[2]);

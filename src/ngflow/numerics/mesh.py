@@ -98,7 +98,7 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     if len(centres) > _MAX_INTERIOR:
         raise InputError(f"interior must hold at most {_MAX_INTERIOR} points inside the interval, got "
                          f"{len(centres)}")
-    p = [0.0] * _c.MESH_SIZE   # the MESH_* layout, made an array once
+    p = [0.0] * _c.MESH_SIZE   # the MESH_* layout (a list of floats: the C reads it as it is)
     p[_DA] = -1.0 if da is None else da
     p[_DB] = -1.0 if db is None else db
     p[_LB] = lb
@@ -115,8 +115,7 @@ def clustered_mesh(a: float, b: float, n: int, spacing_a: float | None = WALL_SP
     # (``_c.mesh_build``, which documents those steps); the smooth clustering's density is
     # 1/sqrt(di**2 + (z - zk)**2), its integral asinh((z - zk)/di)
     x = np.empty(n)   # x = a + length z, strictly increasing, checked in the same call
-    steps = _c.mesh_build(np.array(p), np.array(centres, dtype=float), uniform_fraction, interior_nodes,
-                          _INVERSION_TOL, a, b, x)
+    steps = _c.mesh_build(p, centres, uniform_fraction, interior_nodes, _INVERSION_TOL, a, b, x)
     if steps == -2:   # no clustering anywhere: uniform nodes
         return a + length * np.linspace(0.0, 1.0, n)
     if steps < 0:
