@@ -526,6 +526,37 @@ def test_steady_profile_is_its_formulas(from_end):
     np.testing.assert_array_equal(v, ref)
 
 
+@pytest.mark.parametrize("from_end", [False, True])
+@pytest.mark.parametrize("material", ["kk2012-disks", "hk2013-glass-beads"])
+def test_steady_fields_are_the_profile_and_the_law(from_end, material):
+    """A result's block of fields in one call, bit for bit mu and g_loc as given, steady_profile on the
+    operator's phi and derivative weights, and rheology.inertial_number of its shear rate (2D and 3D)."""
+    import ngflow
+    from ngflow import rheology as rh
+    from ngflow.numerics.compact import SteadyOperator
+
+    mat = ngflow.MATERIALS[material]
+    rng = np.random.default_rng(13)
+    n = 301
+    x = 2.0 + np.cumsum(rng.uniform(0.01, 0.2, n))
+    op = SteadyOperator(x, True, (True, True))
+    u, mu, gl, weight, factor = (rng.normal(size=n) for _ in range(5))
+    pressure = rng.uniform(0.5, 2.0, n)
+    law = K.CompiledLaw("inertial", mat)
+    out = K.steady_fields(x, op.data, u, mu, gl, pressure, weight, factor, from_end, law, np.empty((K.FIELD_ROWS, n)))
+    g, gdot, v = K.steady_profile(x, u, op.phi, mu, weight, factor, op.deriv, from_end)
+    with np.errstate(invalid="ignore"):
+        inertial = rh.inertial_number(gdot, pressure, mat)
+    for row, ref in ((K.FIELD_MU, mu), (K.FIELD_LOCAL_FLUIDITY, gl), (K.FIELD_FLUIDITY, g), (K.FIELD_SHEAR_RATE, gdot),
+                     (K.FIELD_VELOCITY, v), (K.FIELD_INERTIAL, inertial)):
+        np.testing.assert_array_equal(out[row], ref)
+    with pytest.raises(ValueError, match="inertial"):
+        K.steady_fields(x, op.data, u, mu, gl, pressure, weight, factor, from_end, K.CompiledLaw("local", mat),
+                        out)
+    with pytest.raises(ValueError, match="out"):
+        K.steady_fields(x, op.data, u, mu, gl, pressure, weight, factor, from_end, law, out[:-1])
+
+
 @pytest.mark.parametrize("polar", [False, True])
 def test_level_arrays_are_their_formulas_and_check_the_field(polar):
     """An evaluator's S-independent arrays in one pass, bit for bit the NumPy formulas (the speed weights

@@ -85,6 +85,19 @@ def test_compiled_law_is_the_numpy_law_bit_for_bit(name):
         assert _same(np.asarray(ref, dtype=float), got)
 
 
+@pytest.mark.parametrize("name", sorted(MATERIALS))
+def test_compiled_inertial_number_is_the_numpy_law_bit_for_bit(name):
+    """The inertial number of a solution's shear rate, I = gamma_dot t_i(P), compiled from the same law."""
+    material = MATERIALS[name]
+    _, pressure, excess = _inputs(material, seed=1)
+    shear_rate = np.abs(excess) * 3.0
+    shear_rate[:4] = [0.0, np.inf, np.nan, 1e-300]
+    with np.errstate(all="ignore"):
+        reference = rh.inertial_number(shear_rate, pressure, material)
+    (got,) = _kernels.CompiledLaw("inertial", material)(shear_rate, pressure)
+    assert _same(np.asarray(reference, dtype=float), got)
+
+
 def test_sub_yield_variant_is_chosen_by_the_material():
     """kk2012 (factor 2**(-2 alpha) below yield) and hk2013 (none) give different 1/xi**2 below yield only."""
     kk = MATERIALS["kk2012-disks-kk2012"]

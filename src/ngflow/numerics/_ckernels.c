@@ -53,6 +53,9 @@ enum { OP_ENDS_SIZE = 6 };
 /* rows of a drive level's S-independent block, (LEVEL_ROWS x n), that level_arrays writes */
 enum { LEVEL_SPEED_WEIGHTS = 0, LEVEL_CU, LEVEL_LOCAL_WEIGHTS, LEVEL_SHAPE_REL, LEVEL_SHAPE_DEV, LEVEL_ROWS };
 
+/* rows of a steady solution's block of fields, (FIELD_ROWS x n), that steady_fields writes */
+enum { FIELD_MU = 0, FIELD_FLUIDITY, FIELD_LOCAL_FLUIDITY, FIELD_SHEAR_RATE, FIELD_INERTIAL, FIELD_VELOCITY, FIELD_ROWS };
+
 /* ------------------------------------------------------------------------------------------------------ */
 /* argument handling                                                                                      */
 
@@ -1593,6 +1596,81 @@ done:
     return result;
 }
 
+/* steady_fields(x, operator, u, mu, gl, pressure, weight, factor, from_end, law_index, params, out) -> None
+ *
+ * A steady solution's fields in one call, into the rows of ``out`` (FIELD_ROWS x n, FIELD_* layout): the
+ * friction ``mu`` and the local fluidity ``gl`` (copied), the profiles of steady_profile (g = phi u,
+ * gdot = mu g, v = factor F with F the cumulative integral of weight gdot from the fixed end, ``from_end``:
+ * end b; phi and the derivative weights read from the operator's data, OP_* layout) and the inertial
+ * number of gdot and ``pressure`` by the generated law kernel ``law_index`` (its 'inertial' kernel). */
+static PyObject *
+py_steady_fields(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (check_nargs("steady_fields", nargs, 12) < 0) {
+        return NULL;
+    }
+    const LawKernel *law;
+    if (law_index(args[9], &law) < 0) {
+        return NULL;
+    }
+    if (law->n_stages != 1 || law->n_inputs != 2 || law->n_outputs != 1) {
+        PyErr_SetString(PyExc_ValueError, "steady_fields needs the law kernel 'inertial'");
+        return NULL;
+    }
+    Buffers b = {.count = 0};
+    PyObject *result = NULL;
+    Py_ssize_t n = -1;
+    const double *x = vector(&b, args[0], &n, 0, "x");
+    if (x == NULL || check_nodes(n) < 0) {
+        goto done;
+    }
+    const double *op = any_block(&b, args[1], OP_SIZE(n), 0, "the operator's data");
+    if (op == NULL) {
+        goto done;
+    }
+    const double *in[6];
+    static const char *names[] = {"u", "mu", "gl", "pressure", "weight", "factor"};
+    for (int j = 0; j < 6; j++) {
+        if ((in[j] = input(&b, args[2 + j], n, names[j])) == NULL) {
+            goto done;
+        }
+    }
+    int from_end = PyObject_IsTrue(args[8]);
+    const double *par;
+    double *out;
+    if (from_end < 0 || (par = input(&b, args[10], LAW_NPARAMS, "params")) == NULL ||
+        (out = block(&b, args[11], FIELD_ROWS * n, "out")) == NULL) {
+        goto done;
+    }
+    double *work = malloc(3 * (size_t)n * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    const double *u = in[0], *mu = in[1], *gl = in[2], *pressure = in[3], *weight = in[4], *factor = in[5];
+    double *g = out + FIELD_FLUIDITY * n, *gdot = out + FIELD_SHEAR_RATE * n, *v = out + FIELD_VELOCITY * n;
+    memcpy(out + FIELD_MU * n, mu, (size_t)n * sizeof(double));
+    memcpy(out + FIELD_LOCAL_FLUIDITY * n, gl, (size_t)n * sizeof(double));
+    const double *ends = OP_ENDS(op, n);
+    Derivative D = {OP_FULL(op, n, OP_WM), OP_FULL(op, n, OP_W0), OP_FULL(op, n, OP_WP), ends, ends + 3};
+    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
+    profile_fields(n, u, OP_FULL(op, n, OP_PHI), mu, weight, g, gdot, f);
+    cumulative_core(n, x, &D, f, 1, from_end, work, v);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        v[i] = factor[i] * v[i];
+    }
+    const double *law_in[2] = {gdot, pressure};
+    double *law_out[1] = {out + FIELD_INERTIAL * n};
+    law->stage[0](n, par, law_in, law_out);
+    Py_END_ALLOW_THREADS
+    free(work);
+    result = Py_NewRef(Py_None);
+done:
+    release_all(&b);
+    return result;
+}
+
 static PyObject *
 py_cumulative_integral(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -2288,6 +2366,9 @@ static PyMethodDef methods[] = {
     {"steady_profile", (PyCFunction)(void (*)(void))py_steady_profile, METH_FASTCALL,
      "steady_profile(x, u, phi, mu, weight, factor, wm, w0, wp, ends, ends_r, from_end, g, gdot, v) -> None\n\n"
      "The steady solution's fluidity, shear rate and velocity profiles in one call."},
+    {"steady_fields", (PyCFunction)(void (*)(void))py_steady_fields, METH_FASTCALL,
+     "steady_fields(x, operator, u, mu, gl, pressure, weight, factor, from_end, law_index, params, out) -> None\n\n"
+     "A steady solution's fields in one call; see ngflow.numerics._kernels.steady_fields."},
     {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
      "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
     {"steady_check", (PyCFunction)(void (*)(void))py_steady_check, METH_FASTCALL,
@@ -2338,6 +2419,9 @@ exec_module(PyObject *m)
         {"LEVEL_SPEED_WEIGHTS", LEVEL_SPEED_WEIGHTS}, {"LEVEL_CU", LEVEL_CU},
         {"LEVEL_LOCAL_WEIGHTS", LEVEL_LOCAL_WEIGHTS}, {"LEVEL_SHAPE_REL", LEVEL_SHAPE_REL},
         {"LEVEL_SHAPE_DEV", LEVEL_SHAPE_DEV}, {"LEVEL_ROWS", LEVEL_ROWS},
+        {"FIELD_MU", FIELD_MU}, {"FIELD_FLUIDITY", FIELD_FLUIDITY}, {"FIELD_LOCAL_FLUIDITY", FIELD_LOCAL_FLUIDITY},
+        {"FIELD_SHEAR_RATE", FIELD_SHEAR_RATE}, {"FIELD_INERTIAL", FIELD_INERTIAL},
+        {"FIELD_VELOCITY", FIELD_VELOCITY}, {"FIELD_ROWS", FIELD_ROWS},
     };
     for (size_t i = 0; i < sizeof(constants) / sizeof(constants[0]); i++) {
         if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) {

@@ -39,10 +39,14 @@ from ._ckernels import (  # noqa: F401
     OP_WL, OP_WD, OP_WU, OP_DL0, OP_D0, OP_DU0, OP_HM, OP_HP, OP_INNER_ROWS, OP_ENDS_SIZE,
     LEVEL_SPEED_WEIGHTS, LEVEL_CU, LEVEL_LOCAL_WEIGHTS, LEVEL_SHAPE_REL, LEVEL_SHAPE_DEV, LEVEL_ROWS,
 )
+# rows of a steady solution's block of fields (steady_fields)
+from ._ckernels import (  # noqa: F401
+    FIELD_MU, FIELD_FLUIDITY, FIELD_LOCAL_FLUIDITY, FIELD_SHEAR_RATE, FIELD_INERTIAL, FIELD_VELOCITY, FIELD_ROWS,
+)
 
 __all__ = [
     "iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile",
-    "profile_check", "steady_check", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays",
+    "profile_check", "steady_check", "steady_fields", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays",
     "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
@@ -202,6 +206,20 @@ def steady_profile(x, u, phi, mu, weight, factor, deriv, from_end: bool):
     return out[0], out[1], out[2]
 
 
+def steady_fields(x, operator, u, mu, gl, pressure, weight, factor, from_end: bool, inertial, out):
+    """A steady solution's fields into the rows of ``out`` (``FIELD_ROWS`` x n, ``FIELD_*``): ``mu`` and
+    ``gl`` copied, ``(g, gdot, v)`` of :func:`steady_profile` (``phi`` and the derivative diagonals read from
+    ``operator``, a :class:`~ngflow.numerics.compact.SteadyOperator`'s ``data``) and the inertial number of
+    ``gdot`` and ``pressure`` by ``inertial``, the material's ``CompiledLaw("inertial", ...)``, in one call."""
+    try:
+        _c.steady_fields(x, operator, u, mu, gl, pressure, weight, factor, from_end, inertial.index, inertial.params,
+                         out)
+    except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
+        arrays = [_vector(a) for a in (x, operator, u, mu, gl, pressure, weight, factor)]
+        _c.steady_fields(*arrays, bool(from_end), inertial.index, inertial.params, out)
+    return out
+
+
 def profile_check(g, v, factor, fixed_at_b: bool) -> int:
     """The steady self-check's sign and shape tests in one pass: 0 valid, 1 ``g < 0`` somewhere, 2 the
     speed ``v / factor`` is not zero at the fixed wall (end b if ``fixed_at_b``, else a), 3 it is not
@@ -241,7 +259,8 @@ class CompiledLaw:
 
     ``CompiledLaw("nonlocal", material)(mu, pressure, excess)`` returns what
     ``rheology.nonlocal_coefficients(mu, pressure, material, excess)`` returns, bit for bit, in one or two C
-    loops instead of ~20 NumPy calls; ``"local"`` is ``rheology.local_fluidity_derivatives``. The C is
+    loops instead of ~20 NumPy calls; ``"local"`` is ``rheology.local_fluidity_derivatives`` and
+    ``"inertial"`` (inputs ``shear_rate, pressure``) ``rheology.inertial_number``. The C is
     generated from the Python law by :mod:`ngflow.numerics._lawgen` (the law is written once); the array
     power ``|mu - mu_s|**(2 alpha)`` is left to NumPy between the loops, which evaluates it with SIMD code
     (see there). Inputs are float64 vectors of one length (``excess`` is ``mu - mu_s`` formed by the caller).

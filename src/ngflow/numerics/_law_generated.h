@@ -14,7 +14,7 @@ typedef void (*law_exponent_fn)(const double *, double *);
 
 #define LAW_NPARAMS 8
 #define LAW_NVARIANTS 4
-#define LAW_NKERNELS 2
+#define LAW_NKERNELS 3
 #define LAW_MAX_STAGES 2
 #define LAW_MAX_ARRAYS 8
 
@@ -338,7 +338,51 @@ law_local_3d_plain_stage0(Py_ssize_t n, const double *par, const double *const *
     law_local_3d_plain_stage0_loop(n, par, in[0], in[1], in[2], out[0], out[1], out[2]);
 }
 
-static const char *const LAW_KERNEL_NAMES[LAW_NKERNELS] = {"nonlocal", "local"};
+static void
+law_inertial_2d_plain_stage0_loop(Py_ssize_t n, const double *restrict par,
+        const double *restrict in0, const double *restrict in1, double *restrict out0)
+{
+    (void)par;
+    const double p5 = par[5];   /* mass */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double t10 = p5 / in1[i];
+        const double t11 = sqrt(t10);
+        const double t12 = in0[i] * t11;
+        out0[i] = t12;
+    }
+}
+
+static void
+law_inertial_2d_plain_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
+{
+    (void)in;
+    law_inertial_2d_plain_stage0_loop(n, par, in[0], in[1], out[0]);
+}
+
+static void
+law_inertial_3d_plain_stage0_loop(Py_ssize_t n, const double *restrict par,
+        const double *restrict in0, const double *restrict in1, double *restrict out0)
+{
+    (void)par;
+    const double p3 = par[3];   /* d */
+    const double p6 = par[6];   /* density */
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double t10 = p6 / in1[i];
+        const double t11 = sqrt(t10);
+        const double t12 = p3 * t11;
+        const double t13 = in0[i] * t12;
+        out0[i] = t13;
+    }
+}
+
+static void
+law_inertial_3d_plain_stage0(Py_ssize_t n, const double *par, const double *const *in, double *const *out)
+{
+    (void)in;
+    law_inertial_3d_plain_stage0_loop(n, par, in[0], in[1], out[0]);
+}
+
+static const char *const LAW_KERNEL_NAMES[LAW_NKERNELS] = {"nonlocal", "local", "inertial"};
 static const char *const LAW_PARAMETER_NAMES[LAW_NPARAMS] = {"mu_s", "b", "A", "d", "alpha", "mass", "density", "subyield_scale"};
 /* variant: (dimension, sub-yield factor applied) */
 static const int LAW_VARIANTS[LAW_NVARIANTS][2] = {{2, 0}, {2, 1}, {3, 0}, {3, 1}};
@@ -361,4 +405,12 @@ static const LawKernel LAW_TABLE[LAW_NKERNELS * LAW_NVARIANTS] = {
     {3, 3, 1, {0, 0}, {law_local_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
     /* local, dimension 3, sub-yield factor applied */
     {3, 3, 1, {0, 0}, {law_local_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
+    /* inertial, dimension 2, sub-yield factor none */
+    {2, 1, 1, {0, 0}, {law_inertial_2d_plain_stage0, NULL}, law_local_2d_plain_exponents},
+    /* inertial, dimension 2, sub-yield factor applied */
+    {2, 1, 1, {0, 0}, {law_inertial_2d_plain_stage0, NULL}, law_local_2d_plain_exponents},
+    /* inertial, dimension 3, sub-yield factor none */
+    {2, 1, 1, {0, 0}, {law_inertial_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
+    /* inertial, dimension 3, sub-yield factor applied */
+    {2, 1, 1, {0, 0}, {law_inertial_3d_plain_stage0, NULL}, law_local_2d_plain_exponents},
 };

@@ -160,18 +160,22 @@ _ops.register_ops(lambda v: isinstance(v, Symbol), SYMBOLIC)
 
 @dataclass(frozen=True)
 class Kernel:
-    """A law function to compile: its name here, the function, its array inputs and its outputs."""
+    """A law function to compile: its name here, the function, its array inputs and its outputs; the
+    function takes the inputs in order with the material inserted at position ``material_at``."""
 
     name: str
     function: object
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
+    material_at: int = 2
 
 
-#: The law functions the steady solver calls in its loops (inputs: friction, pressure, excess mu - mu_s).
+#: The law functions the steady solver calls in its loops (inputs: friction, pressure, excess mu - mu_s),
+#: then the inertial number of its result (appended: the kernels' table indices above stay as they were).
 KERNELS = (
     Kernel("nonlocal", laws.nonlocal_coefficients, ("mu", "pressure", "excess"), ("k", "dk", "gl", "dgl")),
     Kernel("local", laws.local_fluidity_derivatives, ("mu", "pressure", "excess"), ("gl", "dgl", "dgl_dp")),
+    Kernel("inertial", laws.inertial_number, ("shear_rate", "pressure"), ("inertial",)),
 )
 
 #: Variants: (dimension, subyield_scale != 1).
@@ -185,8 +189,10 @@ def trace(kernel: Kernel, dimension: int, below: bool):
     inputs = []
     for i, _ in enumerate(kernel.inputs):
         inputs.append(graph.add("input", (i,), True))
-    mu, pressure, excess = inputs   # every kernel is f(mu, pressure, material, excess)
-    outputs = tuple(kernel.function(mu, pressure, material, excess))
+    args = list(inputs)
+    args.insert(kernel.material_at, material)   # e.g. f(mu, pressure, material, excess)
+    result = kernel.function(*args)
+    outputs = (result,) if isinstance(result, Symbol) else tuple(result)
     if len(outputs) != len(kernel.outputs):
         raise TypeError(f"{kernel.name}: the law returned {len(outputs)} values, expected {len(kernel.outputs)}")
     ids = []

@@ -32,7 +32,6 @@ import math
 
 import numpy as np
 
-from .. import rheology as rh
 from ..defaults import MAXITER, POINTS, RTOL, WALL_SPACING, YIELD_SPACING
 from ..errors import MESSAGES, InputError, check_int, check_real
 from ..cases.base import FlowCase
@@ -158,12 +157,22 @@ _LEVEL = ("LAW_INDEX", "LAW_PARAMS", "EXPONENT", "BASE", "MU_S", "SHAPE", "PRESS
           "GUARD", "LIMIT", "ENDS", "LOCAL_INDEX")
 #: The rows of an evaluator's block of S-independent arrays (``_kernels.level_arrays``), in the C's order.
 _ARRAYS = ("SPEED_WEIGHTS", "CU", "LOCAL_WEIGHTS", "SHAPE_REL", "SHAPE_DEV")
+#: The rows of a result's block of fields (``_kernels.steady_fields``), in the C's order.
+_FIELDS = ("MU", "FLUIDITY", "LOCAL_FLUIDITY", "SHEAR_RATE", "INERTIAL", "VELOCITY")
 if ([_kernels.DRIVE["DRIVE_" + name] for name in _LEVEL] != list(range(_kernels.DRIVE["DRIVE_SIZE"]))
-        or [getattr(_kernels, "LEVEL_" + name) for name in _ARRAYS] != list(range(_kernels.LEVEL_ROWS))):
+        or [getattr(_kernels, "LEVEL_" + name) for name in _ARRAYS] != list(range(_kernels.LEVEL_ROWS))
+        or [getattr(_kernels, "FIELD_" + name) for name in _FIELDS] != list(range(_kernels.FIELD_ROWS))):
     raise ImportError("ngflow.solvers.steady and the compiled kernels disagree on the drive iterate's layout: "
                       "reinstall the package (pip install -e .)")
 _END_KINDS = {"local": _kernels.DRIVE["END_LOCAL"], "value": _kernels.DRIVE["END_VALUE"]}
 _END_OTHER = _kernels.DRIVE["END_OTHER"]
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_laws(material) -> tuple:
+    """The compiled nonlocal law, local law and inertial number of a (hashable, frozen) material: one
+    look-up a solve."""
+    return tuple(_kernels.compiled_law(kernel, material) for kernel in ("nonlocal", "local", "inertial"))
 
 
 class _Problem:
@@ -171,14 +180,13 @@ class _Problem:
     conditions and their drive-iterate codes, the kinematics, the drive and the friction at yield (read once
     per solve, not once per mesh level)."""
 
-    __slots__ = ("case", "material", "law", "local_law", "bcs", "ends", "kin", "drive", "m_max")
+    __slots__ = ("case", "material", "law", "local_law", "inertial", "bcs", "ends", "kin", "drive", "m_max")
 
     def __init__(self, case: FlowCase, drive=None):
         self.case = case
         self.material = material = case.material.dimensionless()
         # the law's loops compiled from ngflow.rheology.laws (bit for bit the NumPy evaluation, ~2x faster)
-        self.law = _kernels.compiled_law("nonlocal", material)
-        self.local_law = _kernels.compiled_law("local", material)
+        self.law, self.local_law, self.inertial = _compiled_laws(material)
         self.bcs = bcs = case.boundary_conditions()
         ends = []
         for bc in bcs:
@@ -200,7 +208,7 @@ class _Evaluator:
         pb = _Problem(case) if problem is None else problem
         self.case = case
         self.material = pb.material
-        self.law, self.local_law = pb.law, pb.local_law
+        self.law, self.local_law, self.inertial = pb.law, pb.local_law, pb.inertial
         self.bcs = pb.bcs
         self.op = op
         x = op.x
@@ -453,19 +461,19 @@ def _newton(ev: _Evaluator, s_y: float, log_target: float, t: float, rtol: float
 def _build_result(case, ev: _Evaluator, x, s, eps, u, status, niter, residual, speed) -> SteadyResult:
     op = ev.op
     p = ev.pressure
-    mat = ev.material
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
-        fields = last[2]                       # the accepted iterate's own (copied: the result would
-        gl, mu = fields[2].copy(), fields[4].copy()   # otherwise keep all six of the iterate's rows alive)
+        rows = last[2]                         # the accepted iterate's own (copied into the result's block:
+        mu, gl = rows[4], rows[2]              # it would otherwise keep all six of the iterate's rows alive)
     else:                                      # (a static case: no iterate)
         mu, excess = ev.stress(s, eps)
         gl = ev.local_law(mu, p, excess)[0]
-    kin = ev.kin
-    # g = phi u, gdot = mu g, v = factor * the integral of weight * gdot from the fixed wall (so that slow
-    # creep keeps its relative precision; numerics.quadrature.cumulative_integral): one compiled call
-    g, gdot, v = _kernels.steady_profile(x, u, op.phi, mu, ev.weight, ev.factor, op.deriv, kin.fixed_end == "b")
-    inertial = rh.inertial_number(gdot, p, mat)
+    # mu and g_loc; g = phi u, gdot = mu g, v = factor * the integral of weight * gdot from the fixed wall (so
+    # that slow creep keeps its relative precision; numerics.quadrature.cumulative_integral); the inertial
+    # number (rheology.inertial_number, compiled): one compiled call into one block
+    out = _kernels.steady_fields(x, op.data, u, mu, gl, p, ev.weight, ev.factor, ev.kin.fixed_end == "b",
+                                 ev.inertial, _empty((_kernels.FIELD_ROWS, x.size)))
+    mu, g, gl, gdot, inertial, v = out[0], out[1], out[2], out[3], out[4], out[5]
     fields = dict(mu=mu, pressure=p, fluidity=g, local_fluidity=gl, shear_rate=gdot,
                   inertial_number=inertial, velocity=v)
     problem = _self_check(case, ev, s, eps, u, fields, speed, status)
