@@ -654,12 +654,15 @@ def test_steady_check_is_the_kernels_it_fuses(ends):
     """The self-check's one call gives first_nonfinite, profile_check and the row residual (the interior
     rows, and |u_end - value| / (|value| + floor) at each Dirichlet end given) exactly, each found whatever
     the others find, and NaN in any row gives NaN."""
+    from ngflow.numerics.compact import SteadyOperator
+
     rng = np.random.default_rng(17)
     n = 257
-    x = np.cumsum(rng.uniform(0.5, 1.5, n))
-    wl, wd, wu, dl0, d0, du0, _ = K.compact_weights(x)
-    k, gl, sj, c = rng.uniform(0.0, 2.0, n), rng.uniform(0.0, 1.0, n), rng.uniform(1.0, 2.0, n), \
-        rng.uniform(0.0, 0.1, n)
+    x = 5.0 + np.cumsum(rng.uniform(0.5, 1.5, n))
+    op = SteadyOperator(x, True, (True, True))      # sqrt(J), the Liouville term, dl0 and du0: the operator's
+    sj, c, dl0, du0 = op.sqrtJ, op.liouville, op.dl0, op.du0
+    wl, wd, wu = (rng.uniform(0.1, 1.0, n - 2) for _ in range(3))   # (as blended by an iterate: any)
+    k, gl = rng.uniform(0.0, 2.0, n), rng.uniform(0.0, 1.0, n)
     u, g, factor = rng.uniform(0.5, 1.5, n), rng.uniform(0.0, 1.0, n), rng.uniform(1.0, 2.0, n)
     v = factor * np.linspace(1.0, 0.0, n)
     floor = 1e-280
@@ -671,7 +674,7 @@ def test_steady_check_is_the_kernels_it_fuses(ends):
         return K.first_nonfinite(*arrays), K.profile_check(g, v, factor, True), worst
 
     def check(arrays, u, g, v):
-        got = K.steady_check(arrays, u, g, v, factor, True, k, gl, sj, c, wl, wd, wu, dl0, du0, floor, *ends)
+        got = K.steady_check(arrays, u, g, v, factor, True, k, gl, op.data, wl, wd, wu, floor, *ends)
         ref = reference(arrays, u, g, v)
         assert got[:2] == ref[:2]
         assert got[2] == ref[2] or (math.isnan(got[2]) and math.isnan(ref[2]))

@@ -2079,23 +2079,25 @@ end_row(PyObject *value, double u_end, double floor_, int *error)
     return fabs(u_end - v) / (fabs(v) + floor_);
 }
 
-/* steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, sqrt_j, liouville, wl, wd, wu, dl0, du0, floor,
- *              value_a, value_b) -> (first non-finite array, profile code, largest row residual)
+/* steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a, value_b)
+ *     -> (first non-finite array, profile code, largest row residual)
  *
  * The steady self-check's compiled tests in one call, each the kernel it fuses: first_nonfinite over the
  * tuple ``arrays``; profile_check(g, v, factor, fixed_at_b); and the largest relative residual of the
- * discrete equations: row_residual's interior rows and, at an end whose ``value`` (u there, derived by the
- * caller from the boundary condition) is given rather than None, |u_end - value| / (|value| + floor). NaN
- * in any row gives NaN. Every test runs whatever the others find: the caller reports them in its order. */
+ * discrete equations: row_residual's interior rows (sqrt(J), the Liouville term, dl0 and du0 read from the
+ * operator's data, OP_* layout; wl, wd, wu given, as the iterate blended them) and, at an end whose
+ * ``value`` (u there, derived by the caller from the boundary condition) is given rather than None,
+ * |u_end - value| / (|value| + floor). NaN in any row gives NaN. Every test runs whatever the others find:
+ * the caller reports them in its order. */
 static PyObject *
 py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("steady_check", nargs, 18) < 0) {
+    if (check_nargs("steady_check", nargs, 15) < 0) {
         return NULL;
     }
     PyObject *arrays = args[0];
-    if (!PyTuple_Check(arrays) || PyTuple_GET_SIZE(arrays) > MAX_BUFFERS - 16) {
-        PyErr_Format(PyExc_TypeError, "steady_check: arrays must be a tuple of at most %d arrays", MAX_BUFFERS - 16);
+    if (!PyTuple_Check(arrays) || PyTuple_GET_SIZE(arrays) > MAX_BUFFERS - 12) {
+        PyErr_Format(PyExc_TypeError, "steady_check: arrays must be a tuple of at most %d arrays", MAX_BUFFERS - 12);
         return NULL;
     }
     Buffers b = {.count = 0};
@@ -2114,28 +2116,32 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (u == NULL || check_nodes(n) < 0) {
         goto done;
     }
-    const double *full[7];
-    static const int full_at[] = {2, 3, 4, 6, 7, 8, 9};
-    static const char *full_names[] = {"g", "v", "factor", "k", "gl", "sqrt_j", "liouville"};
-    for (int i = 0; i < 7; i++) {
+    const double *full[5];
+    static const int full_at[] = {2, 3, 4, 6, 7};
+    static const char *full_names[] = {"g", "v", "factor", "k", "gl"};
+    for (int i = 0; i < 5; i++) {
         if ((full[i] = input(&b, args[full_at[i]], n, full_names[i])) == NULL) {
             goto done;
         }
     }
-    const double *inner[5];
-    static const char *inner_names[] = {"wl", "wd", "wu", "dl0", "du0"};
-    for (int i = 0; i < 5; i++) {
-        if ((inner[i] = input(&b, args[10 + i], n - 2, inner_names[i])) == NULL) {
+    const double *op = any_block(&b, args[8], OP_SIZE(n), 0, "the operator's data");
+    if (op == NULL) {
+        goto done;
+    }
+    const double *inner[3];
+    static const char *inner_names[] = {"wl", "wd", "wu"};
+    for (int i = 0; i < 3; i++) {
+        if ((inner[i] = input(&b, args[9 + i], n - 2, inner_names[i])) == NULL) {
             goto done;
         }
     }
     int fixed_at_b = PyObject_IsTrue(args[5]);
-    double floor_ = PyFloat_AsDouble(args[15]);
+    double floor_ = PyFloat_AsDouble(args[12]);
     if (fixed_at_b < 0 || (floor_ == -1.0 && PyErr_Occurred())) {
         goto done;
     }
     int error = 0;
-    double row_a = end_row(args[16], u[0], floor_, &error), row_b = end_row(args[17], u[n - 1], floor_, &error);
+    double row_a = end_row(args[13], u[0], floor_, &error), row_b = end_row(args[14], u[n - 1], floor_, &error);
     if (error) {
         goto done;
     }
@@ -2154,8 +2160,9 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
     }
     shape = profile_core(n, full[0], full[1], full[2], fixed_at_b, work);
-    worst = row_residual_core(n, full[3], full[4], full[5], full[6], u, inner[0], inner[1], inner[2], inner[3],
-                              inner[4], floor_, work);
+    worst = row_residual_core(n, full[3], full[4], OP_FULL(op, n, OP_SQRT_J), OP_FULL(op, n, OP_LIOUVILLE), u,
+                              inner[0], inner[1], inner[2], OP_INNER(op, n, OP_DL0), OP_INNER(op, n, OP_DU0), floor_,
+                              work);
     /* the ends' rows (NaN anywhere stays NaN) */
     for (int e = 0; e < 2; e++) {
         double row = e == 0 ? row_a : row_b;
@@ -2372,8 +2379,8 @@ static PyMethodDef methods[] = {
     {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
      "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
     {"steady_check", (PyCFunction)(void (*)(void))py_steady_check, METH_FASTCALL,
-     "steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, sqrt_j, liouville, wl, wd, wu, dl0, du0, floor, "
-     "value_a, value_b) -> (first non-finite array, profile code, largest row residual)\n\n"
+     "steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a, value_b)"
+     " -> (first non-finite array, profile code, largest row residual)\n\n"
      "The steady self-check's compiled tests in one call; see ngflow.numerics._kernels.steady_check."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,
      "first_nonfinite(*arrays) -> int\n\nIndex of the first array holding a NaN or an infinity, else -1."},

@@ -36,9 +36,33 @@ if ((_kernels.OP_SQRT_J, _kernels.OP_LIOUVILLE, _kernels.OP_BETA, _kernels.OP_PH
                       "reinstall the package (pip install -e .)")
 
 
+class _View:
+    """A named read-only view of an operator's data, made on first use and then kept as an instance attribute
+    (a solve's compiled calls read the data whole, so most operators never need most of their views)."""
+
+    def __init__(self, make):
+        self.make = make
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, op, owner=None):
+        if op is None:
+            return self
+        view = op.__dict__[self.name] = self.make(op)
+        return view
+
+
+def _row(block: str, i: int) -> _View:
+    return _View(lambda op: getattr(op, block)[i])
+
+
 @dataclass
 class SteadyOperator:
-    """Everything about the discrete operator that depends only on the mesh, metric and boundary kinds."""
+    """Everything about the discrete operator that depends only on the mesh, metric and boundary kinds.
+
+    ``data`` holds every mesh array in the ``OP_*`` layout of the compiled kernels; the named arrays below
+    are read-only views of it."""
 
     x: np.ndarray
     polar: bool
@@ -49,35 +73,34 @@ class SteadyOperator:
         n = x.size
         if n < 3:
             raise ValueError(f"the operator needs at least 3 nodes, got {n}")
-        # every mesh array in one compiled call, into one vector (the OP_* layout, which a drive level reads
-        # whole): rows of n, rows of n - 2, the ends' derivative weights and the boundary data template
-        m = n - 2
-        full_end = _FULL_ROWS * n
-        inner_end = full_end + _INNER_ROWS * m
-        self.data = data = _empty(inner_end + _ENDS_SIZE + _kernels.BC_SIZE)
+        # every mesh array in one compiled call, into one vector (the OP_* layout, which the compiled drive
+        # level, result and self-check read whole): rows of n, rows of n - 2, the ends' derivative weights and
+        # the boundary data template
+        self.data = data = _empty(_FULL_ROWS * n + _INNER_ROWS * (n - 2) + _ENDS_SIZE + _kernels.BC_SIZE)
         self.guard, increasing = _kernels.steady_operator(x, self.polar, self.dirichlet, data)
         # checked once per operator (cached with its mesh), read by every solve's self-check; without it the
         # arrays are meaningless, so NaN (a solve on them fails as not finite)
         self.nodes_increasing = bool(increasing)
         if not increasing:
             data.fill(np.nan)
-        data.flags.writeable = False   # cached and shared: the views below are read-only, as views of it
-        full = data[:full_end].reshape(_FULL_ROWS, n)
-        inner = data[full_end:inner_end].reshape(_INNER_ROWS, m)
-        ends = data[inner_end:inner_end + _ENDS_SIZE]
-        # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
-        # (rows by index: unpacking an array iterates it to an IndexError, whose message costs a few us)
-        self.wl, self.wd, self.wu, self.dl0, self.d0, self.du0, self.hm, self.hp = (
-            inner[0], inner[1], inner[2], inner[3], inner[4], inner[5], inner[6], inner[7])
-        # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
-        self.sqrtJ, self.liouville, self.beta, self.phi = full[0], full[1], full[2], full[3]
-        # fourth-order derivative and quadrature (numerics.quadrature)
-        self.deriv = (full[4], full[5], full[6], ends[:3], ends[3:])
-        self.quad = full[7]
-        # the drive iterate's boundary data template, which holds the zero-flux closures' weights
-        self.bc_template = data[inner_end + _ENDS_SIZE:]
+        data.flags.writeable = False   # cached and shared: its views are read-only too
         if isinstance(self.x, np.ndarray):
             self.x.flags.writeable = False
+
+    # the blocks of rows of n and of n - 2, and the ends' one-sided derivative weights (3 each)
+    _full = _View(lambda op: op.data[:_FULL_ROWS * op.x.size].reshape(_FULL_ROWS, op.x.size))
+    _inner = _View(lambda op: op.data[_FULL_ROWS * op.x.size:_FULL_ROWS * op.x.size
+                                      + _INNER_ROWS * (op.x.size - 2)].reshape(_INNER_ROWS, op.x.size - 2))
+    _ends = _View(lambda op: op.data[-_ENDS_SIZE - _kernels.BC_SIZE:-_kernels.BC_SIZE])
+    # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
+    wl, wd, wu, dl0, d0, du0, hm, hp = (_row("_inner", i) for i in range(_INNER_ROWS))
+    # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
+    sqrtJ, liouville, beta, phi = (_row("_full", i) for i in range(4))
+    # fourth-order derivative (wm, w0, wp, ends, ends_r) and quadrature (numerics.quadrature)
+    deriv = _View(lambda op: (op._full[4], op._full[5], op._full[6], op._ends[:3], op._ends[3:]))
+    quad = _row("_full", 7)
+    #: the drive iterate's boundary data template, which holds the zero-flux closures' weights
+    bc_template = _View(lambda op: op.data[-_kernels.BC_SIZE:])
 
     @property
     def neu_left(self) -> tuple:

@@ -291,11 +291,10 @@ class _Evaluator:
         return u, speed, (dspeed if derivative else None)
 
     def accept(self, s, eps, fields, weights, blended):
-        """Keep an iterate's fields (k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s) and weights for its result and
-        self-check, which would otherwise compute them again."""
+        """Keep an iterate's fields (k, dk, g_loc, dg_loc/dmu, mu, mu - mu_s) and weights (its blended rows, or
+        None: the operator's own) for its result and self-check, which would otherwise compute them again."""
         self.blended = blended
-        w = (weights[0], weights[1], weights[2]) if blended else (self.op.wl, self.op.wd, self.op.wu)
-        self.last_rows = (s, eps, fields, w)
+        self.last_rows = (s, eps, fields, weights if blended else None)
 
 
 def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, maxiter: int = MAXITER,
@@ -530,8 +529,8 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     # (creep tails of 1e-300 and below carry the absolute rounding of subnormal numbers): one compiled call,
     # reported in this order
     bad, shape, worst = _kernels.steady_check(
-        (u, *fields.values()), u, g, v, ev.factor, ev.kin.fixed_end == "b", k, gl, op.sqrtJ, op.liouville, wl,
-        wd, wu, op.dl0, op.du0, _SUBNORMAL_FLOOR, value_a, value_b)
+        (u, *fields.values()), u, g, v, ev.factor, ev.kin.fixed_end == "b", k, gl, op.data, wl, wd, wu,
+        _SUBNORMAL_FLOOR, value_a, value_b)
     if bad >= 0:
         name = "fluidity" if bad == 0 else list(fields)[bad - 1].replace("_", " ")
         return f"the {name} is not finite"
@@ -562,7 +561,8 @@ def _iterate_rows(ev: _Evaluator, s, eps):
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
         fields = last[2]
-        return fields[0], fields[2], fields[3], last[3]
+        w = last[3] if last[3] is not None else (ev.op.wl, ev.op.wd, ev.op.wu)
+        return fields[0], fields[2], fields[3], (w[0], w[1], w[2])
     _, k, _, gl, dgl = ev.fields(s, eps)
     wl, wd, wu, _ = ev.op.weights(k)
     return k, gl, dgl, (wl, wd, wu)
