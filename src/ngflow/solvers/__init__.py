@@ -63,6 +63,9 @@ def solve(case, method=None, **options):
         if method is None:
             raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear) or name its solver, got "
                              f"{type(case).__name__}")
-    if method not in METHODS:
+    function = dict.get(METHODS, method)   # (an entry as registered: a name still to import is a str)
+    if function is None:
         raise InputError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
-    return METHODS[method](case, **options)
+    if isinstance(function, str):
+        function = METHODS[method]
+    return function(case, **options)

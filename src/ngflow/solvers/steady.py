@@ -117,8 +117,9 @@ def _yield_points(case: FlowCase, s: float, a: float, b: float, limit: int = 8) 
     """
     exact = case.yield_positions(s)
     if exact is not None:
-        inside = sorted(r for r in exact if a < r < b)[:limit]
-        return tuple(float(r) for r in inside)
+        inside = [float(r) for r in exact if a < r < b]
+        inside.sort()
+        return tuple(inside[:limit])
     mu_s = case.material.mu_s
 
     def excess(x):
@@ -209,7 +210,7 @@ class _Evaluator:
         self.case = case
         self.material = pb.material
         self.law, self.local_law, self.inertial = pb.law, pb.local_law, pb.inertial
-        self.bcs = pb.bcs
+        self.bcs, self.drive = pb.bcs, pb.drive
         self.op = op
         x = op.x
         self.shape = np.asarray(case.friction_shape(x), dtype=float)
@@ -258,12 +259,14 @@ class _Evaluator:
         """The Dirichlet ends' ``u = sqrt(J) g`` and ``du/dS`` from the case's conditions: the self-check's
         own derivation of what the compiled drive iterate imposed there."""
         u, du = [0.0, 0.0], [0.0, 0.0]
-        for j, (bc, i) in enumerate(zip(self.bcs, (0, -1))):
+        sqrt_j = self.op.sqrtJ
+        for j, i in ((0, 0), (1, -1)):
+            bc = self.bcs[j]
             if bc.kind == "local":
-                u[j] = self.op.sqrtJ[i] * gl[i]
-                du[j] = self.op.sqrtJ[i] * dgl[i] * self.shape[i]
+                u[j] = sqrt_j[i] * gl[i]
+                du[j] = sqrt_j[i] * dgl[i] * self.shape[i]
             elif bc.kind == "value":
-                u[j] = self.op.sqrtJ[i] * bc.value
+                u[j] = sqrt_j[i] * bc.value
         return u, du
 
     def _level(self, ends) -> tuple:
@@ -341,13 +344,15 @@ def solve_steady(case: FlowCase, points: int = POINTS, *, rtol: float = RTOL, ma
     problem = _Problem(case)
     bcs, drive = problem.bcs, problem.drive
     polar = case.metric == "polar"
-    dirichlet = tuple(bc.is_dirichlet for bc in bcs)
+    bc_a, bc_b = bcs
+    dirichlet = (bc_a.is_dirichlet, bc_b.is_dirichlet)
     coarse = None
     if mesh is None:
         points = check_int("points", points, low=5, high=MAX_POINTS)
         wall_spacing = check_real("wall_spacing", wall_spacing, low=WALL_SPACING_RANGE[0],
                                   high=WALL_SPACING_RANGE[1], low_open=False, high_open=False)
-        spacing = tuple(wall_spacing if bc.kind != "symmetry" else None for bc in bcs)
+        spacing = (wall_spacing if bc_a.kind != "symmetry" else None,
+                   wall_spacing if bc_b.kind != "symmetry" else None)
 
         def fine_for(s_guess):
             interior = () if s_guess is None else _yield_points(case, s_guess, a, b)
@@ -548,7 +553,7 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     v_drive = float(fields["velocity"][i_drive])
     if abs(v_drive - speed) > _PROFILE_SPEED_LIMIT * abs(speed):
         return f"the profile's drive speed {v_drive:.12g} differs from the solved one {speed:.12g}"
-    drive = case.drive()
+    drive = ev.drive   # (the case's, read once a solve)
     if drive.kind == "speed" and status == 0 and abs(v_drive / drive.value - 1.0) > _PROFILE_SPEED_LIMIT:
         return f"the profile's drive speed {v_drive:.12g} differs from the wall speed {drive.value:.12g}"
     if status != 6 and not speed > 0.0:
