@@ -54,7 +54,9 @@ enum { OP_ENDS_SIZE = 6 };
 enum { LEVEL_SPEED_WEIGHTS = 0, LEVEL_CU, LEVEL_LOCAL_WEIGHTS, LEVEL_SHAPE_REL, LEVEL_SHAPE_DEV, LEVEL_ROWS };
 
 /* rows of a steady solution's block of fields, (FIELD_ROWS x n), that steady_fields writes */
-enum { FIELD_MU = 0, FIELD_FLUIDITY, FIELD_LOCAL_FLUIDITY, FIELD_SHEAR_RATE, FIELD_INERTIAL, FIELD_VELOCITY, FIELD_ROWS };
+enum {
+    FIELD_MU = 0, FIELD_FLUIDITY, FIELD_LOCAL_FLUIDITY, FIELD_SHEAR_RATE, FIELD_INERTIAL, FIELD_VELOCITY, FIELD_ROWS
+};
 
 /* ------------------------------------------------------------------------------------------------------ */
 /* argument handling                                                                                      */

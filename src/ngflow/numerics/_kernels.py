@@ -46,8 +46,8 @@ from ._ckernels import (  # noqa: F401
 
 __all__ = [
     "iterate", "compact_weights", "solve_tridiagonal", "row_residual", "first_nonfinite", "steady_profile",
-    "profile_check", "steady_check", "steady_fields", "steady_operator", "blend_weights", "drive_stress", "drive_iterate", "level_arrays",
-    "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
+    "profile_check", "steady_check", "steady_fields", "steady_operator", "blend_weights", "drive_stress",
+    "drive_iterate", "level_arrays", "drive_newton", "drive_local_guess", "DRIVE", "CompiledLaw", "compiled_law"]
 
 _empty = np.empty
 
