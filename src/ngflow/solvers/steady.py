@@ -181,10 +181,9 @@ class _Problem:
     conditions and their drive-iterate codes, the kinematics, the drive and the friction at yield (read once
     per solve, not once per mesh level)."""
 
-    __slots__ = ("case", "material", "law", "local_law", "inertial", "bcs", "ends", "kin", "drive", "m_max")
+    __slots__ = ("material", "law", "local_law", "inertial", "bcs", "ends", "kin", "drive", "m_max")
 
-    def __init__(self, case: FlowCase, drive=None):
-        self.case = case
+    def __init__(self, case: FlowCase):
         self.material = material = case.material.dimensionless()
         # the law's loops compiled from ngflow.rheology.laws (bit for bit the NumPy evaluation, ~2x faster)
         self.law, self.local_law, self.inertial = _compiled_laws(material)
@@ -196,7 +195,7 @@ class _Problem:
         self.kin = kin = case.kinematics
         if kin.fixed_end == case.drive_end:
             raise InputError("the driving end and the fixed end of the kinematics must differ")
-        self.drive = drive = case.drive() if drive is None else drive
+        self.drive = drive = case.drive()
         # mu / mu(S_y) = shape / shape_max (only a wall-speed drive uses it; a prescribed field of zero
         # friction has no yield stress at all); None: the shape's own maximum, on each level's nodes
         self.m_max = None if drive.kind != "speed" else case.material.mu_s / case.yield_stress()
