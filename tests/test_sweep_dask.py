@@ -76,6 +76,11 @@ def test_dask_worker_processes_give_the_serial_results():
     with DaskEngine(workers=2, processes=True) as engine:
         on_dask = solve_many(cases, points=POINTS, as_dataset=True, engine=engine, chunk_size=3)
         pids = set(engine.client.run(lambda: __import__("os").getpid()).values())
+        trims = set(engine.client.run(lambda: __import__("os").environ.get("MALLOC_TRIM_THRESHOLD_")).values())
     assert len(pids) == 2 and __import__("os").getpid() not in pids
+    # the workers keep 16 MiB of free heap, not the nanny's 64 KiB (which slowed every solve 1.7x)
+    from ngflow.sweep.dask_engine import WORKER_TRIM_THRESHOLD
+
+    assert trims == {str(WORKER_TRIM_THRESHOLD)}
     xr.testing.assert_identical(serial, on_dask)
     assert np.array_equal(serial["mu_wall"].values, on_dask["mu_wall"].values)

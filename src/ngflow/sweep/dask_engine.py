@@ -11,7 +11,14 @@ from __future__ import annotations
 from ..errors import InputError, check_int, check_real
 from ._workers import sigint_held_for_children
 
-__all__ = ["DaskEngine"]
+__all__ = ["DaskEngine", "WORKER_TRIM_THRESHOLD"]
+
+#: Bytes of free heap a worker process of the local cluster keeps before returning memory to the system
+#: (glibc's ``MALLOC_TRIM_THRESHOLD_``). Dask's nanny sets 64 KiB, so that workers give memory back; a solve
+#: allocates and frees about 1 MB, and at 64 KiB every solve then trimmed the heap and faulted its pages in
+#: again: 0.46 against 0.27 ms per distinct annular case (N = 2000), measured in a plain process with the
+#: variable set. At 1 MiB it was 0.28 ms, at 16 MiB 0.27 ms, as without the variable.
+WORKER_TRIM_THRESHOLD = 16 * 2**20
 
 
 class DaskEngine:
@@ -23,7 +30,10 @@ class DaskEngine:
         A scheduler address (``"tcp://host:8786"``) or an existing client (left open on exit). Without one a
         :class:`dask.distributed.LocalCluster` is started on entry and closed on exit.
     workers : int, optional
-        Workers of the local cluster (default: the CPUs of this process), one thread each.
+        Workers of the local cluster (default: the CPUs of this process), one thread each. Its worker
+        processes trim their heap at :data:`WORKER_TRIM_THRESHOLD` instead of Dask's 64 KiB, which made every
+        solve 1.7x slower; a cluster of your own gets the same from its configuration,
+        ``distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: 16777216``.
     processes : bool
         Local cluster workers as processes (default) or as threads of this process (starts in a fraction of
         a second; the solves then share the GIL).
@@ -79,6 +89,7 @@ class DaskEngine:
     def _open(self) -> None:
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         if self.scheduler is None:
@@ -86,7 +97,9 @@ class DaskEngine:
             # workers already booted ignore SIGINT (the preload), the parent handles it by closing them
             preload = {"preload": ["ngflow.sweep._dask_worker"]} if self.processes else {}
             self._own_client = True
-            with sigint_held_for_children():
+            # the workers' heap trimmed at WORKER_TRIM_THRESHOLD, not at the nanny's 64 KiB (see there)
+            environ = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_TRIM_THRESHOLD}
+            with sigint_held_for_children(), dask.config.set(environ):
                 self._cluster = LocalCluster(n_workers=self._local_workers, threads_per_worker=1,
                                              processes=self.processes, dashboard_address=":0",
                                              silence_logs=logging.ERROR, **preload)
