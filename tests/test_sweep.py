@@ -132,7 +132,8 @@ def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
     # full results cost more to take back at 2000 nodes than a second worker saves: never a pool
     assert estimated_return_seconds(2000) > saved
     assert kind(10**7, results=True) is SerialEngine
-    assert kind(10**7, points=400, results=True) is ProcessEngine
+    assert kind(10**7, points=400, results=True) is SerialEngine     # (a result costs more than half a solve)
+    assert kind(10**7, points=100, results=True) is ProcessEngine
     assert kind(10**7, workers=1) is SerialEngine         # one worker, or one CPU: nothing to gain
     monkeypatch.setattr("multiprocessing.parent_process", lambda: object())   # inside a pool's worker
     assert kind(10**7, workers=4) is SerialEngine
@@ -170,6 +171,7 @@ def test_solve_many_and_run_sweep_default_to_auto_with_the_same_output(monkeypat
     auto_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
     auto_results = solve_many(CASES, points=POINTS)
     monkeypatch.setattr(engines, "POOL_START_SECONDS", 0.0)
+    monkeypatch.setattr(engines, "estimated_return_seconds", lambda points: 0.0)   # results to a pool as well
     pooled_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
     pooled_results = solve_many(CASES, points=POINTS)
     design = _design(12)
