@@ -2367,8 +2367,6 @@ static PyMethodDef methods[] = {
      "Newton's method for the drive stress on one level, every iterate in C; see ngflow.solvers.steady."},
     {"drive_local_guess", (PyCFunction)(void (*)(void))py_drive_local_guess, METH_FASTCALL,
      "drive_local_guess(static, s_y, log_target) -> t\n\nThe local law's starting t = log(S/S_y - 1)."},
-    {"mesh_phi", (PyCFunction)(void (*)(void))py_mesh_phi, METH_FASTCALL,
-     "mesh_phi(params, centres, z, phi, dphi)\n\nThe clustered mesh's map and slope; see ngflow.numerics.mesh."},
     {"mesh_build", (PyCFunction)(void (*)(void))py_mesh_build, METH_FASTCALL,
      "mesh_build(params, centres, uniform_fraction, graded_pieces, tol, a, b, out) -> bisections (-2: no "
      "clustering, the nodes uniform); see _mesh.h"},

@@ -191,53 +191,6 @@ mesh_d2bound(const MeshMap *map, double z0, double z1)
     return bound;
 }
 
-static int
-mesh_arguments(Buffers *b, PyObject *const *args, MeshMap *map)
-{
-    Py_ssize_t m = -1;
-    const double *p = input(b, args[0], MESH_SIZE, "params");
-    if (p == NULL) {
-        return -1;
-    }
-    const double *centres = vector(b, args[1], &m, 0, "centres");
-    if (centres == NULL) {
-        return -1;
-    }
-    mesh_map_init(map, p, centres, m);
-    return 0;
-}
-
-/* mesh_phi(params, centres, z, phi_out, dphi_out): the map and its slope at given points */
-static PyObject *
-py_mesh_phi(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
-{
-    if (check_nargs("mesh_phi", nargs, 5) < 0) {
-        return NULL;
-    }
-    Buffers b = {.count = 0};
-    PyObject *result = NULL;
-    MeshMap map;
-    Py_ssize_t n = -1;
-    if (mesh_arguments(&b, args, &map) < 0) {
-        goto done;
-    }
-    const double *z = vector(&b, args[2], &n, 0, "z");
-    double *f = z == NULL ? NULL : output(&b, args[3], n, "phi");
-    double *d = f == NULL ? NULL : output(&b, args[4], n, "dphi");
-    if (d == NULL) {
-        goto done;
-    }
-    Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t i = 0; i < n; i += MESH_BATCH) {
-        mesh_eval_many(&map, z + i, n - i < MESH_BATCH ? n - i : MESH_BATCH, f + i, d + i);
-    }
-    Py_END_ALLOW_THREADS
-    result = Py_NewRef(Py_None);
-done:
-    release_all(&b);
-    return result;
-}
-
 #define MESH_MAXITER 200
 /* The anchors (every S-th node of a piece, solved first, in order) are about MESH_SPAN apart in t, S at most
  * MESH_STRIDE_MAX cells: the map's terms vary on a scale of 1 in t (z ~ exp(t) off a wall), over which the
