@@ -13,6 +13,7 @@ This layer knows meshes and coefficient arrays only: no geometry, no material. T
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -36,25 +37,10 @@ if ((_kernels.OP_SQRT_J, _kernels.OP_LIOUVILLE, _kernels.OP_BETA, _kernels.OP_PH
                       "reinstall the package (pip install -e .)")
 
 
-class _View:
-    """A named read-only view of an operator's data, made on first use and then kept as an instance attribute
-    (a solve's compiled calls read the data whole, so most operators never need most of their views)."""
-
-    def __init__(self, make):
-        self.make = make
-
-    def __set_name__(self, owner, name):
-        self.name = name
-
-    def __get__(self, op, owner=None):
-        if op is None:
-            return self
-        view = op.__dict__[self.name] = self.make(op)
-        return view
-
-
-def _row(block: str, i: int) -> _View:
-    return _View(lambda op: getattr(op, block)[i])
+def _row(block: str, i: int) -> cached_property:
+    """Row ``i`` of one of the operator's blocks, as a read-only view made on first use (a solve's compiled
+    calls read the data whole, so most operators never need most of their views)."""
+    return cached_property(lambda op: getattr(op, block)[i])
 
 
 @dataclass
@@ -88,19 +74,19 @@ class SteadyOperator:
             self.x.flags.writeable = False
 
     # the blocks of rows of n and of n - 2, and the ends' one-sided derivative weights (3 each)
-    _full = _View(lambda op: op.data[:_FULL_ROWS * op.x.size].reshape(_FULL_ROWS, op.x.size))
-    _inner = _View(lambda op: op.data[_FULL_ROWS * op.x.size:_FULL_ROWS * op.x.size
+    _full = cached_property(lambda op: op.data[:_FULL_ROWS * op.x.size].reshape(_FULL_ROWS, op.x.size))
+    _inner = cached_property(lambda op: op.data[_FULL_ROWS * op.x.size:_FULL_ROWS * op.x.size
                                       + _INNER_ROWS * (op.x.size - 2)].reshape(_INNER_ROWS, op.x.size - 2))
-    _ends = _View(lambda op: op.data[-_ENDS_SIZE - _kernels.BC_SIZE:-_kernels.BC_SIZE])
+    _ends = cached_property(lambda op: op.data[-_ENDS_SIZE - _kernels.BC_SIZE:-_kernels.BC_SIZE])
     # compact weights (exact for polynomials of degree 4 on any mesh) and the cells either side
     wl, wd, wu, dl0, d0, du0, hm, hp = (_row("_inner", i) for i in range(_INNER_ROWS))
     # sqrt(J), the Liouville term c = -(beta**2 + beta'), beta = J'/(2J), phi = 1/sqrt(J) (J = x or 1)
     sqrtJ, liouville, beta, phi = (_row("_full", i) for i in range(4))
     # fourth-order derivative (wm, w0, wp, ends, ends_r) and quadrature (numerics.quadrature)
-    deriv = _View(lambda op: (op._full[4], op._full[5], op._full[6], op._ends[:3], op._ends[3:]))
+    deriv = cached_property(lambda op: (op._full[4], op._full[5], op._full[6], op._ends[:3], op._ends[3:]))
     quad = _row("_full", 7)
     #: the drive iterate's boundary data template, which holds the zero-flux closures' weights
-    bc_template = _View(lambda op: op.data[-_kernels.BC_SIZE:])
+    bc_template = cached_property(lambda op: op.data[-_kernels.BC_SIZE:])
 
     @property
     def neu_left(self) -> tuple:
