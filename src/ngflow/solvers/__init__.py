@@ -63,9 +63,8 @@ def solve(case, method=None, **options):
         if method is None:
             raise InputError(f"case must be a FlowCase (e.g. ngflow.AnnularShear) or name its solver, got "
                              f"{type(case).__name__}")
-    function = dict.get(METHODS, method)   # (an entry as registered: a name still to import is a str)
-    if function is None:
-        raise InputError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
-    if isinstance(function, str):
-        function = METHODS[method]
+    try:
+        function = METHODS[method]   # (the registry imports a deferred entry on its first look-up)
+    except KeyError:
+        raise InputError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}") from None
     return function(case, **options)
