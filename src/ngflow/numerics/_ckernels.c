@@ -1545,6 +1545,21 @@ profile_fields(Py_ssize_t n, const double *restrict u, const double *restrict ph
     }
 }
 
+/* The steady profiles g = phi u, gdot = mu g and v = factor F, F the cumulative integral (``positive``) of
+ * weight gdot from the fixed end (``from_end``: end b); ``work`` holds 3 n doubles. Needs no GIL. */
+static void
+steady_profile_core(Py_ssize_t n, const double *x, const Derivative *D, const double *u, const double *phi,
+                    const double *mu, const double *weight, const double *restrict factor, int from_end,
+                    double *g, double *gdot, double *restrict v, double *work)
+{
+    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
+    profile_fields(n, u, phi, mu, weight, g, gdot, f);
+    cumulative_core(n, x, D, f, 1, from_end, work, v);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        v[i] = factor[i] * v[i];
+    }
+}
+
 /* steady_profile(x, u, phi, mu, weight, factor, wm, w0, wp, ends, ends_r, from_end, g, gdot, v) -> None
  *
  * The steady solution's profiles: g = phi u, gdot = mu g and v = factor F, with F the cumulative integral
@@ -1583,13 +1598,7 @@ py_steady_profile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
-    const double *factor = in[4];
-    profile_fields(n, in[0], in[1], in[2], in[3], g, gdot, f);
-    cumulative_core(n, x, &D, f, 1, from_end, work, v);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        v[i] = factor[i] * v[i];
-    }
+    steady_profile_core(n, x, &D, in[0], in[1], in[2], in[3], in[4], from_end, g, gdot, v, work);
     Py_END_ALLOW_THREADS
     free(work);
     result = Py_NewRef(Py_None);
@@ -1656,12 +1665,7 @@ py_steady_fields(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     memcpy(out + FIELD_LOCAL_FLUIDITY * n, gl, (size_t)n * sizeof(double));
     const double *ends = OP_ENDS(op, n);
     Derivative D = {OP_FULL(op, n, OP_WM), OP_FULL(op, n, OP_W0), OP_FULL(op, n, OP_WP), ends, ends + 3};
-    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
-    profile_fields(n, u, OP_FULL(op, n, OP_PHI), mu, weight, g, gdot, f);
-    cumulative_core(n, x, &D, f, 1, from_end, work, v);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        v[i] = factor[i] * v[i];
-    }
+    steady_profile_core(n, x, &D, u, OP_FULL(op, n, OP_PHI), mu, weight, factor, from_end, g, gdot, v, work);
     const double *law_in[2] = {gdot, pressure};
     double *law_out[1] = {out + FIELD_INERTIAL * n};
     law->stage[0](n, par, law_in, law_out);
