@@ -3,7 +3,10 @@
 The node density is ``rho(x) ~ 1/(delta_a + x - a) + 1/(delta_b + b - x) + 1/ell``: geometric growth away
 from each clustered end (first spacing about ``delta``), uniform spacing far from the walls. The nodes are the
 image of a uniform grid under an analytic map, so spacing varies smoothly (``h_{i+1} - h_i = O(h^2)``), which
-the fourth-order compact scheme needs. Interior points (where a coefficient is not smooth) are clustered
+the fourth-order compact scheme needs. The map is inverted exactly (to 1e-13 of a cell) at anchors about 0.4
+apart in its variable; between them the nodes come from an interpolant of the inverse that is C^2 as the
+inverse is, checked in each interval's middle and within ~1e-6 of a cell of the exact inverse (1e-5 at
+most, else solved node by node). Interior points (where a coefficient is not smooth) are clustered
 smoothly, or (``interior_nodes``) carry a node with the mesh graded algebraically toward it, the map then
 uniform in pieces between them.
 """
@@ -31,7 +34,8 @@ _MIN_RELATIVE_SPACING = 1e-12
 #: own error is ~ 0.1**2.2 = 6e-3 times that of the smooth clustering: below 1e-12 of S on the paper's cases.
 _GRADING_FLOOR = 1e-2
 _GRADING_POINTS = 16000
-#: Each node is the map's inverse to this fraction of its cell in t (or to phi's rounding level).
+#: Each anchor (and each node solved rather than interpolated) is the map's inverse to this fraction of its cell
+#: in t (or to phi's rounding level).
 _INVERSION_TOL = 1e-13
 #: Most interior points a mesh clusters at (the compiled builder's limit; the steady solver asks for <= 8).
 _MAX_INTERIOR = 64
