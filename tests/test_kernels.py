@@ -674,13 +674,17 @@ def test_steady_check_is_the_kernels_it_fuses(ends):
         return K.first_nonfinite(*arrays), K.profile_check(g, v, factor, True), worst
 
     def check(arrays, u, g, v):
-        got = K.steady_check(arrays, u, g, v, factor, True, k, gl, op.data, wl, wd, wu, floor, *ends)
+        got = K.steady_check(arrays, u, g, v, factor, True, k, gl, op.data, np.array((wl, wd, wu)), floor, *ends)
         ref = reference(arrays, u, g, v)
         assert got[:2] == ref[:2]
         assert got[2] == ref[2] or (math.isnan(got[2]) and math.isnan(ref[2]))
         return got
 
     assert check((u, g, v), u, g, v)[:2] == (-1, 0)
+    # no weights given: the operator's own rows
+    own = [K.steady_check((u, g, v), u, g, v, factor, True, k, gl, op.data, w, floor, *ends)
+           for w in (None, np.array((op.wl, op.wd, op.wu)))]
+    assert own[0] == own[1] and own[0][2] != check((u, g, v), u, g, v)[2]
     far = u.copy()
     far[0], far[-1] = 50.0, -50.0          # the end rows dominate where they are checked
     worst = check((far, g, v), far, g, v)[2]

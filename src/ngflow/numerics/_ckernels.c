@@ -2085,20 +2085,21 @@ end_row(PyObject *value, double u_end, double floor_, int *error)
     return fabs(u_end - v) / (fabs(v) + floor_);
 }
 
-/* steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a, value_b)
+/* steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, weights, floor, value_a, value_b)
  *     -> (first non-finite array, profile code, largest row residual)
  *
  * The steady self-check's compiled tests in one call, each the kernel it fuses: first_nonfinite over the
  * tuple ``arrays``; profile_check(g, v, factor, fixed_at_b); and the largest relative residual of the
  * discrete equations: row_residual's interior rows (sqrt(J), the Liouville term, dl0 and du0 read from the
- * operator's data, OP_* layout; wl, wd, wu given, as the iterate blended them) and, at an end whose
+ * operator's data, OP_* layout; the weights wl, wd, wu the operator's own if ``weights`` is None, else its
+ * rows, a block of 3 (n - 2) as the iterate blended them) and, at an end whose
  * ``value`` (u there, derived by the caller from the boundary condition) is given rather than None,
  * |u_end - value| / (|value| + floor). NaN in any row gives NaN. Every test runs whatever the others find:
  * the caller reports them in its order. */
 static PyObject *
 py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (check_nargs("steady_check", nargs, 15) < 0) {
+    if (check_nargs("steady_check", nargs, 13) < 0) {
         return NULL;
     }
     PyObject *arrays = args[0];
@@ -2134,20 +2135,23 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (op == NULL) {
         goto done;
     }
-    const double *inner[3];
-    static const char *inner_names[] = {"wl", "wd", "wu"};
-    for (int i = 0; i < 3; i++) {
-        if ((inner[i] = input(&b, args[9 + i], n - 2, inner_names[i])) == NULL) {
+    const double *inner[3] = {OP_INNER(op, n, OP_WL), OP_INNER(op, n, OP_WD), OP_INNER(op, n, OP_WU)};
+    if (args[9] != Py_None) {
+        const double *w = any_block(&b, args[9], 3 * (n - 2), 0, "weights");
+        if (w == NULL) {
             goto done;
         }
+        inner[0] = w;
+        inner[1] = w + (n - 2);
+        inner[2] = w + 2 * (n - 2);
     }
     int fixed_at_b = PyObject_IsTrue(args[5]);
-    double floor_ = PyFloat_AsDouble(args[12]);
+    double floor_ = PyFloat_AsDouble(args[10]);
     if (fixed_at_b < 0 || (floor_ == -1.0 && PyErr_Occurred())) {
         goto done;
     }
     int error = 0;
-    double row_a = end_row(args[13], u[0], floor_, &error), row_b = end_row(args[14], u[n - 1], floor_, &error);
+    double row_a = end_row(args[11], u[0], floor_, &error), row_b = end_row(args[12], u[n - 1], floor_, &error);
     if (error) {
         goto done;
     }
@@ -2383,7 +2387,7 @@ static PyMethodDef methods[] = {
     {"profile_check", (PyCFunction)(void (*)(void))py_profile_check, METH_FASTCALL,
      "profile_check(g, v, factor, fixed_at_b) -> int\n\nThe steady self-check's sign and monotonicity tests."},
     {"steady_check", (PyCFunction)(void (*)(void))py_steady_check, METH_FASTCALL,
-     "steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a, value_b)"
+     "steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, weights, floor, value_a, value_b)"
      " -> (first non-finite array, profile code, largest row residual)\n\n"
      "The steady self-check's compiled tests in one call; see ngflow.numerics._kernels.steady_check."},
     {"first_nonfinite", (PyCFunction)(void (*)(void))py_first_nonfinite, METH_FASTCALL,

@@ -230,21 +230,23 @@ def profile_check(g, v, factor, fixed_at_b: bool) -> int:
         return _c.profile_check(_vector(g), _vector(v), _vector(factor), bool(fixed_at_b))
 
 
-def steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a, value_b):
+def steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, weights, floor, value_a, value_b):
     """The steady self-check's compiled tests in one call: ``(first_nonfinite(*arrays), profile_check(g, v,
     factor, fixed_at_b), worst)``, with ``worst`` the largest of :func:`row_residual` (the interior rows, with
     ``sqrt_j``, ``liouville``, ``dl0`` and ``du0`` those of ``operator``, a
-    :class:`~ngflow.numerics.compact.SteadyOperator`'s ``data``) and, at each end whose ``value`` is given
+    :class:`~ngflow.numerics.compact.SteadyOperator`'s ``data``, and ``wl``, ``wd``, ``wu`` its own if
+    ``weights`` is None, else the rows of that (3, n - 2) block) and, at each end whose ``value`` is given
     (a float; None: not a Dirichlet end), ``|u_end - value| / (|value| + floor)``; NaN if any row is NaN.
     ``arrays`` is a tuple of float64 vectors. Every test runs whatever the others find (the caller reports
     them in its own order)."""
     try:
-        return _c.steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, wl, wd, wu, floor, value_a,
+        return _c.steady_check(arrays, u, g, v, factor, fixed_at_b, k, gl, operator, weights, floor, value_a,
                                value_b)
     except TypeError:   # not C-contiguous float64 vectors: convert, and let real errors surface
-        vectors = [_vector(a) for a in (u, g, v, factor, k, gl, operator, wl, wd, wu)]
+        vectors = [_vector(a) for a in (u, g, v, factor, k, gl, operator)]
+        block = None if weights is None else np.ascontiguousarray(weights, dtype=float)
         return _c.steady_check(tuple(_vector(a) for a in arrays), *vectors[:4], bool(fixed_at_b), *vectors[4:],
-                               float(floor), value_a, value_b)
+                               block, float(floor), value_a, value_b)
 
 
 def first_nonfinite(*arrays) -> int:

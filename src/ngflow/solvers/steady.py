@@ -520,7 +520,7 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     if not ev.op.nodes_increasing:
         return "the mesh nodes are not strictly increasing"
     op = ev.op
-    k, gl, dgl, (wl, wd, wu) = _iterate_rows(ev, s, eps)
+    k, gl, dgl, weights = _iterate_rows(ev, s, eps)
     # the Dirichlet ends' values derived here from the case's conditions (not read from the iterate)
     values = ev._bc_values(gl, dgl)[0]
     bc_a, bc_b = ev.bcs
@@ -533,7 +533,7 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     # (creep tails of 1e-300 and below carry the absolute rounding of subnormal numbers): one compiled call,
     # reported in this order
     bad, shape, worst = _kernels.steady_check(
-        (u, *fields.values()), u, g, v, ev.factor, ev.kin.fixed_end == "b", k, gl, op.data, wl, wd, wu,
+        (u, *fields.values()), u, g, v, ev.factor, ev.kin.fixed_end == "b", k, gl, op.data, weights,
         _SUBNORMAL_FLOOR, value_a, value_b)
     if bad >= 0:
         name = "fluidity" if bad == 0 else list(fields)[bad - 1].replace("_", " ")
@@ -561,15 +561,15 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
 
 
 def _iterate_rows(ev: _Evaluator, s, eps):
-    """``(k, g_loc, dg_loc/dmu, (wl, wd, wu))`` at ``s``: the accepted iterate's own, else evaluated."""
+    """``(k, g_loc, dg_loc/dmu, weights)`` at ``s``: the accepted iterate's own, else evaluated; ``weights``
+    is the (3, n - 2) block of blended rows (wl, wd, wu), or None where they are the operator's own."""
     last = getattr(ev, "last_rows", None)
     if last is not None and last[0] == s and last[1] == eps:
         fields = last[2]
-        w = last[3] if last[3] is not None else (ev.op.wl, ev.op.wd, ev.op.wu)
-        return fields[0], fields[2], fields[3], (w[0], w[1], w[2])
+        return fields[0], fields[2], fields[3], last[3]
     _, k, _, gl, dgl = ev.fields(s, eps)
-    wl, wd, wu, _ = ev.op.weights(k)
-    return k, gl, dgl, (wl, wd, wu)
+    wl, wd, wu, blended = ev.op.weights(k)
+    return k, gl, dgl, (np.array((wl, wd, wu)) if blended else None)
 
 
 def _zero_flux_rows(ev: _Evaluator, u, k, gl, worst: float) -> float:
