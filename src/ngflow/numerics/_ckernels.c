@@ -6,8 +6,10 @@
  * vector (the wrappers convert anything else). Each loop runs with the GIL released and the module holds
  * no state, so threads may call any kernel concurrently.
  *
- * The floating-point operations follow the former numba kernels in the same order, and setup.py turns off
- * FMA contraction, so results are bit-for-bit those of the reference formulas on every platform.
+ * The floating-point operations follow the former numba kernels in the same order, but for the mesh
+ * weights (compact, derivative and quadrature), which multiply by reciprocals formed once a cell where
+ * those divided: they differ from the formulas in rounding only. setup.py turns off FMA contraction, so
+ * results are bit-for-bit the same on every platform.
  */
 
 #define PY_SSIZE_T_CLEAN
@@ -1305,13 +1307,11 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* mesh-dependent weights                                                                                 */
 
-/* The compact scheme's interior weights on nodes x (length n - 2). The arrays are restrict parameters:
- * GCC does not vectorise through restrict pointers loaded from an array of them. */
+/* 1/h of each cell once, its one division, as the compact rows' dl0 and du0 (length n - 2): dl0 of a row
+ * is du0 of the row before. The mesh weights multiply by these: divisions were most of their cost. */
 static void
-compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double *restrict wd, double *restrict wu,
-             double *restrict dl0, double *restrict d0, double *restrict du0)
+cell_reciprocals(Py_ssize_t n, const double *restrict x, double *restrict dl0, double *restrict du0)
 {
-    /* 1/h of each cell once: dl0 of a row is du0 of the row before */
     dl0[0] = 1.0 / (x[1] - x[0]);
     for (Py_ssize_t j = 0; j < n - 2; j++) {
         du0[j] = 1.0 / (x[j + 2] - x[j + 1]);
@@ -1319,22 +1319,48 @@ compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double
     for (Py_ssize_t j = 1; j < n - 2; j++) {
         dl0[j] = du0[j - 1];
     }
+}
+
+/* The compact scheme's weights of one interior row from its cells hm, hp and their reciprocals rm, rp (the
+ * row's dl0, du0): products, no division */
+static inline void
+compact_row(double hm, double hp, double rm, double rp, double *wl, double *wd, double *wu, double *d0)
+{
+    double up = (hp * hp + hp * hm - hm * hm) * (1.0 / 12.0) * rp;
+    double low = (hm * hm + hp * hm - hp * hp) * (1.0 / 12.0) * rm;
+    *wu = up;
+    *wl = low;
+    *wd = 0.5 * (hp + hm) - up - low;
+    *d0 = -(rm + rp);
+}
+
+/* The three-point first-derivative weights at an interior node from its cells hm, hp and their reciprocals
+ * rm, rp: one division, 1/(hm + hp), and products */
+static inline void
+derivative_row(double hm, double hp, double rm, double rp, double *wm, double *w0, double *wp)
+{
+    double rs = 1.0 / (hm + hp);
+    *wm = -(hp * rs) * rm;
+    *w0 = (hp - hm) * rm * rp;
+    *wp = (hm * rs) * rp;
+}
+
+/* The compact scheme's interior weights on nodes x (length n - 2). The arrays are restrict parameters:
+ * GCC does not vectorise through restrict pointers loaded from an array of them. */
+static void
+compact_loop(Py_ssize_t n, const double *restrict x, double *restrict wl, double *restrict wd, double *restrict wu,
+             double *restrict dl0, double *restrict d0, double *restrict du0)
+{
+    cell_reciprocals(n, x, dl0, du0);
     for (Py_ssize_t j = 0; j < n - 2; j++) {   /* no reduction in this loop, so that it vectorises */
-        double hm = x[j + 1] - x[j], hp = x[j + 2] - x[j + 1];
-        wu[j] = (hp * hp + hp * hm - hm * hm) / (12.0 * hp);
-        wl[j] = (hm * hm + hp * hm - hp * hp) / (12.0 * hm);
-        wd[j] = 0.5 * (hp + hm) - wu[j] - wl[j];
-        d0[j] = -(dl0[j] + du0[j]);
+        compact_row(x[j + 1] - x[j], x[j + 2] - x[j + 1], dl0[j], du0[j], wl + j, wd + j, wu + j, d0 + j);
     }
 }
 
-/* The compact scheme's interior weights on nodes x into w[0..5] = wl, wd, wu, dl0, d0, du0 (length n - 2);
- * returns the M-matrix test's scale max(wu h+, wl h-). */
+/* The M-matrix test's scale of the compact weights wl, wu on nodes x: max(wu h+, wl h-) */
 static double
-compact_core(Py_ssize_t n, const double *restrict x, double *const *w)
+compact_guard(Py_ssize_t n, const double *restrict x, const double *restrict wl, const double *restrict wu)
 {
-    const double *wl = w[0], *wu = w[2];
-    compact_loop(n, x, w[0], w[1], w[2], w[3], w[4], w[5]);
     /* the largest of 0 and every wu h+, wl h- (finite: the nodes are increasing), in four independent
      * running maxima: one chain of compare-and-branch ran at ~7 cycles a row, more than the weights */
     double g0 = 0.0, g1 = 0.0, g2 = 0.0, g3 = 0.0;
@@ -1355,6 +1381,15 @@ compact_core(Py_ssize_t n, const double *restrict x, double *const *w)
     g0 = g1 > g0 ? g1 : g0;
     g2 = g3 > g2 ? g3 : g2;
     return g2 > g0 ? g2 : g0;
+}
+
+/* The compact scheme's interior weights on nodes x into w[0..5] = wl, wd, wu, dl0, d0, du0 (length n - 2);
+ * returns the M-matrix test's scale max(wu h+, wl h-). */
+static double
+compact_core(Py_ssize_t n, const double *restrict x, double *const *w)
+{
+    compact_loop(n, x, w[0], w[1], w[2], w[3], w[4], w[5]);
+    return compact_guard(n, x, w[0], w[2]);
 }
 
 /* compact_weights(x, wl, wd, wu, dl0, d0, du0) -> guard; the outputs have length n - 2 */
@@ -1410,21 +1445,27 @@ derivative_args(Buffers *b, PyObject *const *args, Py_ssize_t n, Derivative *D)
             (D->ends_r = input(b, args[4], 3, "ends_r")) == NULL) ? -1 : 0;
 }
 
-/* The three-point first-derivative weights on nodes x (see derivative_diagonals) */
+/* The first-derivative weights at the end nodes: none in the diagonals, the one-sided ones in ends, ends_r */
+static void
+derivative_ends(Py_ssize_t n, const double *x, double *wm, double *w0, double *wp, double *ends, double *ends_r)
+{
+    wm[0] = w0[0] = wp[0] = 0.0;
+    wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
+    one_sided(x[1] - x[0], x[2] - x[1], 1.0, ends);
+    one_sided(x[n - 1] - x[n - 2], x[n - 2] - x[n - 3], -1.0, ends_r);   /* mirrored: the sign flips */
+}
+
+/* The three-point first-derivative weights on nodes x (see derivative_diagonals); the steady operator
+ * forms the same rows, bit for bit, from its compact rows' reciprocals (operator_loop) */
 static void
 diagonals_core(Py_ssize_t n, const double *restrict x, double *restrict wm, double *restrict w0,
                double *restrict wp, double *ends, double *ends_r)
 {
-    wm[0] = w0[0] = wp[0] = 0.0;
-    wm[n - 1] = w0[n - 1] = wp[n - 1] = 0.0;
     for (Py_ssize_t i = 1; i < n - 1; i++) {
         double hm = x[i] - x[i - 1], hp = x[i + 1] - x[i];
-        wm[i] = -hp / (hm * (hm + hp));
-        w0[i] = (hp - hm) / (hm * hp);
-        wp[i] = hm / (hp * (hm + hp));
+        derivative_row(hm, hp, 1.0 / hm, 1.0 / hp, wm + i, w0 + i, wp + i);
     }
-    one_sided(x[1] - x[0], x[2] - x[1], 1.0, ends);
-    one_sided(x[n - 1] - x[n - 2], x[n - 2] - x[n - 3], -1.0, ends_r);   /* mirrored: the sign flips */
+    derivative_ends(n, x, wm, w0, wp, ends, ends_r);
 }
 
 /* derivative_diagonals(x, wm, w0, wp, ends, ends_r): fills the outputs */
@@ -1714,54 +1755,61 @@ done:
     return result;
 }
 
-/* The weights w with w @ f = the fourth-order integral of f over x (see integral_weights); 0 without memory */
-static int
+/* h**2/12 of the cell [x_k, x_{k+1}], by a product: a division a cell cost as much as the rest of the
+ * weights */
+static inline double
+cell_q(const double *x, Py_ssize_t k)
+{
+    double h = x[k + 1] - x[k];
+    return h * h * (1.0 / 12.0);
+}
+
+/* The trapezoid weight (h_{i-1} + h_i)/2 and the end correction's coefficient e_i = (h_{i-1}**2 - h_i**2)/12
+ * of an interior node i, each gathered as a scatter over the cells would add it (left cell, then right
+ * cell), so that it rounds the same; the scatter's leading 0 + is exact, the cells being positive */
+static inline double
+node_trapezoid(const double *x, Py_ssize_t i)
+{
+    return 0.5 * (x[i] - x[i - 1]) + 0.5 * (x[i + 1] - x[i]);
+}
+
+static inline double
+node_e(const double *x, Py_ssize_t i)
+{
+    return cell_q(x, i - 1) - cell_q(x, i);
+}
+
+/* The weights w with w @ f = the fourth-order integral of f over x (see integral_weights) */
+static void
 integral_core(Py_ssize_t n, const double *restrict x, const Derivative *Dp, double *restrict w)
 {
     const Derivative D = *Dp;
     const double *restrict wm = D.wm, *restrict w0 = D.w0, *restrict wp = D.wp;
-    double *restrict e = malloc(2 * (size_t)n * sizeof(double));
-    if (e == NULL) {
-        return 0;
-    }
-    double *restrict q = e + n;   /* h**2 / 12 of each cell, one division a cell */
-    for (Py_ssize_t i = 0; i < n - 1; i++) {
-        double h = x[i + 1] - x[i];
-        q[i] = h * h / 12.0;
-    }
-    /* trapezoid weights w_i = (h_{i-1} + h_i)/2, and the end correction -sum_j e_j f'_j with
-     * e_j = (h_{j-1}**2 - h_j**2)/12; each node's terms gathered in the order in which a scatter over the
-     * cells would add them (0 + left cell, then right cell), so the sums round the same, and vectorise */
-    w[0] = 0.0 + 0.5 * (x[1] - x[0]);
-    e[0] = 0.0 - q[0];
-    for (Py_ssize_t i = 1; i < n - 1; i++) {
-        double hl = x[i] - x[i - 1], hr = x[i + 1] - x[i];
-        w[i] = (0.0 + 0.5 * hl) + 0.5 * hr;
-        e[i] = (0.0 + q[i - 1]) - q[i];
-    }
-    w[n - 1] = 0.0 + 0.5 * (x[n - 1] - x[n - 2]);
-    e[n - 1] = 0.0 + q[n - 2];
-    /* the transpose of the derivative operator applied to e: node i receives -e[i-1] wp[i-1] (from row
-     * i - 1), then -e[i] w0[i], then -e[i+1] wm[i+1], for rows 1 .. n - 2 */
-    double w_first = w[0] - e[1] * wm[1], w_last = w[n - 1] - e[n - 2] * wp[n - 2];
+    /* the trapezoid weights and the end correction -sum_j e_j f'_j: the transpose of the derivative
+     * operator applied to e, node i receiving -e[i-1] wp[i-1] (from row i - 1), then -e[i] w0[i], then
+     * -e[i+1] wm[i+1], for rows 1 .. n - 2. Each node forms the e it reads from the nodes (a few products)
+     * rather than reading a scratch vector, so that nothing is allocated; one loop with no carried value,
+     * so that it vectorises. */
+    double e_first = 0.0 - cell_q(x, 0), e_last = cell_q(x, n - 2);
+    double w_first = 0.5 * (x[1] - x[0]) - node_e(x, 1) * wm[1];
+    double w_last = 0.5 * (x[n - 1] - x[n - 2]) - node_e(x, n - 2) * wp[n - 2];
     if (n > 3) {
-        w[1] = (w[1] - e[1] * w0[1]) - e[2] * wm[2];
-        w[n - 2] = (w[n - 2] - e[n - 3] * wp[n - 3]) - e[n - 2] * w0[n - 2];
+        w[1] = (node_trapezoid(x, 1) - node_e(x, 1) * w0[1]) - node_e(x, 2) * wm[2];
+        w[n - 2] = (node_trapezoid(x, n - 2) - node_e(x, n - 3) * wp[n - 3]) - node_e(x, n - 2) * w0[n - 2];
     }
     else {   /* n == 3: the one interior node is both */
-        w[1] = w[1] - e[1] * w0[1];
+        w[1] = node_trapezoid(x, 1) - node_e(x, 1) * w0[1];
     }
     for (Py_ssize_t i = 2; i < n - 2; i++) {
-        w[i] = ((w[i] - e[i - 1] * wp[i - 1]) - e[i] * w0[i]) - e[i + 1] * wm[i + 1];
+        w[i] = ((node_trapezoid(x, i) - node_e(x, i - 1) * wp[i - 1]) - node_e(x, i) * w0[i]) -
+               node_e(x, i + 1) * wm[i + 1];
     }
     w[0] = w_first;
     w[n - 1] = w_last;
     for (int j = 0; j < 3; j++) {
-        w[j] -= e[0] * D.ends[j];
-        w[n - 1 - j] -= e[n - 1] * D.ends_r[j];
+        w[j] -= e_first * D.ends[j];
+        w[n - 1 - j] -= e_last * D.ends_r[j];
     }
-    free(e);
-    return 1;
 }
 
 /* integral_weights(x, wm, w0, wp, ends, ends_r, out) */
@@ -1781,50 +1829,85 @@ py_integral_weights(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         (w = output(&b, args[6], n, "out")) == NULL) {
         goto done;
     }
-    int ok;
     Py_BEGIN_ALLOW_THREADS
-    ok = integral_core(n, x, &D, w);
+    integral_core(n, x, &D, w);
     Py_END_ALLOW_THREADS
-    if (!ok) {
-        PyErr_NoMemory();
-        goto done;
-    }
     result = Py_NewRef(args[6]);
 done:
     release_all(&b);
     return result;
 }
 
-/* 1 if x[0..n) is finite and strictly increasing (flags as selects, so that the loop vectorises) */
+/* 1 if x[0..n) is finite and strictly increasing (flags as selects, so that the loop vectorises): every
+ * comparison true (none with a NaN) between finite ends leaves every node between them finite */
 static int
 nodes_increasing(Py_ssize_t n, const double *restrict x)
 {
-    double bad = isfinite(x[0]) ? 0.0 : 1.0;
+    double bad = isfinite(x[0]) && isfinite(x[n - 1]) ? 0.0 : 1.0;
     for (Py_ssize_t i = 1; i < n; i++) {
         bad = x[i] > x[i - 1] ? bad : 1.0;
     }
-    return bad == 0.0 && all_finite(x, n);
+    return bad == 0.0;
 }
 
-/* the cells either side of each interior node, and sqrt(J), the Liouville term c, beta = J'/(2J) and
- * phi = 1/sqrt(J) of the metric J = x (polar) or 1 */
-static void
-operator_metric(Py_ssize_t n, const double *restrict x, int polar, double *restrict hm, double *restrict hp,
-                double *restrict sj, double *restrict lv, double *restrict beta, double *restrict phi)
+/* sqrt(J), the Liouville term c, beta = J'/(2J) and phi = 1/sqrt(J) at node x of the polar metric J = x.
+ * Returned as values: stored through pointer arguments, GCC could no longer tell the rows apart and left
+ * operator_loop scalar. */
+typedef struct {
+    double sj, lv, beta, phi;
+} Metric;
+
+static inline Metric
+polar_metric(double x)
 {
-    for (Py_ssize_t j = 0; j < n - 2; j++) {
-        hm[j] = x[j + 1] - x[j];
-        hp[j] = x[j + 2] - x[j + 1];
-    }
+    double s = sqrt(x);
+    Metric m = {s, 0.25 / (x * x), 0.5 / x, 1.0 / s};
+    return m;
+}
+
+/* The steady operator's node-by-node rows, from the cells' reciprocals: the compact weights and the cells
+ * h-, h+ (length n - 2), the first-derivative diagonals wm, w0, wp (their ends are derivative_ends') and the
+ * metric's sj, lv, beta, phi (length n), J = x (polar) or 1. A polar metric is formed in the loop over the
+ * interior nodes, so that its divisions and square root overlap the weights' products rather than follow
+ * them; the two metrics in two loops, as one loop branching on ``polar`` is too big for GCC to unswitch
+ * (a Cartesian operator then paid the polar divisions). */
+static void
+operator_loop(Py_ssize_t n, const double *restrict x, int polar, double *restrict wl, double *restrict wd,
+              double *restrict wu, double *restrict dl0, double *restrict d0, double *restrict du0,
+              double *restrict hm, double *restrict hp, double *restrict wm, double *restrict w0,
+              double *restrict wp, double *restrict sj, double *restrict lv, double *restrict beta,
+              double *restrict phi)
+{
+    cell_reciprocals(n, x, dl0, du0);
     if (polar) {
-        for (Py_ssize_t i = 0; i < n; i++) {
-            sj[i] = sqrt(x[i]);
-            lv[i] = 0.25 / (x[i] * x[i]);
-            beta[i] = 0.5 / x[i];
-            phi[i] = 1.0 / sj[i];
+        for (Py_ssize_t j = 0; j < n - 2; j++) {
+            double h_minus = x[j + 1] - x[j], h_plus = x[j + 2] - x[j + 1];
+            hm[j] = h_minus;
+            hp[j] = h_plus;
+            compact_row(h_minus, h_plus, dl0[j], du0[j], wl + j, wd + j, wu + j, d0 + j);
+            derivative_row(h_minus, h_plus, dl0[j], du0[j], wm + j + 1, w0 + j + 1, wp + j + 1);
+            Metric m = polar_metric(x[j + 1]);
+            sj[j + 1] = m.sj;
+            lv[j + 1] = m.lv;
+            beta[j + 1] = m.beta;
+            phi[j + 1] = m.phi;
+        }
+        for (Py_ssize_t i = 0; i < n; i += n - 1) {   /* the end nodes */
+            Metric m = polar_metric(x[i]);
+            sj[i] = m.sj;
+            lv[i] = m.lv;
+            beta[i] = m.beta;
+            phi[i] = m.phi;
         }
     }
     else {
+        for (Py_ssize_t j = 0; j < n - 2; j++) {   /* the polar loop's rows less the metric */
+            double h_minus = x[j + 1] - x[j], h_plus = x[j + 2] - x[j + 1];
+            hm[j] = h_minus;
+            hp[j] = h_plus;
+            compact_row(h_minus, h_plus, dl0[j], du0[j], wl + j, wd + j, wu + j, d0 + j);
+            derivative_row(h_minus, h_plus, dl0[j], du0[j], wm + j + 1, w0 + j + 1, wp + j + 1);
+        }
         for (Py_ssize_t i = 0; i < n; i++) {
             sj[i] = 1.0;
             lv[i] = 0.0;
@@ -1876,21 +1959,21 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     }
     double guard = 0.0;
-    int increasing = 1, ok = 1;
+    int increasing = 1;
     Py_BEGIN_ALLOW_THREADS
     increasing = nodes_increasing(n, x);
     if (increasing) {
         double *ends = OP_ENDS(data, n);
-        double *w[6] = {OP_INNER(data, n, OP_WL), OP_INNER(data, n, OP_WD), OP_INNER(data, n, OP_WU),
-                        OP_INNER(data, n, OP_DL0), OP_INNER(data, n, OP_D0), OP_INNER(data, n, OP_DU0)};
-        guard = compact_core(n, x, w);
-        operator_metric(n, x, polar, OP_INNER(data, n, OP_HM), OP_INNER(data, n, OP_HP),
-                        OP_FULL(data, n, OP_SQRT_J), OP_FULL(data, n, OP_LIOUVILLE), OP_FULL(data, n, OP_BETA),
-                        OP_FULL(data, n, OP_PHI));
+        double *wl = OP_INNER(data, n, OP_WL), *wu = OP_INNER(data, n, OP_WU);
         double *wm = OP_FULL(data, n, OP_WM), *w0 = OP_FULL(data, n, OP_W0), *wp = OP_FULL(data, n, OP_WP);
-        diagonals_core(n, x, wm, w0, wp, ends, ends + 3);
+        operator_loop(n, x, polar, wl, OP_INNER(data, n, OP_WD), wu, OP_INNER(data, n, OP_DL0),
+                      OP_INNER(data, n, OP_D0), OP_INNER(data, n, OP_DU0), OP_INNER(data, n, OP_HM),
+                      OP_INNER(data, n, OP_HP), wm, w0, wp, OP_FULL(data, n, OP_SQRT_J),
+                      OP_FULL(data, n, OP_LIOUVILLE), OP_FULL(data, n, OP_BETA), OP_FULL(data, n, OP_PHI));
+        guard = compact_guard(n, x, wl, wu);
+        derivative_ends(n, x, wm, w0, wp, ends, ends + 3);
         Derivative D = {wm, w0, wp, ends, ends + 3};
-        ok = integral_core(n, x, &D, OP_FULL(data, n, OP_QUAD));
+        integral_core(n, x, &D, OP_FULL(data, n, OP_QUAD));
         /* the boundary data template of the drive iterate (BC_* layout; the values are the iterate's) */
         double *bc = OP_BC(data, n);
         const double *beta = OP_FULL(data, n, OP_BETA);
@@ -1906,10 +1989,6 @@ py_steady_operator(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         bc[BC_BETA_B] = beta[n - 1];
     }
     Py_END_ALLOW_THREADS
-    if (!ok) {
-        PyErr_NoMemory();
-        goto done;
-    }
     result = Py_BuildValue("(dO)", guard, increasing ? Py_True : Py_False);
 done:
     release_all(&b);
