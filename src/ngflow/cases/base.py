@@ -105,6 +105,11 @@ class Kinematics:
         return abs(float(factor[0 if drive_end == "a" else -1]))
 
 
+#: The kinematics of a case fixed at b, Cartesian and polar: immutable, so shared (a frozen dataclass's
+#: construction is ~1.5 us, once per solve otherwise).
+_FIXED_AT_B = (Kinematics(fixed_end="b"), Kinematics(fixed_end="b", polar=True))
+
+
 class FlowCase(abc.ABC):
     """The interface a steady 1D solver consumes. Subclasses are frozen dataclasses.
 
@@ -161,7 +166,7 @@ class FlowCase(abc.ABC):
 
     @property
     def kinematics(self) -> Kinematics:
-        return Kinematics(fixed_end="b", polar=self.metric == "polar")
+        return _FIXED_AT_B[self.metric == "polar"]
 
     @classmethod
     def model_position(cls, x, origin: str, parameters: dict):

@@ -29,6 +29,8 @@ __all__ = ["SteadyOperator", "solve_fluidity"]
 M_MATRIX_LIMIT = 0.5
 #: The operator data's layout (``OP_*`` of the compiled kernels): rows of n, rows of n - 2, end weights.
 _FULL_ROWS, _INNER_ROWS, _ENDS_SIZE = _kernels.OP_FULL_ROWS, _kernels.OP_INNER_ROWS, _kernels.OP_ENDS_SIZE
+#: where the sqrt(J) row starts in the data (row OP_SQRT_J of n)
+_SQRT_J_AT = _kernels.OP_SQRT_J
 if ((_kernels.OP_SQRT_J, _kernels.OP_LIOUVILLE, _kernels.OP_BETA, _kernels.OP_PHI, _kernels.OP_WM, _kernels.OP_W0,
      _kernels.OP_WP, _kernels.OP_QUAD) != tuple(range(_FULL_ROWS))
         or (_kernels.OP_WL, _kernels.OP_WD, _kernels.OP_WU, _kernels.OP_DL0, _kernels.OP_D0, _kernels.OP_DU0,
@@ -70,6 +72,8 @@ class SteadyOperator:
         if not increasing:
             data.fill(np.nan)
         data.flags.writeable = False   # cached and shared: its views are read-only too
+        #: sqrt(J) at a and at b (a solve's Dirichlet values), read without making the row's view
+        self.sqrt_j_ends = (float(data[_SQRT_J_AT]), float(data[_SQRT_J_AT + n - 1]))
         if isinstance(self.x, np.ndarray):
             self.x.flags.writeable = False
 
