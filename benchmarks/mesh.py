@@ -24,6 +24,12 @@ coarse, N = 250                       16.3-16.6 us    9.0 us
 Of the fine mesh's time the C inversion was 97-98 us before, 31 us after (1.35 evaluations of phi and
 1.72 of phi' a node before, 1.01 fused evaluations after); the rest is the Python wrapper's fixed cost
 (12 -> 9 us).
+
+Session 7: the nodes between anchors come from the C^2 interpolant of the inverse through the anchors,
+corrected by one evaluation in each interval's middle (within ~1e-6 of a cell of the exact inverse; anchors
+and every node not interpolated still provably within tol), measured against session 6's build in the same
+session: fine 32.7 -> 17.3 us, coarse 6.1 -> 4.7 us (5 nodes between its anchors here; with the solver's default
+wall clustering, 0.05 d, a coarse mesh holds 2 there, too few to interpolate, and keeps its time).
 """
 
 from __future__ import annotations
