@@ -183,22 +183,34 @@ check_nodes(Py_ssize_t n)
     return 0;
 }
 
-/* 1 if every entry of a[0..n) is finite: a double is NaN or infinite exactly when its exponent field is all
- * ones, i.e. when adding one to that field (bits & EXP) + 2**52 carries into the sign bit. Integer and, add
- * and or, which the compiler may reorder, so the loop vectorises with no chain through a compare-and-select
- * (the select form, x * 0 != x * 0, ran at one vector per three cycles: 6 us of a cold solve's 16 000
- * entries checked; a floating-point sum, whose order it may not change, ran one add at a time). */
+/* 1 if every entry of a[0..n) is finite: zero times a finite double is a zero, times an infinity or a NaN
+ * it is NaN, and NaN times anything stays NaN, so products of zero and the entries are NaN exactly when one
+ * of them is not finite. FINITE_LANES independent products, so that the loop vectorises and no product waits
+ * on the one before: one multiply a vector of entries (the exponent-field test, integer and, add and or,
+ * took three operations, 1.6 x the time; a compare-and-select form ran at one vector per three cycles). */
+enum { FINITE_LANES = 16 };
+
 static int
 all_finite(const double *restrict a, Py_ssize_t n)
 {
-    const uint64_t exponent = UINT64_C(0x7ff0000000000000), one = UINT64_C(0x0010000000000000);
-    uint64_t acc = 0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        uint64_t bits;
-        memcpy(&bits, a + i, sizeof bits);
-        acc |= (bits & exponent) + one;
+    double p[FINITE_LANES];
+    for (int j = 0; j < FINITE_LANES; j++) {
+        p[j] = 0.0;
     }
-    return (acc >> 63) == 0;
+    Py_ssize_t i = 0;
+    for (; i + FINITE_LANES <= n; i += FINITE_LANES) {
+        for (int j = 0; j < FINITE_LANES; j++) {
+            p[j] *= a[i + j];
+        }
+    }
+    for (; i < n; i++) {
+        p[0] *= a[i];
+    }
+    double any = 0.0;   /* the lanes are zeros or NaN: their sum is NaN exactly when one is */
+    for (int j = 0; j < FINITE_LANES; j++) {
+        any += p[j];
+    }
+    return any == any;
 }
 
 /* ------------------------------------------------------------------------------------------------------ */
@@ -1494,14 +1506,22 @@ done:
     return result;
 }
 
+/* df at a node from three values of f and their weights (an interior node's wm, w0, wp; an end's one-sided
+ * weights, from the end inwards) */
+static inline double
+derivative_at(double wa, double wb, double wc, double fa, double fb, double fc)
+{
+    return wa * fa + wb * fb + wc * fc;
+}
+
 static void
 derivative_core(Py_ssize_t n, const Derivative *D, const double *f, double *df)
 {
     for (Py_ssize_t i = 1; i < n - 1; i++) {
-        df[i] = D->wm[i] * f[i - 1] + D->w0[i] * f[i] + D->wp[i] * f[i + 1];
+        df[i] = derivative_at(D->wm[i], D->w0[i], D->wp[i], f[i - 1], f[i], f[i + 1]);
     }
-    df[0] = D->ends[0] * f[0] + D->ends[1] * f[1] + D->ends[2] * f[2];
-    df[n - 1] = D->ends_r[0] * f[n - 1] + D->ends_r[1] * f[n - 2] + D->ends_r[2] * f[n - 3];
+    df[0] = derivative_at(D->ends[0], D->ends[1], D->ends[2], f[0], f[1], f[2]);
+    df[n - 1] = derivative_at(D->ends_r[0], D->ends_r[1], D->ends_r[2], f[n - 1], f[n - 2], f[n - 3]);
 }
 
 /* apply_derivative(wm, w0, wp, ends, ends_r, f, out) */
@@ -1531,18 +1551,25 @@ done:
 }
 
 /* cumulative_integral(x, f, wm, w0, wp, ends, ends_r, from_end, positive, out) */
-/* The fourth-order integral of f over each cell [x_i, x_{i+1}] (trapezoid minus the end correction
- * h^2/12 (f'_{i+1} - f'_i)); with ``positive``, a cell the correction would make negative (only where the
- * mesh under-resolves f) keeps the trapezoid. One loop with no carried value, so that it vectorises. */
+/* The fourth-order integral of f over the cell [x0, x1] (trapezoid minus the end correction
+ * h^2/12 (f'_1 - f'_0)); with ``positive``, a cell the correction would make negative (only where the
+ * mesh under-resolves f) keeps the trapezoid. */
+static inline double
+cell_integral(double x0, double x1, double f0, double f1, double df0, double df1, int positive)
+{
+    double h = x1 - x0;
+    double trapezoid = 0.5 * h * (f0 + f1);
+    double cell = trapezoid - h * h / 12.0 * (df1 - df0);
+    return (positive && cell < 0.0) ? trapezoid : cell;
+}
+
+/* Every cell's integral: one loop with no carried value, so that it vectorises. */
 static void
 cell_integrals(Py_ssize_t n, const double *restrict x, const double *restrict f, const double *restrict df,
                int positive, double *restrict cells)
 {
     for (Py_ssize_t i = 0; i < n - 1; i++) {
-        double h = x[i + 1] - x[i];
-        double trapezoid = 0.5 * h * (f[i] + f[i + 1]);
-        double cell = trapezoid - h * h / 12.0 * (df[i + 1] - df[i]);
-        cells[i] = (positive && cell < 0.0) ? trapezoid : cell;
+        cells[i] = cell_integral(x[i], x[i + 1], f[i], f[i + 1], df[i], df[i + 1], positive);
     }
 }
 
@@ -1575,29 +1602,71 @@ cumulative_core(Py_ssize_t n, const double *x, const Derivative *D, const double
     running_sum(n, work + n, from_end, out);
 }
 
-static void
-profile_fields(Py_ssize_t n, const double *restrict u, const double *restrict phi, const double *restrict mu,
-               const double *restrict weight, double *restrict g, double *restrict gdot, double *restrict f)
-{
-    for (Py_ssize_t i = 0; i < n; i++) {
-        g[i] = phi[i] * u[i];
-        gdot[i] = mu[i] * g[i];
-        f[i] = weight[i] * gdot[i];
-    }
-}
+/* Cells a block of steady_profile_core's pipeline, whose scratch (f with its halo, df, the cells) stays in L1
+ * (no work array is allocated). The running sum is one chain of dependent additions and the law's loop waits
+ * on its divisions and square roots; block by block the processor overlaps the two, which passes over the
+ * whole arrays ran one after the other (steady_fields at n = 2000: 9.0 -> 7.8 us; 16 or 256 cells a block
+ * ran at 9.1, 8.3 us, the law ahead of the sum at 9.0). */
+enum { PROFILE_BLOCK = 64 };
 
 /* The steady profiles g = phi u, gdot = mu g and v = factor F, F the cumulative integral (``positive``) of
- * weight gdot from the fixed end (``from_end``: end b); ``work`` holds 3 n doubles. Needs no GIL. */
+ * f = weight gdot from the fixed end (``from_end``: end b), and, with a ``law``, its one stage of
+ * (gdot, pressure) into ``inertial``: the operations, in their order, of the passes of cumulative_integral
+ * and the law over the whole arrays, block by block of PROFILE_BLOCK cells from the fixed end: f (with the
+ * halo of nodes its derivative needs, formed again: the same products), df, the cells' integrals, their
+ * running sum and factor, the law at the block's nodes. Needs no GIL. */
 static void
-steady_profile_core(Py_ssize_t n, const double *x, const Derivative *D, const double *u, const double *phi,
-                    const double *mu, const double *weight, const double *restrict factor, int from_end,
-                    double *g, double *gdot, double *restrict v, double *work)
+steady_profile_core(Py_ssize_t n, const double *restrict x, const Derivative *D, const double *restrict u,
+                    const double *restrict phi, const double *restrict mu, const double *restrict weight,
+                    const double *restrict factor, int from_end, double *restrict g, double *restrict gdot,
+                    double *restrict v, const LawKernel *law, const double *params, const double *pressure,
+                    double *inertial)
 {
-    double *f = work + 2 * n;   /* the integrand weight gdot; F goes into v, then v = factor F */
-    profile_fields(n, u, phi, mu, weight, g, gdot, f);
-    cumulative_core(n, x, D, f, 1, from_end, work, v);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        v[i] = factor[i] * v[i];
+    const double *restrict wm = D->wm, *restrict w0 = D->w0, *restrict wp = D->wp;
+    const Py_ssize_t m = n - 1, blocks = (m + PROFILE_BLOCK - 1) / PROFILE_BLOCK;   /* cells, blocks */
+    double f[PROFILE_BLOCK + 3], df[PROFILE_BLOCK + 1], cells[PROFILE_BLOCK];
+    double sum = 0.0;   /* F at the block's side towards the fixed end */
+    v[from_end ? m : 0] = factor[from_end ? m : 0] * sum;
+    for (Py_ssize_t q = 0; q < blocks; q++) {
+        const Py_ssize_t s = (from_end ? blocks - 1 - q : q) * PROFILE_BLOCK;
+        const Py_ssize_t e = s + PROFILE_BLOCK < m ? s + PROFILE_BLOCK : m;    /* cells [s, e): nodes s..e */
+        const Py_ssize_t lo = s > 0 ? s - 1 : 0, hi = e + 2 < n ? e + 2 : n;  /* f at nodes [lo, hi) */
+        for (Py_ssize_t i = lo; i < hi; i++) {
+            g[i] = phi[i] * u[i];
+            gdot[i] = mu[i] * g[i];
+            f[i - lo] = weight[i] * gdot[i];
+        }
+        const Py_ssize_t a = s > 0 ? s : 1, z = e < m ? e : m - 1;   /* the interior nodes among s..e */
+        for (Py_ssize_t i = a; i <= z; i++) {
+            df[i - s] = derivative_at(wm[i], w0[i], wp[i], f[i - 1 - lo], f[i - lo], f[i + 1 - lo]);
+        }
+        if (s == 0) {
+            df[0] = derivative_at(D->ends[0], D->ends[1], D->ends[2], f[0], f[1], f[2]);
+        }
+        if (e == m) {
+            df[m - s] = derivative_at(D->ends_r[0], D->ends_r[1], D->ends_r[2], f[m - lo], f[m - 1 - lo],
+                                      f[m - 2 - lo]);
+        }
+        for (Py_ssize_t c = s; c < e; c++) {
+            cells[c - s] = cell_integral(x[c], x[c + 1], f[c - lo], f[c + 1 - lo], df[c - s], df[c + 1 - s], 1);
+        }
+        if (from_end) {   /* F[c] = F[c + 1] + cell c, as running_sum adds */
+            for (Py_ssize_t c = e - 1; c >= s; c--) {
+                sum = sum + cells[c - s];
+                v[c] = factor[c] * sum;
+            }
+        }
+        else {
+            for (Py_ssize_t c = s; c < e; c++) {
+                sum = sum + cells[c - s];
+                v[c + 1] = factor[c + 1] * sum;
+            }
+        }
+        if (law != NULL) {
+            const double *in[2] = {gdot + s, pressure + s};
+            double *out[1] = {inertial + s};
+            law->stage[0]((e == m ? n : e) - s, params, in, out);   /* the block's nodes */
+        }
     }
 }
 
@@ -1633,15 +1702,9 @@ py_steady_profile(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         (v = output(&b, args[14], n, "v")) == NULL) {
         goto done;
     }
-    double *work = malloc(3 * (size_t)n * sizeof(double));
-    if (work == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
     Py_BEGIN_ALLOW_THREADS
-    steady_profile_core(n, x, &D, in[0], in[1], in[2], in[3], in[4], from_end, g, gdot, v, work);
+    steady_profile_core(n, x, &D, in[0], in[1], in[2], in[3], in[4], from_end, g, gdot, v, NULL, NULL, NULL, NULL);
     Py_END_ALLOW_THREADS
-    free(work);
     result = Py_NewRef(Py_None);
 done:
     release_all(&b);
@@ -1694,11 +1757,6 @@ py_steady_fields(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         (out = block(&b, args[11], FIELD_ROWS * n, "out")) == NULL) {
         goto done;
     }
-    double *work = malloc(3 * (size_t)n * sizeof(double));
-    if (work == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
     Py_BEGIN_ALLOW_THREADS
     const double *u = in[0], *mu = in[1], *gl = in[2], *pressure = in[3], *weight = in[4], *factor = in[5];
     double *g = out + FIELD_FLUIDITY * n, *gdot = out + FIELD_SHEAR_RATE * n, *v = out + FIELD_VELOCITY * n;
@@ -1706,12 +1764,9 @@ py_steady_fields(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     memcpy(out + FIELD_LOCAL_FLUIDITY * n, gl, (size_t)n * sizeof(double));
     const double *ends = OP_ENDS(op, n);
     Derivative D = {OP_FULL(op, n, OP_WM), OP_FULL(op, n, OP_W0), OP_FULL(op, n, OP_WP), ends, ends + 3};
-    steady_profile_core(n, x, &D, u, OP_FULL(op, n, OP_PHI), mu, weight, factor, from_end, g, gdot, v, work);
-    const double *law_in[2] = {gdot, pressure};
-    double *law_out[1] = {out + FIELD_INERTIAL * n};
-    law->stage[0](n, par, law_in, law_out);
+    steady_profile_core(n, x, &D, u, OP_FULL(op, n, OP_PHI), mu, weight, factor, from_end, g, gdot, v, law, par,
+                        pressure, out + FIELD_INERTIAL * n);
     Py_END_ALLOW_THREADS
-    free(work);
     result = Py_NewRef(Py_None);
 done:
     release_all(&b);
@@ -2002,29 +2057,69 @@ done:
 /* ------------------------------------------------------------------------------------------------------ */
 /* self-check                                                                                             */
 
-/* The profile's sign and shape checks in one pass (flags as selects, so that the loop vectorises): the
- * fluidity g >= 0, and w = v / factor (the angular or plain speed) zero at the fixed wall and
- * non-increasing from the driven end to it (NaN fails). */
-static int
-profile_core(Py_ssize_t n, const double *restrict g, const double *restrict v, const double *restrict factor,
-             int fixed_at_b, double *restrict w)
+/* Nodes a block of the self-check's passes: their scratch (w, f, fa) stays in L1, and no work array is
+ * allocated. A power of two (row_maxima_result halves the rows' maxima). */
+enum { CHECK_BLOCK = 256 };
+
+/* The profile test's running flags (see profile_block) */
+typedef struct {
+    double negative, rises;
+} ProfileFlags;
+
+/* 1.0 if the speeds w[0..count) are not non-increasing towards the fixed wall (NaN fails), else ``rises``
+ * (flags as selects, so that the loop vectorises) */
+static double
+speed_rises(const double *restrict w, Py_ssize_t count, int fixed_at_b, double rises)
 {
-    double negative = 0.0, rises = 0.0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        negative = g[i] < 0.0 ? 1.0 : negative;
-        w[i] = v[i] / factor[i];
-    }
-    for (Py_ssize_t i = 0; i + 1 < n; i++) {
-        int falls = fixed_at_b ? w[i + 1] <= w[i] : w[i] <= w[i + 1];
+    for (Py_ssize_t l = 0; l + 1 < count; l++) {
+        int falls = fixed_at_b ? w[l + 1] <= w[l] : w[l] <= w[l + 1];
         rises = falls ? rises : 1.0;
     }
-    if (negative != 0.0) {
+    return rises;
+}
+
+/* The profile's sign and shape tests on nodes [s, e): the fluidity g < 0 somewhere, and w = v / factor (the
+ * angular or plain speed) not non-increasing from the driven end to the fixed wall between nodes
+ * s - 1 .. e - 1 (NaN fails). */
+static void
+profile_block(Py_ssize_t s, Py_ssize_t e, const double *restrict g, const double *restrict v,
+              const double *restrict factor, int fixed_at_b, ProfileFlags *flags)
+{
+    double w[CHECK_BLOCK + 1];
+    const Py_ssize_t lo = s > 0 ? s - 1 : 0;
+    double negative = flags->negative;
+    for (Py_ssize_t i = lo; i < e; i++) {
+        negative = g[i] < 0.0 ? 1.0 : negative;
+        w[i - lo] = v[i] / factor[i];
+    }
+    flags->negative = negative;
+    flags->rises = speed_rises(w, e - lo, fixed_at_b, flags->rises);
+}
+
+/* The profile check's code from its flags: 0 valid, 1 g < 0 somewhere, 2 the fixed wall's speed is not zero,
+ * 3 the speed is not monotone between its wall values */
+static int
+profile_code(Py_ssize_t n, const double *v, const double *factor, int fixed_at_b, const ProfileFlags *flags)
+{
+    const Py_ssize_t wall = fixed_at_b ? n - 1 : 0;
+    if (flags->negative != 0.0) {
         return 1;
     }
-    if (w[fixed_at_b ? n - 1 : 0] != 0.0) {
+    if (v[wall] / factor[wall] != 0.0) {
         return 2;
     }
-    return rises != 0.0 ? 3 : 0;
+    return flags->rises != 0.0 ? 3 : 0;
+}
+
+/* profile_check's code (see profile_code), block by block */
+static int
+profile_core(Py_ssize_t n, const double *g, const double *v, const double *factor, int fixed_at_b)
+{
+    ProfileFlags flags = {0.0, 0.0};
+    for (Py_ssize_t s = 0; s < n; s += CHECK_BLOCK) {
+        profile_block(s, s + CHECK_BLOCK < n ? s + CHECK_BLOCK : n, g, v, factor, fixed_at_b, &flags);
+    }
+    return profile_code(n, v, factor, fixed_at_b, &flags);
 }
 
 /* profile_check(g, v, factor, fixed_at_b) -> 0 valid, 1 g < 0 somewhere, 2 the fixed wall's speed is not
@@ -2045,16 +2140,10 @@ py_profile_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (factor == NULL || fixed_at_b < 0) {
         goto done;
     }
-    double *w = malloc((size_t)n * sizeof(double));
-    if (w == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
     int status;
     Py_BEGIN_ALLOW_THREADS
-    status = profile_core(n, g, v, factor, fixed_at_b, w);
+    status = profile_core(n, g, v, factor, fixed_at_b);
     Py_END_ALLOW_THREADS
-    free(w);
     result = PyLong_FromLong(status);
 done:
     release_all(&b);
@@ -2066,40 +2155,122 @@ done:
  * with Q = k - c and G = k gl sqrt_j, against its own rounding scale (the sum of its terms' magnitudes,
  * plus floor). The rows are formed here from the coefficients, not taken from the assembled system, so
  * the check sees the equations themselves. NaN anywhere gives NaN. */
-/* The largest relative row residual (see py_row_residual; NaN if any is NaN); ``work`` holds 3 n doubles:
- * f = Q u - G and its rounding scale at every node, then each row's residual, in loops that vectorise
- * (the same operations, in the same order, as one loop carrying f from row to row) */
-static double
-row_residual_core(Py_ssize_t n, const double *restrict k, const double *restrict gl, const double *restrict sj,
-                  const double *restrict c, const double *restrict u, const double *restrict wl,
-                  const double *restrict wd, const double *restrict wu, const double *restrict dl0,
-                  const double *restrict du0, double floor_, double *restrict work)
+
+/* The rows' equation: the coefficients and u (k, gl, sqrt_j, liouville, u: n nodes; the weights and dl0, du0:
+ * the n - 2 interior rows) */
+typedef struct {
+    const double *k, *gl, *sj, *c, *u, *wl, *wd, *wu, *dl0, *du0;
+    double floor_;
+} CheckedRows;
+
+/* The largest of m and r, NaN if either is (| rather than ||, so that the loops vectorise) */
+static inline double
+sticky_max(double r, double m)
 {
-    double *restrict f = work, *restrict fa = work + n, *restrict rel = work + 2 * n;
-    for (Py_ssize_t i = 0; i < n; i++) {
+    return ((r > m) | (r != r)) ? r : m;
+}
+
+/* The rows' running maxima, position by position in a block, so that finding them is no reduction and the
+ * rows' loop still vectorises (a pass of its own, one chain of compare-and-branch with an isnan test, cost
+ * ~0.6 us more at n = 2000) */
+typedef struct {
+    double worst[CHECK_BLOCK];
+} RowMaxima;
+
+static void
+row_maxima_init(RowMaxima *m)
+{
+    for (int j = 0; j < CHECK_BLOCK; j++) {
+        m->worst[j] = 0.0;
+    }
+}
+
+/* The profile that steady_check tests with the rows (see profile_block): g, v, factor, the fixed wall */
+typedef struct {
+    const double *g, *v, *factor;
+    int fixed_at_b;
+} CheckedProfile;
+
+/* The relative residuals of rows [a, z) (1 <= a < z <= n - 1) into ``m``: f = Q u - G and its rounding scale
+ * at nodes a - 1 .. z, then each row's residual, in loops that vectorise (the same operations, in the same
+ * order, as one loop carrying f from row to row). With a profile ``P``, also its tests on nodes a - 1 .. z
+ * into ``flags`` (profile_block's): g's sign in the nodes' loop, and the speed w = v / factor in the rows'
+ * loop, whose products and sums leave room for a second division (a pass of its own waited on one). */
+static void
+residual_block(Py_ssize_t a, Py_ssize_t z, const CheckedRows *R, RowMaxima *m, const CheckedProfile *P,
+               ProfileFlags *flags)
+{
+    const double *restrict k = R->k, *restrict gl = R->gl, *restrict sj = R->sj, *restrict c = R->c;
+    const double *restrict u = R->u, *restrict wl = R->wl, *restrict wd = R->wd, *restrict wu = R->wu;
+    const double *restrict dl0 = R->dl0, *restrict du0 = R->du0;
+    const double floor_ = R->floor_;
+    const int profile = P != NULL;
+    const double *restrict g = profile ? P->g : u, *restrict v = profile ? P->v : u;
+    const double *restrict factor = profile ? P->factor : u;
+    double f[CHECK_BLOCK + 2], fa[CHECK_BLOCK + 2], w[CHECK_BLOCK + 2], *restrict worst = m->worst;
+    double negative = 0.0;
+    const Py_ssize_t lo = a - 1;   /* f[l], fa[l], w[l]: node lo + l */
+    for (Py_ssize_t i = lo; i <= z; i++) {
         double qu = (k[i] - c[i]) * u[i], big = k[i] * gl[i] * sj[i];
-        f[i] = qu - big;
-        fa[i] = fabs(qu) + fabs(big);
+        f[i - lo] = qu - big;
+        fa[i - lo] = fabs(qu) + fabs(big);
+        if (profile) {
+            negative = g[i] < 0.0 ? 1.0 : negative;
+        }
     }
-    for (Py_ssize_t i = 1; i < n - 1; i++) {
-        Py_ssize_t j = i - 1;
+    for (Py_ssize_t i = a; i < z; i++) {
+        Py_ssize_t j = i - 1, l = i - lo;   /* the row's weights, its node in f */
         double lhs = dl0[j] * (u[i - 1] - u[i]) + du0[j] * (u[i + 1] - u[i]);
-        double res = fabs(lhs - (wl[j] * f[i - 1] + wd[j] * f[i] + wu[j] * f[i + 1]));
+        double res = fabs(lhs - (wl[j] * f[l - 1] + wd[j] * f[l] + wu[j] * f[l + 1]));
         double scale = (dl0[j] * fabs(u[i - 1]) + du0[j] * fabs(u[i + 1]) + (dl0[j] + du0[j]) * fabs(u[i])
-                        + fabs(wl[j]) * fa[i - 1] + fabs(wd[j]) * fa[i] + fabs(wu[j]) * fa[i + 1]);
-        rel[i] = res / (scale + floor_);
-    }
-    double worst = 0.0;
-    int bad = 0;
-    for (Py_ssize_t i = 1; i < n - 1; i++) {
-        if (isnan(rel[i])) {
-            bad = 1;
-        }
-        else if (rel[i] > worst) {
-            worst = rel[i];
+                        + fabs(wl[j]) * fa[l - 1] + fabs(wd[j]) * fa[l] + fabs(wu[j]) * fa[l + 1]);
+        worst[i - a] = sticky_max(res / (scale + floor_), worst[i - a]);
+        if (profile) {
+            w[l] = v[i] / factor[i];
         }
     }
-    return bad ? NAN : worst;
+    if (profile) {
+        w[0] = v[lo] / factor[lo];
+        w[z - lo] = v[z] / factor[z];
+        flags->negative = negative != 0.0 ? 1.0 : flags->negative;
+        flags->rises = speed_rises(w, z - lo + 1, P->fixed_at_b, flags->rises);
+    }
+}
+
+/* The largest relative row residual of ``m`` (at least 0; NaN if any was NaN), halving its positions */
+static double
+row_maxima_result(RowMaxima *m)
+{
+    double *restrict worst = m->worst;
+    for (int half = CHECK_BLOCK / 2; half > 0; half /= 2) {
+        for (int j = 0; j < half; j++) {
+            worst[j] = sticky_max(worst[j + half], worst[j]);
+        }
+    }
+    return worst[0] != worst[0] ? NAN : worst[0];
+}
+
+/* The rows of block [s, e) of nodes (the interior ones among them), and a profile's tests on their nodes */
+static void
+residual_rows(Py_ssize_t n, Py_ssize_t s, Py_ssize_t e, const CheckedRows *R, RowMaxima *m,
+              const CheckedProfile *P, ProfileFlags *flags)
+{
+    const Py_ssize_t a = s > 1 ? s : 1, z = e < n - 1 ? e : n - 1;
+    if (a < z) {
+        residual_block(a, z, R, m, P, flags);
+    }
+}
+
+/* The largest relative row residual (see py_row_residual; NaN if any is NaN) */
+static double
+row_residual_core(Py_ssize_t n, const CheckedRows *R)
+{
+    RowMaxima m;
+    row_maxima_init(&m);
+    for (Py_ssize_t s = 0; s < n; s += CHECK_BLOCK) {
+        residual_rows(n, s, s + CHECK_BLOCK < n ? s + CHECK_BLOCK : n, R, &m, NULL, NULL);
+    }
+    return row_maxima_result(&m);
 }
 
 static PyObject *
@@ -2131,18 +2302,12 @@ py_row_residual(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (floor_ == -1.0 && PyErr_Occurred()) {
         goto done;
     }
-    const double *gl = full[0], *sj = full[1], *c = full[2], *u = full[3];
-    const double *wl = inner[0], *wd = inner[1], *wu = inner[2], *dl0 = inner[3], *du0 = inner[4];
-    double *work = malloc(3 * (size_t)n * sizeof(double));
-    if (work == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    const CheckedRows R = {k, full[0], full[1], full[2], full[3], inner[0], inner[1], inner[2], inner[3], inner[4],
+                           floor_};
     double worst;
     Py_BEGIN_ALLOW_THREADS
-    worst = row_residual_core(n, k, gl, sj, c, u, wl, wd, wu, dl0, du0, floor_, work);
+    worst = row_residual_core(n, &R);
     Py_END_ALLOW_THREADS
-    free(work);
     result = PyFloat_FromDouble(worst);
 done:
     release_all(&b);
@@ -2234,11 +2399,9 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     if (error) {
         goto done;
     }
-    double *work = malloc(3 * (size_t)n * sizeof(double));
-    if (work == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    const CheckedRows R = {full[3], full[4], OP_FULL(op, n, OP_SQRT_J), OP_FULL(op, n, OP_LIOUVILLE), u, inner[0],
+                           inner[1], inner[2], OP_INNER(op, n, OP_DL0), OP_INNER(op, n, OP_DU0), floor_};
+    const double *g = full[0], *v = full[1], *factor = full[2];
     long found = -1;
     int shape;
     double worst;
@@ -2248,10 +2411,16 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
             found = (long)j;
         }
     }
-    shape = profile_core(n, full[0], full[1], full[2], fixed_at_b, work);
-    worst = row_residual_core(n, full[3], full[4], OP_FULL(op, n, OP_SQRT_J), OP_FULL(op, n, OP_LIOUVILLE), u,
-                              inner[0], inner[1], inner[2], OP_INNER(op, n, OP_DL0), OP_INNER(op, n, OP_DU0), floor_,
-                              work);
+    /* the rows and the profile's tests, block by block (CHECK_BLOCK nodes), each block's data in L1 */
+    const CheckedProfile P = {g, v, factor, fixed_at_b};
+    ProfileFlags flags = {0.0, 0.0};
+    RowMaxima maxima;
+    row_maxima_init(&maxima);
+    for (Py_ssize_t s = 0; s < n; s += CHECK_BLOCK) {
+        residual_rows(n, s, s + CHECK_BLOCK < n ? s + CHECK_BLOCK : n, &R, &maxima, &P, &flags);
+    }
+    shape = profile_code(n, v, factor, fixed_at_b, &flags);
+    worst = row_maxima_result(&maxima);
     /* the ends' rows (NaN anywhere stays NaN) */
     for (int e = 0; e < 2; e++) {
         double row = e == 0 ? row_a : row_b;
@@ -2263,7 +2432,6 @@ py_steady_check(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
         }
     }
     Py_END_ALLOW_THREADS
-    free(work);
     result = Py_BuildValue("(lid)", found, shape, worst);
 done:
     release_all(&b);
