@@ -73,7 +73,7 @@ def reference_map(length, n, spacing_a, spacing_b, uniform_fraction, centres, di
 
 CASES = list(itertools.product(
     (2.0, 40.0, 1000.0, 1e5),          # interval length
-    (5, 37, 2000, 20000),              # nodes
+    (5, 37, 250, 2000, 20000),         # nodes (250: coarse pieces, S down to 3)
     ((0.01, 0.01), (1e-4, 0.3), (None, 0.05)),
     ((), (0.37,), (0.05, 0.5, 0.93)),  # interior points, as fractions of the interval
     (False, True),                     # graded (a node on each point)

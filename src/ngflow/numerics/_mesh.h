@@ -161,7 +161,7 @@ mesh_eval_many(const MeshMap *map, const double *restrict z, Py_ssize_t n, doubl
 /* An upper bound of |phi''| on [z0, z1] (either order): the sum over phi's terms of each term's largest
  * |second derivative| there. Each wall term's is monotone in z; a graded point's falls with |z - z_k| on
  * either side; a smooth point's, |s| / (di^2 + s^2)^(3/2), peaks at |s| = di / sqrt(2). */
-static double
+static inline double
 mesh_d2bound(const MeshMap *map, double z0, double z1)
 {
     double lo = z0 < z1 ? z0 : z1, hi = z0 < z1 ? z1 : z0, bound = 0.0;
@@ -208,8 +208,11 @@ mesh_d2bound(const MeshMap *map, double z0, double z1)
  * its error against N = 32000 the same as with every node solved at every N (2e-11 at N = 2000, 1e-7 at
  * N = 250). */
 #define MESH_INTERP_TOL 1e-4
-/* below this many nodes between two anchors, solving them costs about what the probe does */
-#define MESH_INTERP_MIN 4
+/* Below this many nodes between two anchors (one, S = 2) the probe would be that node itself, costing what
+ * solving it does. With two (S = 3, coarse meshes: 0.11 of t a cell at n = 250) the one evaluation places
+ * both, where solving them took two and a bound of |phi''|: within 1.6e-8 of a cell over the tests' S = 3
+ * pieces, 6.6e-6 over 3,000 random meshes; the solved stresses moved by <= 1e-12 of themselves. */
+#define MESH_INTERP_MIN 2
 
 /* Is phi(z) - t = f resolved: below the level, or a Newton correction below two ulp of z? */
 static inline int
@@ -221,18 +224,20 @@ mesh_resolved(double f, double z, double d, double level)
 /* phi(z) = t by Newton's method kept inside [lo, hi] (phi(lo) <= t <= phi(hi)), bisecting whenever a step
  * would leave it; from z. A step whose residual the bound of |phi''| between its ends puts below a quarter
  * of the level ends it without another evaluation (checked before the ulp and bracket exits). Returns z,
- * or NAN if MESH_MAXITER steps did not resolve it; *d1, *d2 get phi' and phi'' of the last evaluation
- * (within that step of the root; phi' carried to the returned z if a step was taken after it). */
+ * or NAN if MESH_MAXITER steps did not resolve it; *zp, *d2 get z' = 1/phi' and phi'' of the last evaluation
+ * (within that step of the root; z' carried to the returned z if a step was taken after it). The step
+ * multiplies by 1/phi', formed while the log of the evaluation is still being taken, and z' is carried
+ * from it, so that no division lies on the chain from one anchor to the next (mesh_piece). */
 static double
 mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level, double z, long *bisections,
-                double *d1, double *d2)
+                double *zp, double *d2)
 {
     if (!(z > lo && z < hi)) {
         z = 0.5 * (lo + hi);
     }
     for (int it = 0; it < MESH_MAXITER; it++) {
-        double d, dd, f = mesh_eval(map, z, 0, &d, &dd) - t;
-        *d1 = d;
+        double d, dd, f = mesh_eval(map, z, 0, &d, &dd) - t, r = 1.0 / d;
+        *zp = r;
         *d2 = dd;
         if (fabs(f) <= level) {
             return z;
@@ -243,11 +248,12 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
         else {
             hi = z;
         }
-        double step_z = f / d, next = z - step_z;
+        double step_z = f * r, next = z - step_z;
         /* phi(next) - t = phi''(xi) step^2 / 2 for some xi between z and next */
         if (next > lo && next < hi && 0.5 * mesh_d2bound(map, z, next) * step_z * step_z <= 0.25 * level) {
-            *d1 = d - dd * step_z;   /* phi' carried to next (to first order: the anchors' slopes feed the
-                                      * extrapolation to the next anchor, which amplifies them) */
+            *zp = 1.0 / (d - dd * step_z);   /* z' at next, phi' carried to it to first order (the anchors'
+                                              * slopes feed the extrapolation to the next anchor, which
+                                              * amplifies them) */
             return next;
         }
         /* the exits, after the certified step (which, even below an ulp, lands nearer): */
@@ -268,20 +274,19 @@ mesh_solve_node(const MeshMap *map, double t, double lo, double hi, double level
     return NAN;
 }
 
-/* The quintic Hermite interpolant of z(t) on [t0, t0 + h] through z0, z1 with slopes 1/d1 and second
- * derivatives -d2/d1^3 (z(t) the inverse of phi), as z0 + (z1 - z0) h5(tau) + the weights below times the
+/* The quintic Hermite interpolant of z(t) on [t0, t0 + h] through z0, z1 with slopes r = 1/phi' and second
+ * derivatives -phi'' r^3 (z(t) the inverse of phi), as z0 + (z1 - z0) h5(tau) + the weights below times the
  * other basis functions at tau = (t - t0)/h; tau > 1 extrapolates. */
 typedef struct {
     double z0, dz, s0, s1, c0, c1;
 } MeshHermite;
 
 static inline MeshHermite
-mesh_hermite_init(double z0, double d10, double d20, double z1, double d11, double d21, double h)
+mesh_hermite_init(double z0, double r0, double d20, double z1, double r1, double d21, double h)
 {
     MeshHermite q;
     q.z0 = z0;
     q.dz = z1 - z0;
-    double r0 = 1.0 / d10, r1 = 1.0 / d11;   /* z'(t0), z'(t1) */
     q.s0 = h * r0;                           /* h z'(t0) */
     q.s1 = h * r1;
     q.c0 = -d20 * q.s0 * q.s0 * r0;          /* h^2 z''(t0) */
@@ -320,10 +325,12 @@ mesh_hermite(const MeshHermite *q, double tau)
  * nearest the middle (tau_p) is evaluated, and if it is within MESH_INTERP_TOL of a cell of its target, every
  * node moves by its Newton correction times bump(tau) / bump(tau_p), bump = tau^3 (1 - tau)^3, the shape
  * of the interpolant's leading error (which, vanishing with its first two derivatives at both anchors,
- * keeps the interpolant C^2); accepted if the nodes then increase strictly between the anchors. ``bump``
- * holds bump(tau_i) of a full interval, or is NULL (tau_i = (i + 1) / (k + 1), a piece's last interval). */
+ * keeps the interpolant C^2); accepted if the nodes then increase strictly between the anchors. ``ratio``
+ * holds bump(tau_i) / bump(tau_p) of a full interval, or is NULL (tau_i = (i + 1) / (k + 1), a piece's last
+ * interval). The correction multiplies by 1/phi' and 1/bump(tau_p), formed beside the evaluation's log,
+ * so that no division follows it on the way to the nodes. */
 static int
-mesh_interpolated(const MeshMap *map, double *z, const double *zs, Py_ssize_t k, const double *bump,
+mesh_interpolated(const MeshMap *map, double *z, const double *zs, Py_ssize_t k, const double *ratio,
                   double t1, double step)
 {
     const Py_ssize_t p = k / 2;
@@ -331,34 +338,101 @@ mesh_interpolated(const MeshMap *map, double *z, const double *zs, Py_ssize_t k,
     if (!(zp > z[0] && zp < z[k + 1])) {
         return 0;
     }
-    double dp, ddp, fp = mesh_eval(map, zp, 0, &dp, &ddp) - (t1 + step * (double)p);
+    double dp, ddp, fp = mesh_eval(map, zp, 0, &dp, &ddp) - (t1 + step * (double)p), rp = 1.0 / dp;
     if (!(fabs(fp) <= MESH_INTERP_TOL * step)) {
         return 0;
     }
-    double tp = (double)(p + 1) * inv, bp = tp * (1.0 - tp);
-    const double scale = -fp / dp / (bp * bp * bp);
-    if (bump != NULL) {
+    const double shift = -fp * rp;   /* the Newton correction at tau_p */
+    if (ratio != NULL) {
         for (Py_ssize_t i = 0; i < k; i++) {
-            z[1 + i] = zs[i] + scale * bump[i];
+            z[1 + i] = zs[i] + shift * ratio[i];
         }
     }
     else {
+        double tp = (double)(p + 1) * inv, bp = tp * (1.0 - tp), scale = shift * (1.0 / (bp * bp * bp));
         for (Py_ssize_t i = 0; i < k; i++) {
             double tau = (double)(i + 1) * inv, b = tau * (1.0 - tau);
             z[1 + i] = zs[i] + scale * (b * b * b);
         }
     }
-    int bad = 0;   /* flags, no early exit: the loop vectorises */
+    double ordered = 1.0;   /* a double flag (an int one does not vectorise), no early exit */
     for (Py_ssize_t i = 0; i <= k; i++) {
-        bad |= !(z[i + 1] > z[i]);
+        ordered = z[i + 1] > z[i] ? ordered : 0.0;
     }
-    return !bad;
+    return ordered != 0.0;
+}
+
+/* The nodes strictly between anchors z[a] and z[bnd] of a piece (their z' = 1/phi' in zp[0], zp[1], phi''
+ * in d2[0], d2[1]): from the quintic Hermite interpolant of z(t) through the anchors,
+ * corrected by one evaluation in the middle (mesh_interpolated); where that is not accepted, or next to a
+ * graded point, or in intervals too short for it to pay, each node by one evaluation and one Newton step
+ * certified by the bound of |phi''| over the anchors' interval, and the rare node that this does not place,
+ * by the bracketed Newton. ``tau``, ``w5`` .. ``w3`` and ``ratio`` hold the interpolant's basis and
+ * mesh_interpolated's bump ratios at the nodes of a full interval (stride cells). Returns 0, or -1 if a
+ * node did not converge. */
+static inline int
+mesh_between(const MeshMap *map, double *z, Py_ssize_t a, Py_ssize_t bnd, Py_ssize_t count, Py_ssize_t stride,
+             const double *zp, const double *d2, double t0, double step, int graded, double level,
+             const double *tau, const double *w5, const double *w1, const double *w4, const double *w2,
+             const double *w3, const double *ratio, long *bisections)
+{
+    if (bnd - a < 2) {
+        return 0;
+    }
+    double z0 = z[a], z1 = z[bnd], h = step * (double)(bnd - a), inv = 1.0 / (double)(bnd - a);
+    Py_ssize_t k = bnd - a - 1;
+    double zs[MESH_BATCH], f[MESH_BATCH], d[MESH_BATCH];
+    MeshHermite q = mesh_hermite_init(z0, zp[0], d2[0], z1, zp[1], d2[1], h);
+    const int full = bnd - a == stride;
+    if (full) {
+        for (int i = 0; i < (int)k; i++) {
+            zs[i] = mesh_hermite_sum(&q, w5[i], w1[i], w4[i], w2[i], w3[i]);
+        }
+    }
+    else {   /* the last interval of the piece, shorter */
+        for (int i = 0; i < (int)k; i++) {
+            zs[i] = mesh_hermite(&q, (double)(i + 1) * inv);
+        }
+    }
+    const int at_point = (a == 0 && (graded & 1)) || (bnd == count && (graded & 2));
+    if (k >= MESH_INTERP_MIN && !at_point &&
+        mesh_interpolated(map, z + a, zs, k, full ? ratio : NULL, t0 + step * (double)(a + 1), step)) {
+        return 0;
+    }
+    for (int i = 0; i < (int)k; i++) {   /* the linear interpolant where zs leaves the interval */
+        double zl = z0 + (z1 - z0) * (full ? tau[i] : (double)(i + 1) * inv), above = zs[i] > z0 ? zs[i] : zl;
+        zs[i] = zs[i] < z1 ? above : zl;
+    }
+    double quarter = 0.25 * level / (0.5 * mesh_d2bound(map, z0, z1));
+    mesh_eval_many(map, zs, k, f, d);
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t c = a + 1 + i;
+        double t = t0 + step * (double)c, fc = f[i] - t;
+        if (fabs(fc) <= level) {
+            z[c] = zs[i];
+            continue;
+        }
+        double step_z = fc / d[i], next = zs[i] - step_z;
+        if (next > z0 && next < z1 && step_z * step_z <= quarter) {
+            z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
+            continue;
+        }
+        /* not even the ulp exit here: a start within ~3 ulp of z of its root would stop there, where an
+         * evaluation at the step usually lands within the level */
+        double dc, ddc, zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &dc, &ddc);
+        if (zc != zc) {
+            return -1;
+        }
+        z[c] = zc;
+    }
+    return 0;
 }
 
 /* The nodes of one piece: z[0] (its start) and z[count] = z_end (its end: a graded point, or 1) are known,
  * the targets between are t0 + step c; ``graded`` says which ends are graded points (bit 0 the start, bit 1
  * the end), where z(t) is not smooth on the anchors' scale: the intervals there are never interpolated.
- * ``work`` holds 2 (count / 2 + 2) doubles. Returns 0, or -1 if a node did not converge. */
+ * ``work`` holds 2 (count / 2 + 2) doubles: the anchors' z' = 1/phi' and phi''. Returns 0, or -1 if a node
+ * did not converge. */
 static int
 mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double step, double z_end, int graded,
            double tol, double floor_, long *bisections, double *work)
@@ -367,114 +441,75 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
     Py_ssize_t stride = (Py_ssize_t)(MESH_SPAN / step);
     stride = stride < 2 ? 2 : (stride > MESH_STRIDE_MAX ? MESH_STRIDE_MAX : stride);
     const Py_ssize_t n_anchor = (count + stride - 1) / stride + 1;   /* anchor j at min(j stride, count) */
-    double *d1 = work, *d2 = work + n_anchor;
+    double *zp = work, *d2 = work + n_anchor, d1;
     /* the Hermite basis at the nodes of a full interval between anchors (the same tau for every one) */
     double tau_[MESH_STRIDE_MAX], w5_[MESH_STRIDE_MAX], w1_[MESH_STRIDE_MAX], w4_[MESH_STRIDE_MAX],
-        w2_[MESH_STRIDE_MAX], w3_[MESH_STRIDE_MAX], bump_[MESH_STRIDE_MAX];
+        w2_[MESH_STRIDE_MAX], w3_[MESH_STRIDE_MAX], ratio_[MESH_STRIDE_MAX];
+    const double tp = (double)((stride - 1) / 2 + 1) / (double)stride, bp = tp * (1.0 - tp);
+    const double inv_bump = 1.0 / (bp * bp * bp);   /* 1/bump(tau_p), tau_p mesh_interpolated's middle node */
     for (int i = 0; i + 1 < (int)stride; i++) {
         tau_[i] = (double)(i + 1) / (double)stride;
         mesh_hermite_basis(tau_[i], w5_ + i, w1_ + i, w4_ + i, w2_ + i, w3_ + i);
         double b = tau_[i] * (1.0 - tau_[i]);
-        bump_[i] = b * b * b;
+        ratio_[i] = (b * b * b) * inv_bump;
     }
-    /* 1. the anchors, in order: each from the polynomial through z, z', z'' at the three before it,
-     *    extrapolated (or the quintic Hermite through two, or the second-order inverse Taylor step) */
-    mesh_eval(map, z[0], 0, d1, d2);
+    /* The anchors, in order: each from the polynomial through z, z', z'' at the three before it,
+     * extrapolated (or the quintic Hermite through two, or the second-order inverse Taylor step); after
+     * anchor j, the nodes between anchors j - 2 and j - 1 (mesh_between), the last interval's after the
+     * loop. Those do not feed the anchors and their inputs are ready (those between j - 1 and j would wait
+     * on j), so the processor places them while anchor j's chain of dependent steps (its start needs
+     * j - 1, each Newton step the evaluation before) waits on its latency, which placing all the anchors
+     * first left bare. */
+    mesh_eval(map, z[0], 0, &d1, d2);
+    zp[0] = 1.0 / d1;
     for (Py_ssize_t j = 1; j < n_anchor; j++) {
         Py_ssize_t c = j * stride < count ? j * stride : count, prev = (j - 1) * stride;
-        if (c == count) {
+        if (c == count) {   /* (the last anchor) */
             z[c] = z_end;
-            mesh_eval(map, z_end, 1, d1 + j, d2 + j);
-            break;
+            mesh_eval(map, z_end, 1, &d1, d2 + j);
+            zp[j] = 1.0 / d1;
         }
-        double t = t0 + step * (double)c, start = NAN;
-        if (j >= 3) {
-            /* the degree-8 polynomial through z, h z', h^2 z'' at the three anchors before (h = their
-             * spacing in t, that of this one too), at the next: weights exact (z2 + sums of differences,
-             * so that they do not amplify the rounding of z); error ~1e-7 h of z' off a wall, where the
-             * quintic through two anchors leaves ~1e-4 h and a second evaluation */
-            double h = step * (double)stride, z0 = z[c - 3 * stride], z1 = z[c - 2 * stride], z2 = z[prev];
-            double r0 = 1.0 / d1[j - 3], r1 = 1.0 / d1[j - 2], r2 = 1.0 / d1[j - 1];
-            double s0 = h * r0, s1 = h * r1, s2 = h * r2;
-            double c0 = -d2[j - 3] * s0 * s0 * r0, c1 = -d2[j - 2] * s1 * s1 * r1;
-            double c2 = -d2[j - 1] * s2 * s2 * r2;
-            start = z2 + (122.5 * (z0 - z2) - 351.0 * (z1 - z2)) + (43.5 * s0 - 54.0 * s1 - 94.5 * s2)
-                    + (4.5 * c0 - 54.0 * c1 + 13.5 * c2);
-        }
-        if (j == 1) {
-            double dt = t - t0, a1 = d1[0];
-            start = z[0] + dt / a1 - 0.5 * d2[0] * dt * dt / (a1 * a1 * a1);
-        }
-        else if (!(start > z[prev] && start < z_end)) {   /* (near a graded point, where z(t) is not smooth
-                                                          * on the anchors' scale) */
-            Py_ssize_t pp = (j - 2) * stride;
-            MeshHermite q = mesh_hermite_init(z[pp], d1[j - 2], d2[j - 2], z[prev], d1[j - 1], d2[j - 1],
-                                              step * (double)(prev - pp));
-            start = mesh_hermite(&q, (double)(c - pp) / (double)(prev - pp));
-        }
-        double zc = mesh_solve_node(map, t, z[prev], z_end, level, start, bisections, d1 + j, d2 + j);
-        if (zc != zc) {
-            return -1;
-        }
-        z[c] = zc;
-    }
-    /* 2. the nodes between anchors, independently of each other (which the processor overlaps): from the
-     *    quintic Hermite interpolant of z(t) through the anchors, corrected by one evaluation in the middle
-     *    (mesh_interpolated); where that is not accepted, or next to a graded point, or in intervals too
-     *    short for it to pay, each node by one evaluation and one Newton step
-     *    certified by the bound of |phi''| over the anchors' interval, and the rare node that this does
-     *    not place, by the bracketed Newton */
-    for (Py_ssize_t j = 0; j + 1 < n_anchor; j++) {
-        Py_ssize_t a = j * stride, bnd = a + stride < count ? a + stride : count;
-        if (bnd - a < 2) {
-            continue;
-        }
-        double z0 = z[a], z1 = z[bnd], h = step * (double)(bnd - a), inv = 1.0 / (double)(bnd - a);
-        Py_ssize_t k = bnd - a - 1;
-        double zs[MESH_BATCH], f[MESH_BATCH], d[MESH_BATCH];
-        MeshHermite q = mesh_hermite_init(z0, d1[j], d2[j], z1, d1[j + 1], d2[j + 1], h);
-        const int full = bnd - a == stride;
-        if (full) {
-            for (int i = 0; i < (int)k; i++) {
-                zs[i] = mesh_hermite_sum(&q, w5_[i], w1_[i], w4_[i], w2_[i], w3_[i]);
+        else {
+            double t = t0 + step * (double)c, start = NAN;
+            if (j >= 3) {
+                /* the degree-8 polynomial through z, h z', h^2 z'' at the three anchors before (h = their
+                 * spacing in t, that of this one too), at the next: weights exact (z2 + sums of differences,
+                 * so that they do not amplify the rounding of z); error ~1e-7 h of z' off a wall, where the
+                 * quintic through two anchors leaves ~1e-4 h and a second evaluation */
+                double h = step * (double)stride, z0 = z[c - 3 * stride], z1 = z[c - 2 * stride], z2 = z[prev];
+                double r0 = zp[j - 3], r1 = zp[j - 2], r2 = zp[j - 1];
+                double s0 = h * r0, s1 = h * r1, s2 = h * r2;
+                double c0 = -d2[j - 3] * s0 * s0 * r0, c1 = -d2[j - 2] * s1 * s1 * r1;
+                double c2 = -d2[j - 1] * s2 * s2 * r2;
+                start = z2 + (122.5 * (z0 - z2) - 351.0 * (z1 - z2)) + (43.5 * s0 - 54.0 * s1 - 94.5 * s2)
+                        + (4.5 * c0 - 54.0 * c1 + 13.5 * c2);
             }
-        }
-        else {   /* the last interval of the piece, shorter */
-            for (int i = 0; i < (int)k; i++) {
-                zs[i] = mesh_hermite(&q, (double)(i + 1) * inv);
+            if (j == 1) {
+                double dt = t - t0, r = zp[0];
+                start = z[0] + dt * r - 0.5 * d2[0] * dt * dt * (r * r * r);
             }
-        }
-        const int at_point = (a == 0 && (graded & 1)) || (bnd == count && (graded & 2));
-        if (k >= MESH_INTERP_MIN && !at_point &&
-            mesh_interpolated(map, z + a, zs, k, full ? bump_ : NULL, t0 + step * (double)(a + 1), step)) {
-            continue;
-        }
-        for (int i = 0; i < (int)k; i++) {   /* the linear interpolant where zs leaves the interval */
-            double zl = z0 + (z1 - z0) * (full ? tau_[i] : (double)(i + 1) * inv), above = zs[i] > z0 ? zs[i] : zl;
-            zs[i] = zs[i] < z1 ? above : zl;
-        }
-        double quarter = 0.25 * level / (0.5 * mesh_d2bound(map, z0, z1));
-        mesh_eval_many(map, zs, k, f, d);
-        for (Py_ssize_t i = 0; i < k; i++) {
-            Py_ssize_t c = a + 1 + i;
-            double t = t0 + step * (double)c, fc = f[i] - t;
-            if (fabs(fc) <= level) {
-                z[c] = zs[i];
-                continue;
+            else if (!(start > z[prev] && start < z_end)) {   /* (near a graded point, where z(t) is not
+                                                              * smooth on the anchors' scale) */
+                Py_ssize_t pp = (j - 2) * stride;
+                MeshHermite q = mesh_hermite_init(z[pp], zp[j - 2], d2[j - 2], z[prev], zp[j - 1], d2[j - 1],
+                                                  step * (double)(prev - pp));
+                start = mesh_hermite(&q, (double)(c - pp) / (double)(prev - pp));
             }
-            double step_z = fc / d[i], next = zs[i] - step_z;
-            if (next > z0 && next < z1 && step_z * step_z <= quarter) {
-                z[c] = next;   /* phi(next) - t = phi''(xi) step^2 / 2, xi in [z0, z1] */
-                continue;
-            }
-            /* not even the ulp exit here: a start within ~3 ulp of z of its root would stop there, where
-             * an evaluation at the step usually lands within the level */
-            double dc, ddc, zc = mesh_solve_node(map, t, z0, z1, level, next, bisections, &dc, &ddc);
+            double zc = mesh_solve_node(map, t, z[prev], z_end, level, start, bisections, zp + j, d2 + j);
             if (zc != zc) {
                 return -1;
             }
             z[c] = zc;
         }
+        if (j >= 2 && mesh_between(map, z, prev - stride, prev, count, stride, zp + j - 2, d2 + j - 2, t0, step,
+                                   graded, level, tau_, w5_, w1_, w4_, w2_, w3_, ratio_, bisections) < 0) {
+            return -1;
+        }
+    }
+    const Py_ssize_t last = n_anchor - 1;   /* the last interval, after its anchors */
+    if (mesh_between(map, z, (last - 1) * stride, count, count, stride, zp + last - 1, d2 + last - 1, t0, step,
+                     graded, level, tau_, w5_, w1_, w4_, w2_, w3_, ratio_, bisections) < 0) {
+        return -1;
     }
     return 0;
 }
@@ -490,9 +525,10 @@ mesh_piece(const MeshMap *map, double *z, Py_ssize_t count, double t0, double st
  * rounding level 16 eps phi(1)), by its evaluation or by the bound |phi''| step^2 / 2 (below a quarter of
  * that) of the residual after a Newton step from an evaluated point; or when the Newton correction is below
  * two ulp of z (phi so steep that z cannot resolve that level), or when its bracket has closed to adjacent
- * doubles. The anchors of a piece (every S-th node, about MESH_SPAN apart in t) are solved first, in order,
- * by Newton's method inside [previous anchor, end of the piece] from the extrapolated interpolant through
- * the anchors before, bisecting when a step would leave the bracket. The nodes between are the quintic
+ * doubles. The anchors of a piece (every S-th node, about MESH_SPAN apart in t) are solved in order, by
+ * Newton's method inside [previous anchor, end of the piece] from the extrapolated interpolant through the
+ * anchors before, bisecting when a step would leave the bracket. The nodes between (each interval's once
+ * the anchor after the next is solved, so that they overlap that anchor's solve) are the quintic
  * Hermite interpolant of z(t) through the anchors (slopes 1/phi', second derivatives -phi''/phi'^3),
  * corrected by one evaluation in the middle of their interval when that is within MESH_INTERP_TOL of a cell
  * (mesh_interpolated); else they start from it, are evaluated together, and take one Newton step inside
@@ -532,11 +568,11 @@ mesh_place(const MeshMap *map, const double *marks, const Py_ssize_t *cells, Py_
         }
         x[0] = xa;
         x[n - 1] = xb;
-        int unordered = 0;   /* no early exit: the loop vectorises */
+        double ordered = 1.0;   /* as in mesh_interpolated: a double flag, no early exit, so that it vectorises */
         for (Py_ssize_t k = 1; k < n; k++) {
-            unordered |= !(x[k] > x[k - 1]);
+            ordered = x[k] > x[k - 1] ? ordered : 0.0;
         }
-        failed = unordered ? -3 : 0;
+        failed = ordered != 0.0 ? 0 : -3;
     }
     free(work);
     return failed ? (failed == -3 ? -3 : -1) : bisections;
