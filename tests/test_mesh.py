@@ -4,8 +4,8 @@ The map phi (``ngflow.numerics.mesh``, compiled) is written again here in NumPy 
 density, independently of the C code, and evaluated at the returned nodes, over intervals from 2 d to 1e5 d,
 5 to 20000 nodes, ends clustered or not, and interior points smooth or graded (a node exactly on each): the
 anchors (every S-th node of a piece, S = MESH_SPAN / its cell in t, in [2, 64], and each piece's ends) must
-map to their targets to 1e-12 of a cell (plus phi's rounding), the nodes between them, which may come from
-the interpolant through the anchors, to 1e-5.
+map to their targets to 1e-12 of the mesh's smallest cell (plus phi's rounding), the nodes between them,
+which may come from the interpolant through the anchors, to 1e-5 of their piece's cell.
 """
 
 from __future__ import annotations
@@ -122,19 +122,22 @@ def check_inverse(a, length, n, spacing, fractions, graded, di_len=0.05, uniform
         target = np.linspace(0.0, total, n)
         edges = np.array([0, n - 1])
     gap = np.minimum(np.diff(target, prepend=-np.inf)[1:].min(), np.diff(target).min())
-    # the anchors: every S-th node of each piece from its start, S from the piece's cell in t, and its end
+    # the anchors: every S-th node of each piece from its start, S from the piece's cell in t, and its end;
+    # the cell of each node's piece (at a piece's end, the smaller of the two)
     anchor = np.zeros(n, dtype=bool)
+    cell = np.full(n, np.inf)
     for start, end in zip(edges[:-1], edges[1:]):
         step = (target[end] - target[start]) / (end - start)
         stride = min(max(int(MESH_SPAN / step), 2), 64)
         anchor[start:end:stride] = True
         anchor[end] = True
+        cell[start:end + 1] = np.minimum(cell[start:end + 1], step)
     # beyond the rounding of x = a + L z itself (one ulp of x moves phi by phi' ulp(x) / L: 2e-11 next to a
     # 5e-5 wall cluster at x ~ 10)
     err = np.abs(phi(z) - target)
     rounding = 64.0 * EPS * total + 4.0 * EPS * (np.abs(x) / length) * dphi(z)
     assert np.all(err[anchor] <= 1e-12 * gap + rounding[anchor])
-    assert np.all(err <= 1e-5 * gap + rounding)
+    assert np.all(err <= 1e-5 * cell + rounding)
 
 
 def test_spacing_varies_smoothly_away_from_graded_points():
