@@ -202,9 +202,9 @@ mesh_d2bound(const MeshMap *map, double z0, double z1)
  * of their interval maps to within this fraction of a cell (in t) of its target; else each is solved. The
  * interpolant's error, tau^3 (1 - tau)^3 times z's sixth derivative, is largest there; the correction then
  * leaves ~1e-6 of a cell (at worst 3e-6 over tests/test_mesh.py's meshes, 7.6e-6 over 2,000 random ones,
- * each in its piece's cell), against 1e-13 for a solved node: a change in where the nodes sit, not in the mesh's smoothness (the
- * interpolant and its correction are C^2 across the anchors, as phi^-1 is), which moved the solved
- * stresses only at their rounding: S - S_y by <= 1e-10 of itself on figure 2's cases at N = 250 ... 32000,
+ * each in its piece's cell), against 1e-13 for a solved node: a change in where the nodes sit, not in the
+ * mesh's smoothness (the interpolant and its correction are C^2 across the anchors, as phi^-1 is), which
+ * moved the solved stresses only at their rounding: S - S_y by <= 1e-10 of itself on figure 2's cases at N = 250 ... 32000,
  * its error against N = 32000 the same as with every node solved at every N (2e-11 at N = 2000, 1e-7 at
  * N = 250). */
 #define MESH_INTERP_TOL 1e-4
