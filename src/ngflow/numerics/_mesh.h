@@ -204,9 +204,9 @@ mesh_d2bound(const MeshMap *map, double z0, double z1)
  * leaves ~1e-6 of a cell (at worst 3e-6 over tests/test_mesh.py's meshes, 7.6e-6 over 2,000 random ones,
  * each in its piece's cell), against 1e-13 for a solved node: a change in where the nodes sit, not in the
  * mesh's smoothness (the interpolant and its correction are C^2 across the anchors, as phi^-1 is), which
- * moved the solved stresses only at their rounding: S - S_y by <= 1e-10 of itself on figure 2's cases at N = 250 ... 32000,
- * its error against N = 32000 the same as with every node solved at every N (2e-11 at N = 2000, 1e-7 at
- * N = 250). */
+ * moved the solved stresses only at their rounding: S - S_y by <= 1e-10 of itself on figure 2's cases at
+ * N = 250 ... 32000, its error against N = 32000 the same as with every node solved at every N (2e-11 at
+ * N = 2000, 1e-7 at N = 250). */
 #define MESH_INTERP_TOL 1e-4
 /* Below this many nodes between two anchors (one, S = 2) the probe would be that node itself, costing what
  * solving it does. With two (S = 3, coarse meshes: 0.11 of t a cell at n = 250) the one evaluation places
