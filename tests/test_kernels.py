@@ -437,13 +437,10 @@ def test_drive_iterate_is_the_pipeline_of_its_parts():
     mu, excess = ev.stress(s, eps)
     k, dk, gl, dgl = ev.law(mu, ev.pressure, excess)
     wl, wd, wu, _ = ev.op.weights(k)
+    bc = ev.op.bc_template.copy()
+    (bc[_kernels.BC_VALUE_A], bc[_kernels.BC_VALUE_B]), (bc[_kernels.BC_DVALUE_A], bc[_kernels.BC_DVALUE_B]) = \
+        ev._bc_values(gl, dgl)
     op = ev.op
-    assert [bc.kind for bc in ev.bcs] == ["local", "local"]
-    bc = op.bc_template.copy()   # g = g_loc at both walls: u = sqrt(J) g_loc there, du/dS = sqrt(J) g_loc' shape
-    ends = ((0, _kernels.BC_VALUE_A, _kernels.BC_DVALUE_A), (-1, _kernels.BC_VALUE_B, _kernels.BC_DVALUE_B))
-    for i, value, dvalue in ends:
-        bc[value] = op.sqrtJ[i] * gl[i]
-        bc[dvalue] = op.sqrtJ[i] * dgl[i] * ev.shape[i]
     u2, speed2, dspeed2 = _kernels.iterate(k, dk, gl, dgl, ev.shape, op.sqrtJ, op.liouville, wl, wd, wu,
                                            op.dl0, op.d0, op.du0, bc, ev.cu, s, True)
     np.testing.assert_array_equal(u, u2)

@@ -254,17 +254,20 @@ class _Evaluator:
         k, dk, gl, dgl = self.law(mu, self.pressure, excess)   # rheology.nonlocal_coefficients
         return mu, k, dk, gl, dgl
 
-    def _dirichlet_values(self, gl):
-        """The Dirichlet ends' ``u = sqrt(J) g`` (a float each; None at an end that is not Dirichlet) from the
-        case's conditions: the self-check's own derivation of what the compiled drive iterate imposed there."""
-        values = [None, None]
+    def _bc_values(self, gl, dgl):
+        """The Dirichlet ends' ``u = sqrt(J) g`` and ``du/dS`` (floats; 0 at an end that is not Dirichlet) from
+        the case's conditions: the self-check's own derivation of what the compiled drive iterate imposed there
+        (sqrt(J) at the ends kept with the operator, so that no row view is made for it)."""
+        u, du = [0.0, 0.0], [0.0, 0.0]
         for j, i in ((0, 0), (1, -1)):
             bc = self.bcs[j]
+            sqrt_j = self.op.sqrt_j_ends[j]
             if bc.kind == "local":
-                values[j] = self.op.sqrt_j_ends[j] * float(gl[i])
+                u[j] = sqrt_j * float(gl[i])
+                du[j] = sqrt_j * float(dgl[i]) * float(self.shape[i])
             elif bc.kind == "value":
-                values[j] = self.op.sqrt_j_ends[j] * bc.value
-        return values
+                u[j] = sqrt_j * bc.value
+        return u, du
 
     def _level(self, ends) -> tuple:
         """The static data of the compiled drive iterate, in the ``_ckernels`` DRIVE_* layout (the order of
@@ -520,7 +523,10 @@ def _self_check(case, ev: _Evaluator, s, eps, u, fields, speed, status) -> str |
     op = ev.op
     k, gl, dgl, weights = _iterate_rows(ev, s, eps)
     # the Dirichlet ends' values derived here from the case's conditions (not read from the iterate)
-    value_a, value_b = ev._dirichlet_values(gl)
+    values = ev._bc_values(gl, dgl)[0]
+    bc_a, bc_b = ev.bcs
+    value_a = values[0] if bc_a.is_dirichlet else None
+    value_b = values[1] if bc_b.is_dirichlet else None
     g, v = fields["fluidity"], fields["velocity"]
     # finite u and fields; g >= 0 and the speed v / factor zero at the fixed wall and non-increasing towards
     # it (so also >= 0 everywhere; NaN fails); the discrete equations' rows, in difference form (row sum
