@@ -331,7 +331,7 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
         (:data:`~ngflow.sweep.engines.POOL_START_SECONDS`, ~0.2 s measured): the cases' estimated solve
         time (:func:`~ngflow.sweep.engines.estimated_solve_seconds` each) times ``1 - 1/p`` for ``p``
         solves at once, less what taking back full results costs (nothing with ``as_dataset``); else this
-        process. On 2 CPUs at 2000 nodes: a pool from 1,601 cases with ``as_dataset``, never for
+        process. On 2 CPUs at 2000 nodes: a pool from 1,740 cases with ``as_dataset``, never for
         results (a result's profiles cost more to send back than the second worker saves).
     workers : int, optional
         Processes of the pool or workers of a local Dask cluster (default: the CPUs available).

@@ -53,12 +53,13 @@ POOL_START_SECONDS = 0.2
 
 def estimated_solve_seconds(points: int) -> float:
     """A low estimate of one driven steady solve at ``points`` nodes with its own mesh (distinct yield points
-    defeat the mesh cache): 0.09 ms + 0.08 us per node. Low on purpose, so that tasks are at least as long
+    defeat the mesh cache): 0.08 ms + 0.075 us per node. Low on purpose, so that tasks are at least as long
     as aimed at and a pool comes late rather than early; measured CPU time per distinct annular case on the
-    2-core reference machine (session 6): 0.27-0.28 ms at 2000 nodes, 0.146 ms at 400, 0.10 ms at 100
-    (session 5: 0.35-0.45, 0.25 and 0.19 ms; before the drive iteration and the meshes were compiled 1.7,
-    1.27 and 0.94 ms). Chunk sizes and the choice of ``engine="auto"`` depend on it, never results."""
-    return 9e-5 + 8e-8 * points
+    2-core reference machine (session 7): 0.235-0.26 ms at 2000 nodes, 0.131-0.133 ms at 400, 0.092-0.094
+    ms at 100 (session 6: 0.27-0.28, 0.146 and 0.10 ms; session 5: 0.35-0.45, 0.25 and 0.19 ms; before the
+    drive iteration and the meshes were compiled 1.7, 1.27 and 0.94 ms). Chunk sizes and the choice of
+    ``engine="auto"`` depend on it, never results."""
+    return 8e-5 + 7.5e-8 * points
 
 
 def estimated_return_seconds(points: int) -> float:
@@ -252,10 +253,11 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
     The pool it starts does not import the caller's ``__main__`` (``hide_main``): a script that calls
     solve_many without an ``if __name__ == "__main__":`` guard is not run again in its workers.
 
-    On 2 CPUs at 2000 nodes that is a pool from 1,601 cases when the workers return records
+    On 2 CPUs at 2000 nodes that is a pool from 1,740 cases when the workers return records
     (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
-    worker saves); at 400 nodes from 3,279 cases of records, never of results (at 100 nodes from 22,223). ``c`` is a low estimate, so
-    the pool comes late rather than early. Only where the solves run depends on this, never their results.
+    worker saves); at 400 nodes from 3,637 cases of records, never of results (at 100 nodes from 53,334).
+    ``c`` is a low estimate, so the pool comes late rather than early. Only where the solves run depends on
+    this, never their results.
     """
     if isinstance(engine, str) and engine not in ("auto", *ENGINES):
         raise InputError(f"engine must be one of {', '.join(map(repr, ('auto', *ENGINES)))} or an engine object, "
