@@ -126,7 +126,7 @@ def check_inverse(a, length, n, spacing, fractions, graded, di_len=0.05, uniform
     # the cell of each node's piece (at a piece's end, the smaller of the two)
     anchor = np.zeros(n, dtype=bool)
     cell = np.full(n, np.inf)
-    for start, end in zip(edges[:-1], edges[1:]):
+    for start, end in itertools.pairwise(edges):
         step = (target[end] - target[start]) / (end - start)
         stride = min(max(int(MESH_SPAN / step), 2), 64)
         anchor[start:end:stride] = True
