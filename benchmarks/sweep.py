@@ -11,7 +11,9 @@ sweep, not of repeating one case).
    process pool, start-up included, or this process) as a user calls it, for a dataset against the loop,
    and for the results against a loop keeping its results.
 3. ``solve_many(..., engine="process", workers=2)``: wall time including the pool's start-up, and with a
-   pool already warm. Goal (issue 12): 10,000 solves <= 3 s on 2 cores.
+   pool already warm. Goal (issue 12): 10,000 solves <= 3 s on 2 cores. Then full results (2,000 cases)
+   from the warm pool, through shared memory (the default on Linux) and pickled through the pool's pipe
+   (``ProcessEngine(2, shared_memory=False)``), against the loop keeping its results.
 4. A larger sweep on a 2-worker ``dask.distributed.LocalCluster`` (worker processes): wall time with and
    without the cluster's start-up, and the scaling efficiency ``T_loop(n) / (workers * T_dask(n))`` with
    ``T_loop(n)`` the baseline's per-case time times ``n``.
@@ -58,6 +60,10 @@ class Recording:
     @property
     def workers(self):
         return self.inner.workers
+
+    @property
+    def shared_memory(self):        # full results through /dev/shm, as the engine itself would send them
+        return getattr(self.inner, "shared_memory", False)
 
     def __enter__(self):
         self.inner.__enter__()
@@ -276,12 +282,34 @@ def main(argv=None) -> int:
         pool.outputs.clear()
         again, t_pool_warm = timed(lambda: solve_many(base_cases, points=POINTS, engine=pool, as_dataset=True))
         warm_share = cpu_share(pool.outputs)
+        # full results from the warm pool, through shared memory and pickled through its pipe, against the
+        # loop keeping its results; each the best of two runs, alternated, checked against the loop's
+        with ProcessEngine(w, shared_memory=False) as pickled:
+            solve_many(base_cases[:200], points=POINTS, engine=pickled)      # its workers started
+            t_shared = t_pickled = t_kept = float("inf")
+            for _ in range(2):
+                kept, t = timed(lambda: [ngflow.solve(c, points=POINTS) for c in base_cases[:k]])
+                t_kept = min(t_kept, t)
+                del kept
+                for engine, name in ((pool, "shared"), (pickled, "pickled")):
+                    got, t = timed(lambda e=engine: solve_many(base_cases[:k], points=POINTS, engine=e))
+                    assert all(np.array_equal(g.velocity, ngflow.solve(c, points=POINTS).velocity)
+                               for g, c in zip(got[::97], base_cases[:k:97])), f"{name} results differ"
+                    del got
+                    if name == "shared":
+                        t_shared = min(t_shared, t)
+                    else:
+                        t_pickled = min(t_pickled, t)
     assert pooled.equals(serial) and again.equals(serial), "the process pool differs from the serial run"
     figures.update(pool_cold_s=t_pool_cold, pool_warm_s=t_pool_warm)
     print(f"3. process pool, {w} workers, cold  {t_pool_cold:8.2f} s   {t_pool_cold / n * 1e3:.3f} ms/case   "
           f"x{t_loop / t_pool_cold:.2f} of the loop (pool start-up included)")
     print(f"   process pool, {w} workers, warm  {t_pool_warm:8.2f} s   {t_pool_warm / n * 1e3:.3f} ms/case   "
           f"x{t_loop / t_pool_warm:.2f} of the loop, efficiency {t_loop / (w * t_pool_warm):.0%}; {warm_share}")
+    figures.update(pool_results_shared_s=t_shared, pool_results_pickled_s=t_pickled, pool_results_loop_s=t_kept)
+    print(f"   full results, {k} cases, warm pool: through shared memory {t_shared / k * 1e3:.3f} ms/case "
+          f"x{t_kept / t_shared:.2f}, pickled {t_pickled / k * 1e3:.3f} ms/case x{t_kept / t_pickled:.2f} of a loop "
+          f"keeping its results ({t_kept / k * 1e3:.3f} ms/case)")
     cpu_per = _CPU["seconds"] / _CPU["cases"]
     ideal = 10_000 * cpu_per / w
     figures.update(cpu_per_solve_s=cpu_per, ideal_10k_s=ideal)

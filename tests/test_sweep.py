@@ -129,8 +129,18 @@ def test_auto_engine_is_serial_until_a_pool_pays_for_its_start_up(monkeypatch):
     assert kind(int(threshold) + 1) is kind(100_000) is ProcessEngine
     assert choose_engine("auto", cases=100_000, points=2000).workers == 2
     assert choose_engine("auto", workers=3, cases=100_000, points=2000).workers == 3
-    # full results cost more to take back at 2000 nodes than a second worker saves: never a pool
-    assert estimated_return_seconds(2000) > saved
+    # full results: through shared memory, a pool once the second worker's saving less the cost of taking
+    # them back pays for the start-up; pickled they cost more to take back at 2000 nodes than it saves
+    from ngflow.sweep import _shared_memory
+
+    shared = saved - estimated_return_seconds(2000, shared=True)
+    assert 0 < shared < saved
+    monkeypatch.setattr(_shared_memory, "available", lambda: True)
+    assert kind(int(POOL_START_SECONDS / shared) - 1, results=True) is SerialEngine
+    assert kind(int(POOL_START_SECONDS / shared) + 1, results=True) is ProcessEngine
+    assert kind(10**7, points=400, results=True) is kind(10**7, points=100, results=True) is ProcessEngine
+    monkeypatch.setattr(_shared_memory, "available", lambda: False)
+    assert estimated_return_seconds(2000, shared=False) > saved
     assert kind(10**7, results=True) is SerialEngine
     assert kind(10**7, points=400, results=True) is SerialEngine     # (a result costs more than half a solve)
     assert kind(10**7, points=100, results=True) is ProcessEngine
@@ -171,7 +181,7 @@ def test_solve_many_and_run_sweep_default_to_auto_with_the_same_output(monkeypat
     auto_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
     auto_results = solve_many(CASES, points=POINTS)
     monkeypatch.setattr(engines, "POOL_START_SECONDS", 0.0)
-    monkeypatch.setattr(engines, "estimated_return_seconds", lambda points: 0.0)   # results to a pool as well
+    monkeypatch.setattr(engines, "estimated_return_seconds", lambda points, shared: 0.0)   # results to a pool too
     pooled_ds = solve_many(CASES, points=POINTS, as_dataset=True, profiles=9)
     pooled_results = solve_many(CASES, points=POINTS)
     design = _design(12)

@@ -15,6 +15,7 @@ profiles are NaN, never a number that could be mistaken for a solution.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import os
@@ -64,6 +65,8 @@ class ChunkTask:
     profiles: int = 0
     on_error: str = "raise"
     invalid: tuple = ()
+    #: full results' profiles go through this file of shared memory (:mod:`._shared_memory`), not the pipe
+    profile_file: str | None = None
 
 
 @dataclass(frozen=True)
@@ -84,23 +87,43 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
 
     wall0, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     records = _Records(len(task.cases), task.profiles) if task.reduce else None
+    writer = None
+    if records is None and task.profile_file is not None:
+        from ._shared_memory import ProfileWriter
+
+        writer, slots = ProfileWriter(task.profile_file, len(task.cases)), []
     results = []
-    for k, case in enumerate(task.cases):
-        if case is None:
-            r = ("invalid", task.invalid[k])
-        else:
-            try:
-                r = solve(case, **task.options)
-            except Exception as exc:    # noqa: BLE001 - recorded only when asked for
-                if task.on_error == "raise":
-                    raise
-                r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
-        if records is not None:
-            records.add(r)
-            del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
-        else:
-            results.append(_failed_result(case, r) if isinstance(r, tuple) else r)
-    value = records.columns() if records is not None else results
+    try:
+        for k, case in enumerate(task.cases):
+            if case is None:
+                r = ("invalid", task.invalid[k])
+            else:
+                try:
+                    r = solve(case, **task.options)
+                except Exception as exc:    # noqa: BLE001 - recorded only when asked for
+                    if task.on_error == "raise":
+                        raise
+                    r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
+            if records is not None:
+                records.add(r)
+                del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
+                continue
+            r = _failed_result(case, r) if isinstance(r, tuple) else r
+            if writer is not None:
+                slots.append(writer.add(r))     # its profiles written and dropped: memory for the next solve
+                r.case = None                   # the caller has it
+            results.append(r)
+    finally:
+        if writer is not None:
+            writer.finish()
+    if records is not None:
+        value = records.columns()
+    elif writer is not None:
+        from ._shared_memory import SharedChunk
+
+        value = SharedChunk(task.profile_file, results, slots)
+    else:
+        value = results
     return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0, time.thread_time() - cpu0)
 
 
@@ -331,8 +354,9 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
         (:data:`~ngflow.sweep.engines.POOL_START_SECONDS`, ~0.2 s measured): the cases' estimated solve
         time (:func:`~ngflow.sweep.engines.estimated_solve_seconds` each) times ``1 - 1/p`` for ``p``
         solves at once, less what taking back full results costs (nothing with ``as_dataset``); else this
-        process. On 2 CPUs at 2000 nodes: a pool from 1,740 cases with ``as_dataset``, never for
-        results (a result's profiles cost more to send back than the second worker saves).
+        process. On 2 CPUs at 2000 nodes: a pool from 1,740 cases with ``as_dataset``, from 10,000 for
+        results (their profiles come back through shared memory, :mod:`ngflow.sweep._shared_memory`, on
+        Linux; never where they are pickled: they then cost more to send back than the second worker saves).
     workers : int, optional
         Processes of the pool or workers of a local Dask cluster (default: the CPUs available).
     chunk_size : int, optional
@@ -380,19 +404,54 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
     needs_main = any(type(c).__module__ == "__main__" or type(c.material).__module__ == "__main__" for c in cases)
     eng = choose_engine(engine, workers, scheduler, cases=len(cases), points=points, results=not as_dataset,
                         needs_main=needs_main)
-    with eng:
-        size = (auto_chunk(len(cases), eng.workers, estimated_solve_seconds(points)) if chunk_size is None
-                else check_int("chunk_size", chunk_size, low=1))
+    shared = not as_dataset and _shares_memory(eng)
+    with eng, _segments(shared) as segments:
+        if chunk_size is not None:
+            size = check_int("chunk_size", chunk_size, low=1)
+        else:
+            size = auto_chunk(len(cases), eng.workers, estimated_solve_seconds(points))
+            if shared:      # files of at most ~SHARED_TASK_BYTES: a full /dev/shm is then unlikely
+                size = min(size, max(1, SHARED_TASK_BYTES // (8 * len(PROFILE_FIELDS) * points)))
         bounds = [(i, min(len(cases), i + size)) for i in range(0, len(cases), size)]
-        tasks = [ChunkTask(tuple(cases[a:b]), {"points": points, **options}, as_dataset, profiles, on_error)
-                 for a, b in bounds]
-        parts = run_tasks(eng, tasks, progress=progress, sizes=[b - a for a, b in bounds])
+        tasks = [ChunkTask(tuple(cases[a:b]), {"points": points, **options}, as_dataset, profiles, on_error,
+                           profile_file=segments.new() if shared else None) for a, b in bounds]
+        on_done = None
+        if shared:
+            taken = [None] * len(tasks)
+
+            def on_done(i, output):     # each chunk's file read and removed as soon as it is back
+                taken[i] = segments.take(output.value, cases[bounds[i][0]:bounds[i][1]])
+
+        parts = run_tasks(eng, tasks, progress=progress, sizes=[b - a for a, b in bounds], on_done=on_done)
     if not as_dataset:
-        return [r for part in parts for r in part.value]
+        return [r for part in (taken if shared else (p.value for p in parts)) for r in part]
     if not cases:
         raise InputError("as_dataset needs at least one case")
     records = concat_records([p.value for p in parts])
     return records_to_dataset(records, case_inputs(cases), {"points": points})
+
+
+#: Profiles a task of shared results writes at most (its chunk size is cut to fit): 8 MB, 62 results of 2000
+#: nodes, about 15 ms of solves. Larger tasks gained nothing measured; a container's /dev/shm may be 64 MB.
+SHARED_TASK_BYTES = 8_000_000
+
+
+def _shares_memory(engine) -> bool:
+    """Whether full results come back from ``engine`` through shared memory (:mod:`._shared_memory`): a
+    local process pool that allows it, on a machine that has it."""
+    if not getattr(engine, "shared_memory", False):
+        return False
+    from ._shared_memory import available
+
+    return available()
+
+
+def _segments(shared: bool):
+    if not shared:
+        return contextlib.nullcontext()
+    from ._shared_memory import Segments
+
+    return Segments()
 
 
 def run_tasks(engine, tasks, *, progress=False, sizes=None, on_done=None) -> list:

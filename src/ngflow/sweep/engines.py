@@ -62,13 +62,19 @@ def estimated_solve_seconds(points: int) -> float:
     return 8e-5 + 7.5e-8 * points
 
 
-def estimated_return_seconds(points: int) -> float:
-    """What this process spends taking back one full result of ``points`` nodes from a pool's worker (its
-    eight profiles, 64 bytes a node, pickled, piped and unpickled): 30 us + 0.1 us per node. Measured on a
-    warm 2-worker pool of the 2-core reference machine as the time a case took longer with results than
-    with records (``as_dataset=True``, a few hundred bytes: nothing to count): 222-235 us at 2000 nodes, more
-    than half a solve; 63-70 us at 400; 42 us at 100."""
-    return 3e-5 + 1e-7 * points
+def estimated_return_seconds(points: int, shared: bool = False) -> float:
+    """What taking back one full result of ``points`` nodes from a pool's worker costs this batch (its
+    eight profiles, 64 bytes a node), measured on a warm 2-worker pool of the 2-core reference machine as the
+    time a case took longer with results than with records (``as_dataset=True``, a few hundred bytes:
+    nothing to count).
+
+    * ``shared`` (through ``/dev/shm``, :mod:`~ngflow.sweep._shared_memory`): 15 us + 0.04 us per node;
+      measured 92-101 us at 2000 nodes (the worker writing the file, this process copying out of it),
+      20 us at 400, 15 us at 100 (session 8).
+    * pickled through the pool's pipe: 30 us + 0.1 us per node; measured 222-235 us at 2000 nodes, more
+      than half a solve; 63-70 us at 400; 42 us at 100.
+    """
+    return 1.5e-5 + 4e-8 * points if shared else 3e-5 + 1e-7 * points
 
 
 def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
@@ -150,11 +156,16 @@ class ProcessEngine:
         Start the workers without importing the caller's ``__main__`` (:func:`main_module_hidden`): an
         unguarded script is then not run again in each worker. For tasks of ngflow's own classes only (the
         choice of ``engine="auto"``); the default imports it, as :mod:`multiprocessing` does.
+    shared_memory : bool
+        Full results of :func:`~ngflow.sweep.solve_many` come back through files of ``/dev/shm`` (Linux;
+        :mod:`ngflow.sweep._shared_memory`) instead of pickled through the pool's pipe: the same numbers,
+        at a fraction of the caller's cost. False sends them pickled (as any platform without it does).
     """
 
     name = "process"
 
-    def __init__(self, workers: int | None = None, start_method: str | None = None, hide_main: bool = False):
+    def __init__(self, workers: int | None = None, start_method: str | None = None, hide_main: bool = False,
+                 shared_memory: bool = True):
         import multiprocessing
 
         self.workers = default_workers() if workers is None else check_int("workers", workers, low=1)
@@ -164,6 +175,7 @@ class ProcessEngine:
         check_choice("start_method", start_method, tuple(m for m in ("forkserver", "spawn") if m in methods))
         self.start_method = start_method
         self.hide_main = bool(hide_main)
+        self.shared_memory = bool(shared_memory)
         self._pool = None
         self._depth = 0
 
@@ -245,7 +257,8 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
       workers save pays for the pool's start-up,
       ``cases * (c * (1 - 1/p) - r) > POOL_START_SECONDS``, with ``c = estimated_solve_seconds(points)``,
       ``p = min(workers, CPUs)`` the solves that can run at once and ``r`` what this process spends taking
-      back one result: ``estimated_return_seconds(points)`` for full ``results``, 0 for records;
+      back one result: ``estimated_return_seconds(points, shared)`` for full ``results`` (``shared`` where
+      this machine has ``/dev/shm``), 0 for records;
     * else a :class:`SerialEngine`; always in a process that :mod:`multiprocessing` started (a worker of a
       pool or of a Dask cluster: its cores are spoken for, and a daemonic one may not start processes), and
       when the tasks ``needs_main`` (hold objects of classes defined in the caller's ``__main__``).
@@ -254,8 +267,9 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
     solve_many without an ``if __name__ == "__main__":`` guard is not run again in its workers.
 
     On 2 CPUs at 2000 nodes that is a pool from 1,740 cases when the workers return records
-    (``as_dataset=True``, and sweeps) and never for full results (taking one back costs more than the second
-    worker saves); at 400 nodes from 3,637 cases of records, never of results (at 100 nodes from 53,334).
+    (``as_dataset=True``, and sweeps) and from 10,000 for full results through shared memory (never when
+    they are pickled: taking one back then costs more than the second worker saves); at 400 nodes from
+    3,637 cases of records and 8,334 of shared results (at 100 nodes from 53,334 and 8,081).
     ``c`` is a low estimate, so the pool comes late rather than early. Only where the solves run depends on
     this, never their results.
     """
@@ -273,7 +287,11 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
         return SerialEngine()
     parallel = min(w, default_workers())
     saved = estimated_solve_seconds(points) * (1.0 - 1.0 / parallel)
-    returned = estimated_return_seconds(points) if results else 0.0
+    returned = 0.0
+    if results:
+        from ._shared_memory import available
+
+        returned = estimated_return_seconds(points, shared=available())
     if parallel > 1 and cases * (saved - returned) > POOL_START_SECONDS:
         return ProcessEngine(w, hide_main=True)
     return SerialEngine()
