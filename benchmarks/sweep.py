@@ -256,19 +256,20 @@ def main(argv=None) -> int:
           f"x{t_loop / t_auto:.2f} of the loop (auto chose {_engine_text(default)}"
           f"{', start-up included' if default.name == 'process' else ''}; dataset identical to the serial one)")
     # the results themselves, against a loop that keeps them too (the loop above keeps one number a case):
-    # 2,000 results of 2000 nodes hold 256 MB, whose first use costs whichever runs first; the better of two
-    # runs of each, alternated
-    k = min(n, 2000)
-    chosen = choose_engine(cases=k, points=POINTS, results=True)
+    # 6,000 results of 2000 nodes hold 770 MB, whose first use costs whichever runs first; the better of two
+    # runs of each, alternated. (6,000: above the 4,445 from which auto takes a pool for results on 2 CPUs.)
+    k = min(n, 2000)        # (the warm pool's full results below)
+    k_auto = min(n, 6000)
+    chosen = choose_engine(cases=k_auto, points=POINTS, results=True)
     t_results = t_keep = float("inf")
     for _ in range(2):
-        t_keep = min(t_keep, timed(lambda: [ngflow.solve(c, points=POINTS) for c in base_cases[:k]])[1])
-        t_results = min(t_results, timed(lambda: solve_many(base_cases[:k], points=POINTS))[1])
+        t_keep = min(t_keep, timed(lambda: [ngflow.solve(c, points=POINTS) for c in base_cases[:k_auto]])[1])
+        t_results = min(t_results, timed(lambda: solve_many(base_cases[:k_auto], points=POINTS))[1])
     figures.update(default_results_engine=chosen.name, default_results_s=t_results, loop_keeping_s=t_keep,
-                   results_cases=k)
-    print(f"   the same for results, {k} cases {t_results:6.2f} s   {t_results / k * 1e3:.3f} ms/case   "
-          f"x{t_keep / t_results:.2f} of a loop keeping its results ({t_keep / k * 1e3:.3f} ms/case; auto chose "
-          f"{_engine_text(chosen)})")
+                   results_cases=k_auto)
+    print(f"   the same for results, {k_auto} cases {t_results:6.2f} s   {t_results / k_auto * 1e3:.3f} ms/case   "
+          f"x{t_keep / t_results:.2f} of a loop keeping its results ({t_keep / k_auto * 1e3:.3f} ms/case; auto chose "
+          f"{_engine_text(chosen)}{', start-up included' if chosen.name == 'process' else ''})")
 
     cores = available_cores(w)
     figures["available_cores"] = cores

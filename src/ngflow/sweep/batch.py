@@ -65,8 +65,8 @@ class ChunkTask:
     profiles: int = 0
     on_error: str = "raise"
     invalid: tuple = ()
-    #: full results' profiles go through this file of shared memory (:mod:`._shared_memory`), not the pipe
-    profile_file: str | None = None
+    #: full results' profiles go through files of shared memory of this batch prefix (:mod:`._shared_memory`)
+    profile_prefix: str | None = None
 
 
 @dataclass(frozen=True)
@@ -88,40 +88,36 @@ def run_chunk(task: ChunkTask) -> ChunkOutput:
     wall0, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     records = _Records(len(task.cases), task.profiles) if task.reduce else None
     writer = None
-    if records is None and task.profile_file is not None:
+    if records is None and task.profile_prefix is not None:
         from ._shared_memory import ProfileWriter
 
-        writer, slots = ProfileWriter(task.profile_file, len(task.cases)), []
+        writer, slots = ProfileWriter(task.profile_prefix, len(task.cases)), []
     results = []
-    try:
-        for k, case in enumerate(task.cases):
-            if case is None:
-                r = ("invalid", task.invalid[k])
-            else:
-                try:
-                    r = solve(case, **task.options)
-                except Exception as exc:    # noqa: BLE001 - recorded only when asked for
-                    if task.on_error == "raise":
-                        raise
-                    r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
-            if records is not None:
-                records.add(r)
-                del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
-                continue
-            r = _failed_result(case, r) if isinstance(r, tuple) else r
-            if writer is not None:
-                slots.append(writer.add(r))     # its profiles written and dropped: memory for the next solve
-                r.case = None                   # the caller has it
-            results.append(r)
-    finally:
+    for k, case in enumerate(task.cases):
+        if case is None:
+            r = ("invalid", task.invalid[k])
+        else:
+            try:
+                r = solve(case, **task.options)
+            except Exception as exc:    # noqa: BLE001 - recorded only when asked for
+                if task.on_error == "raise":
+                    raise
+                r = ("raised", f"{type(exc).__name__}: {_one_line(exc)}")
+        if records is not None:
+            records.add(r)
+            del r   # freed before the next solve, whose arrays then reuse its (cache-warm) memory
+            continue
+        r = _failed_result(case, r) if isinstance(r, tuple) else r
         if writer is not None:
-            writer.finish()
+            slots.append(writer.add(r))     # its profiles written and dropped: memory for the next solve
+            r.case = None                   # the caller has it
+        results.append(r)
     if records is not None:
         value = records.columns()
     elif writer is not None:
         from ._shared_memory import SharedChunk
 
-        value = SharedChunk(task.profile_file, results, slots)
+        value = SharedChunk(writer.finish(), results, slots)
     else:
         value = results
     return ChunkOutput(value, time.perf_counter() - t0, os.getpid(), wall0, time.thread_time() - cpu0)
@@ -354,7 +350,7 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
         (:data:`~ngflow.sweep.engines.POOL_START_SECONDS`, ~0.2 s measured): the cases' estimated solve
         time (:func:`~ngflow.sweep.engines.estimated_solve_seconds` each) times ``1 - 1/p`` for ``p``
         solves at once, less what taking back full results costs (nothing with ``as_dataset``); else this
-        process. On 2 CPUs at 2000 nodes: a pool from 1,740 cases with ``as_dataset``, from 10,000 for
+        process. On 2 CPUs at 2000 nodes: a pool from 1,740 cases with ``as_dataset``, from 4,445 for
         results (their profiles come back through shared memory, :mod:`ngflow.sweep._shared_memory`, on
         Linux; never where they are pickled: they then cost more to send back than the second worker saves).
     workers : int, optional
@@ -414,12 +410,12 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
                 size = min(size, max(1, SHARED_TASK_BYTES // (8 * len(PROFILE_FIELDS) * points)))
         bounds = [(i, min(len(cases), i + size)) for i in range(0, len(cases), size)]
         tasks = [ChunkTask(tuple(cases[a:b]), {"points": points, **options}, as_dataset, profiles, on_error,
-                           profile_file=segments.new() if shared else None) for a, b in bounds]
+                           profile_prefix=segments.prefix if shared else None) for a, b in bounds]
         on_done = None
         if shared:
             taken = [None] * len(tasks)
 
-            def on_done(i, output):     # each chunk's file read and removed as soon as it is back
+            def on_done(i, output):     # each chunk's profiles copied out (its file released) once back
                 taken[i] = segments.take(output.value, cases[bounds[i][0]:bounds[i][1]])
 
         parts = run_tasks(eng, tasks, progress=progress, sizes=[b - a for a, b in bounds], on_done=on_done)

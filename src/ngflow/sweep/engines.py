@@ -68,13 +68,13 @@ def estimated_return_seconds(points: int, shared: bool = False) -> float:
     time a case took longer with results than with records (``as_dataset=True``, a few hundred bytes:
     nothing to count).
 
-    * ``shared`` (through ``/dev/shm``, :mod:`~ngflow.sweep._shared_memory`): 15 us + 0.04 us per node;
-      measured 92-101 us at 2000 nodes (the worker writing the file, this process copying out of it),
-      20 us at 400, 15 us at 100 (session 8).
+    * ``shared`` (through ``/dev/shm``, :mod:`~ngflow.sweep._shared_memory`): 10 us + 0.03 us per node;
+      measured 55-79 us at 2000 nodes (the worker writing into its file, this process copying out of it
+      into memory of its own), 9-13 us at 400, 13-17 us at 100 (session 8).
     * pickled through the pool's pipe: 30 us + 0.1 us per node; measured 222-235 us at 2000 nodes, more
       than half a solve; 63-70 us at 400; 42 us at 100.
     """
-    return 1.5e-5 + 4e-8 * points if shared else 3e-5 + 1e-7 * points
+    return 1e-5 + 3e-8 * points if shared else 3e-5 + 1e-7 * points
 
 
 def chunk_size(n: int, workers: int, seconds_per_case: float) -> int:
@@ -267,9 +267,9 @@ def choose_engine(engine="auto", workers: int | None = None, scheduler=None, *, 
     solve_many without an ``if __name__ == "__main__":`` guard is not run again in its workers.
 
     On 2 CPUs at 2000 nodes that is a pool from 1,740 cases when the workers return records
-    (``as_dataset=True``, and sweeps) and from 10,000 for full results through shared memory (never when
+    (``as_dataset=True``, and sweeps) and from 4,445 for full results through shared memory (never when
     they are pickled: taking one back then costs more than the second worker saves); at 400 nodes from
-    3,637 cases of records and 8,334 of shared results (at 100 nodes from 53,334 and 8,081).
+    3,637 cases of records and 6,061 of shared results (at 100 nodes from 53,334 and 6,505).
     ``c`` is a low estimate, so the pool comes late rather than early. Only where the solves run depends on
     this, never their results.
     """
