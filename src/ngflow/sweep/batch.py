@@ -401,7 +401,8 @@ def solve_many(cases, *, points: int = defaults.POINTS, engine="auto", workers: 
     eng = choose_engine(engine, workers, scheduler, cases=len(cases), points=points, results=not as_dataset,
                         needs_main=needs_main)
     shared = not as_dataset and _shares_memory(eng)
-    with eng, _segments(shared) as segments:
+    # the batch's files are removed after the engine has stopped (its own pool: once running tasks are done)
+    with _segments(shared) as segments, eng:
         if chunk_size is not None:
             size = check_int("chunk_size", chunk_size, low=1)
         else:
