@@ -37,12 +37,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..results.steady import PROFILE_FIELDS
+
 __all__ = ["available", "Segments", "ProfileWriter", "SharedChunk", "DIRECTORY", "FIELDS"]
 
 #: Where the files live: a tmpfs (memory) on Linux.
 DIRECTORY = "/dev/shm"
-#: The profiles a result sends through the file, in its block's row order.
-FIELDS = ("x", "velocity", "mu", "pressure", "fluidity", "local_fluidity", "shear_rate", "inertial_number")
+#: The profiles a result sends through the file, in its block's row order (the result's own field order).
+FIELDS = tuple(PROFILE_FIELDS)
 _PREFIX = "ngflow-results-"
 
 
